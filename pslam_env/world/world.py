@@ -108,9 +108,9 @@ class World:
 
         Each wall segment marks the cells its centre line passes through (8-connected line);
         the interior of ``filled`` walls is occupied too. ``spec`` chooses origin and size
-        (default: the world's bounds at ``resolution``).
+        (default: the world's bounds plus a two-cell margin at ``resolution``).
         """
-        spec = spec or self.grid_spec(resolution)
+        spec = spec or self.grid_spec(resolution, margin=2 * resolution)
         img = np.zeros(spec.shape, np.uint8)
         shift = 8
         scale = float(1 << shift)
