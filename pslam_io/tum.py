@@ -1,0 +1,81 @@
+"""TUM trajectory files: one pose per line, ``timestamp x y z qx qy qz qw``.
+
+pslam trajectories are planar: ``z = 0`` and the quaternion is a pure rotation about z
+(``qz = sin(theta/2)``, ``qw = cos(theta/2)``). Reading accepts any unit quaternion and keeps its
+yaw. Lines that are empty or start with ``#`` are ignored.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class TumFormatError(ValueError):
+    """A TUM file is malformed; the message names the file and line."""
+
+
+@dataclass
+class Trajectory:
+    """Time-stamped planar poses: ``timestamps`` (N,) float64 seconds, ``poses`` (N, 3) ``x y theta``."""
+
+    timestamps: np.ndarray
+    poses: np.ndarray
+
+    def __post_init__(self):
+        self.timestamps = np.asarray(self.timestamps, np.float64).reshape(-1)
+        self.poses = np.asarray(self.poses, np.float64).reshape(-1, 3)
+        if len(self.timestamps) != len(self.poses):
+            raise ValueError(f"{len(self.timestamps)} timestamps but {len(self.poses)} poses")
+
+    def __len__(self) -> int:
+        return len(self.timestamps)
+
+
+def yaw_from_quaternion(qx, qy, qz, qw):
+    """Yaw (rotation about z, radians) of quaternion(s) ``(qx, qy, qz, qw)``."""
+    qx, qy, qz, qw = (np.asarray(v, np.float64) for v in (qx, qy, qz, qw))
+    return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def read_tum(path: str | Path) -> Trajectory:
+    """Read a TUM trajectory; raises :class:`TumFormatError` naming the first bad line."""
+    path = Path(path)
+    ts, poses = [], []
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise TumFormatError(f"{path}: cannot read: {e.strerror or e}") from None
+    for lineno, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = s.split()
+        if len(parts) != 8:
+            raise TumFormatError(f"{path}:{lineno}: expected 8 fields "
+                                 f"'timestamp x y z qx qy qz qw', got {len(parts)}")
+        try:
+            v = [float(p) for p in parts]
+        except ValueError:
+            raise TumFormatError(f"{path}:{lineno}: non-numeric field in {s!r}") from None
+        if not all(np.isfinite(v)):
+            raise TumFormatError(f"{path}:{lineno}: non-finite value in {s!r}")
+        ts.append(v[0])
+        poses.append((v[1], v[2], float(yaw_from_quaternion(*v[4:8]))))
+    if not ts:
+        raise TumFormatError(f"{path}: no poses")
+    return Trajectory(np.array(ts), np.array(poses))
+
+
+def write_tum(path: str | Path, timestamps, poses) -> Path:
+    """Write planar ``poses`` (N, 3) with ``timestamps`` (N,) as a TUM file; returns the path."""
+    traj = Trajectory(timestamps, poses)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    half = 0.5 * traj.poses[:, 2]
+    qz, qw = np.sin(half), np.cos(half)
+    with open(path, "w") as f:
+        for t, (x, y, _), z, w in zip(traj.timestamps, traj.poses, qz, qw):
+            f.write(f"{t:.6f} {x:.6f} {y:.6f} 0 0 0 {z:.9f} {w:.9f}\n")
+    return path
