@@ -13,7 +13,8 @@ Drive model (per physics substep of length dt):
    saturated at ``max_wheel_speed`` keeping the curvature.
 2. The wheels turn at those speeds whatever the body does: their travel drives the encoders.
 3. The body is given the velocity the wheels would produce (heading-aligned, no lateral slip;
-   midpoint heading so that free motion follows the exact arc) and pymunk resolves contacts.
+   midpoint heading so that free motion follows the exact arc); pymunk detects contacts and the
+   body is projected back out of any wall it entered (see ``_depenetrate``).
    Against a wall the body stops while the wheels keep turning: that is wheel **slip**, and the
    encoders over-count exactly as on a real robot.
 
@@ -103,6 +104,24 @@ class DiffDriveRobot:
     def _on_contact(self, arbiter, space, data) -> None:
         self._contact = True
 
+    def _depenetrate(self, arbiter) -> None:
+        """Project the body out of a wall it moved into during the last substep.
+
+        pymunk integrates positions before it solves contacts, and the drive sets the body's
+        velocity every substep, so without this the robot would sink into walls by up to
+        v·dt. Moving it back along the contact normal keeps walls hard (≤ 1 mm overlap) and
+        leaves the tangential part of the motion: the robot scrapes along a wall it hits at
+        an angle, while its wheels keep turning (slip).
+        """
+        cps = arbiter.contact_point_set
+        depth = max((-p.distance for p in cps.points), default=0.0)
+        if depth <= 0.0:
+            return
+        sign = -1.0 if arbiter.shapes[0] is self.shape else 1.0
+        n = cps.normal
+        x, y = self.body.position
+        self.body.position = (x + sign * depth * n.x, y + sign * depth * n.y)
+
     def reset(self, pose_world: Pose2D) -> None:
         """Place the robot at rest at ``pose_world``."""
         self.body.position = (pose_world.x, pose_world.y)
@@ -158,6 +177,8 @@ class DiffDriveRobot:
             body.velocity = (v * math.cos(heading), v * math.sin(heading))
             body.angular_velocity = w
             step(dt)
+            if self._contact:
+                body.each_arbiter(self._depenetrate)
             rates[k] = (body.angle - theta0) / dt
             travel_l += (v - w * half_track) * dt
             travel_r += (v + w * half_track) * dt

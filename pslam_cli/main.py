@@ -1,0 +1,57 @@
+"""The ``pslam`` command line: one subcommand per job.
+
+    pslam drive WORLD --out DIR      drive the robot with a scripted driver, save frames/video
+    pslam slam LOG_OR_WORLD ...      RBPF SLAM on a CARMEN log or a simulated run
+    pslam worlds                     list the built-in worlds
+
+Bad input (a malformed world or log, a bad option) ends with one ``pslam: error: ...`` line and
+exit status 2, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: Modules that contribute subcommands through ``register(subparsers)``.
+SUBCOMMAND_MODULES = ("pslam_cli.drive_cmd", "pslam_cli.slam_cmd")
+
+
+class CommandError(Exception):
+    """Raised by a subcommand for a user error; printed as one line."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pslam", description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for name in SUBCOMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:      # a subcommand not built yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from pslam_env.world.world import WorldFileError
+    from pslam_io.rosmap import MapFileError
+
+    try:
+        return int(args.handler(args) or 0)
+    except (CommandError, WorldFileError, MapFileError, FileNotFoundError, ValueError) as e:
+        print(f"pslam: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pslam: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
