@@ -25,31 +25,36 @@ def _sector_min(ranges: np.ndarray, angles: np.ndarray, lo: float, hi: float, de
 class WallFollower:
     """Follow the wall on ``side`` ("left" or "right") at ``distance`` metres.
 
-    Proportional control of the side distance, measured as the minimum range in a sector
-    around ±90° (±60° when the lidar is only 180° wide the sector still fits), with a front
-    check that turns away when something is closer than ``front_stop``.
+    Proportional control of the side distance (minimum range in the 20°–110° sector on that
+    side); a front check turns on the spot when something is closer than ``front_stop``; when
+    the wall ends (a door, a corner) the robot curves around it, and in open space it drives
+    straight until it meets a wall.
     """
 
     def __init__(self, angles: np.ndarray, side: str = "right", distance: float = 0.8,
-                 speed: float = 0.6, front_stop: float = 0.9, gain: float = 1.5):
+                 speed: float = 0.6, front_stop: float = 1.2, gain: float = 1.0):
         if side not in ("left", "right"):
             raise ValueError(f"side: expected 'left' or 'right', got {side!r}")
         self.angles = np.asarray(angles, float)
         self.sign = 1.0 if side == "left" else -1.0
         self.distance, self.speed, self.front_stop, self.gain = distance, speed, front_stop, gain
+        self._since_wall = 10 ** 6      # steps since a wall was last followed
 
     def __call__(self, obs, info=None) -> np.ndarray:
         r = np.asarray(obs["lidar_ranges"], float)
-        front = _sector_min(r, self.angles, -0.35, 0.35, np.inf)
-        lo, hi = (0.6, 2.0) if self.sign > 0 else (-2.0, -0.6)
+        front = _sector_min(r, self.angles, -0.4, 0.4, np.inf)
+        lo, hi = (0.35, 1.9) if self.sign > 0 else (-1.9, -0.35)
         side = _sector_min(r, self.angles, lo, hi, np.inf)
-        if front < self.front_stop:                      # wall ahead: turn away from the followed side
-            return np.array([0.05, -self.sign * 0.5], np.float32)
-        if not np.isfinite(side) or side > 3 * self.distance:
-            turn = self.sign * 0.25                      # lost the wall: curve toward its side
-        else:
-            turn = float(np.clip(self.gain * (side - self.distance), -0.5, 0.5)) * self.sign
-        return np.array([self.speed, turn], np.float32)
+        if front < self.front_stop:                      # wall ahead: turn on the spot, away from the side
+            return np.array([0.0, -self.sign * 0.4], np.float32)
+        if side < 2.5 * self.distance:                   # follow: proportional on the side distance
+            self._since_wall = 0
+            turn = float(np.clip(self.gain * (side - self.distance), -0.3, 0.3)) * self.sign
+            return np.array([self.speed, turn], np.float32)
+        self._since_wall += 1
+        if self._since_wall < 40:                        # wall ended (door, corner): curve around it
+            return np.array([0.5 * self.speed, self.sign * 0.2], np.float32)
+        return np.array([self.speed, 0.0], np.float32)   # open space: go straight until a wall
 
 
 class RandomWalk:
