@@ -53,8 +53,10 @@ def merge_config(base: dict, override: dict | None, where: str = "config") -> di
 def _dataclass_from(cls, overrides: dict, where: str):
     try:
         return cls(**overrides)
-    except TypeError as e:
-        raise ValueError(f"config.{where}: {e}") from None
+    except (TypeError, ValueError) as e:
+        msg = str(e)
+        prefix = f"{where}."
+        raise ValueError(f"config.{msg}" if msg.startswith(prefix) else f"config.{where}: {msg}") from None
 
 
 class PSlamEnv(gym.Env):
