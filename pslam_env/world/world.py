@@ -13,6 +13,8 @@ World file format (YAML or JSON; all lengths in metres, headings in degrees)::
         color: [180, 180, 180]       # optional RGB 0..255, seen by the lidar's colour channel
         closed: false                # optional: also join the last point to the first
         filled: false                # optional: a closed solid obstacle (interior occupied)
+        hole: false                  # optional: a closed outline whose interior is cleared again
+                                     # (a hole in an earlier filled wall; the outline stays a wall)
 
 A ROS ``map_server`` YAML (with ``image:`` and ``resolution:`` keys) is accepted wherever a world
 file is and imported through :mod:`pslam_env.world.rosmap_import`.
@@ -45,17 +47,25 @@ class WorldFileError(ValueError):
 
 @dataclass
 class Wall:
-    """A polyline wall: ``points`` is ``(K, 2)`` metres in the world frame, ``color`` RGB uint8."""
+    """A polyline wall: ``points`` is ``(K, 2)`` metres in the world frame, ``color`` RGB uint8.
+
+    ``filled``: a closed solid obstacle. ``hole``: a closed outline whose interior is *free*: in
+    :meth:`World.occupancy_raster` it clears what filled walls earlier in the list covered (walls
+    are rasterised in list order), while its outline is still a wall. Holes exist so that imported
+    occupancy maps (a wall ring around a room) can be expressed exactly; see
+    :mod:`pslam_env.world.rosmap_import`.
+    """
 
     points: np.ndarray
     color: tuple[int, int, int] = DEFAULT_WALL_COLOR
     closed: bool = False
     filled: bool = False
+    hole: bool = False
 
     def segments(self) -> np.ndarray:
         """The wall's straight pieces as ``(S, 4)`` rows ``[x1, y1, x2, y2]``."""
         p = np.asarray(self.points, float)
-        if self.closed or self.filled:
+        if self.closed or self.filled or self.hole:
             p = np.vstack([p, p[:1]])
         return np.hstack([p[:-1], p[1:]])
 
@@ -107,7 +117,9 @@ class World:
         """Ground-truth occupancy: ``(bool array [row, col], GridSpec)``; True where a wall is.
 
         Each wall segment marks the cells its centre line passes through (8-connected line);
-        the interior of ``filled`` walls is occupied too. ``spec`` chooses origin and size
+        the interior of ``filled`` walls is occupied too, and the interior of ``hole`` walls is
+        cleared again (filled and hole walls are applied in list order, before any outline is
+        drawn, so a hole only clears earlier filled walls). ``spec`` chooses origin and size
         (default: the world's bounds plus a two-cell margin at ``resolution``).
         """
         spec = spec or self.grid_spec(resolution, margin=2 * resolution)
@@ -118,13 +130,15 @@ class World:
             px = np.round(spec.world_to_pixel(np.asarray(wall.points, float)) * scale).astype(np.int32)
             if wall.filled:
                 cv2.fillPoly(img, [px], 1, lineType=cv2.LINE_8, shift=shift)
+            elif wall.hole:
+                cv2.fillPoly(img, [px], 0, lineType=cv2.LINE_8, shift=shift)
         for wall in self.walls:
-            if wall.filled:
+            if wall.filled or wall.hole:
                 continue
             px = np.round(spec.world_to_pixel(np.asarray(wall.points, float)) * scale).astype(np.int32)
             cv2.polylines(img, [px], bool(wall.closed), 1, thickness=1, lineType=cv2.LINE_8, shift=shift)
         for wall in self.walls:  # outlines of filled walls last, so that holes keep their rims
-            if wall.filled:
+            if wall.filled or wall.hole:
                 px = np.round(spec.world_to_pixel(np.asarray(wall.points, float)) * scale).astype(np.int32)
                 cv2.polylines(img, [px], True, 1, thickness=1, lineType=cv2.LINE_8, shift=shift)
         return img.astype(bool), spec
@@ -152,8 +166,8 @@ class World:
         """Check the world's consistency; raise :class:`WorldFileError` naming the field.
 
         Checks: bounds ordered and finite; every wall has ≥ 2 finite points and no zero-length
-        piece; every named pose lies inside the bounds, outside filled walls and at least
-        ``clearance`` metres from every wall.
+        piece; every named pose lies inside the bounds, outside filled walls (unless a later
+        ``hole`` wall frees it again) and at least ``clearance`` metres from every wall.
         """
         src = self.source or f"world '{self.name}'"
         xmin, ymin, xmax, ymax = self.bounds
@@ -177,10 +191,13 @@ class World:
                 if d[j] < clearance:
                     raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is inside a wall: {d[j]:.3f} m from "
                                          f"wall piece {segs[j].round(3).tolist()}, robot needs {clearance:.3f} m")
+            inside = None  # index of the filled wall covering the pose, holes in list order clear it
             for i, wall in enumerate(self.walls):
-                if wall.filled and cv2.pointPolygonTest(np.asarray(wall.points, np.float32),
-                                                        (pose.x, pose.y), False) > 0:
-                    raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is inside filled walls[{i}]")
+                if (wall.filled or wall.hole) and cv2.pointPolygonTest(
+                        np.asarray(wall.points, np.float32), (pose.x, pose.y), False) > 0:
+                    inside = i if wall.filled else None
+            if inside is not None:
+                raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is inside filled walls[{inside}]")
         return self
 
     # ------------------------------------------------------------------ serialisation
@@ -195,6 +212,8 @@ class World:
                 d["closed"] = True
             if w.filled:
                 d["filled"] = True
+            if w.hole:
+                d["hole"] = True
             walls.append(d)
         return {
             "name": self.name,
@@ -255,9 +274,9 @@ def world_from_dict(d: Any, source: str = "<dict>", clearance: float = DEFAULT_C
         where = f"{source}: walls[{i}]"
         if not isinstance(wd, dict) or "points" not in wd:
             raise WorldFileError(f"{where}: expected a mapping with 'points', got {wd!r}")
-        extra = sorted(set(wd) - {"points", "color", "closed", "filled"})
+        extra = sorted(set(wd) - {"points", "color", "closed", "filled", "hole"})
         if extra:
-            raise WorldFileError(f"{where}.{extra[0]}: unknown field (expected points, color, closed, filled)")
+            raise WorldFileError(f"{where}.{extra[0]}: unknown field (expected points, color, closed, filled, hole)")
         pts = wd["points"]
         if not isinstance(pts, list) or len(pts) < 2:
             raise WorldFileError(f"{where}.points: expected a list of at least two [x, y] points, got {pts!r}")
@@ -269,13 +288,16 @@ def world_from_dict(d: Any, source: str = "<dict>", clearance: float = DEFAULT_C
                 raise WorldFileError(f"{where}.color: RGB values must be within 0..255, got {wd['color']!r}")
             color = tuple(int(round(v)) for v in c)
         flags = {}
-        for flag in ("closed", "filled"):
+        for flag in ("closed", "filled", "hole"):
             v = wd.get(flag, False)
             if not isinstance(v, bool):
                 raise WorldFileError(f"{where}.{flag}: expected true or false, got {v!r}")
             flags[flag] = v
-        if flags["filled"] and len(points) < 3:
-            raise WorldFileError(f"{where}.points: a filled wall needs at least three points")
+        if flags["filled"] and flags["hole"]:
+            raise WorldFileError(f"{where}.hole: a wall cannot be both filled and a hole")
+        for flag in ("filled", "hole"):
+            if flags[flag] and len(points) < 3:
+                raise WorldFileError(f"{where}.points: a {flag} wall needs at least three points")
         walls.append(Wall(points, color, **flags))
     poses = {}
     pd = d.get("poses", {}) or {}
