@@ -23,38 +23,54 @@ def _sector_min(ranges: np.ndarray, angles: np.ndarray, lo: float, hi: float, de
 
 
 class WallFollower:
-    """Follow the wall on ``side`` ("left" or "right") at ``distance`` metres.
+    """Keep a wall on ``side`` ("left" or "right") by steering into free space (the hand-on-wall rule).
 
-    Proportional control of the side distance (minimum range in the 20°–110° sector on that
-    side); a front check turns on the spot when something is closer than ``front_stop``; when
-    the wall ends (a door, a corner) the robot curves around it, and in open space it drives
-    straight until it meets a wall.
+    A beam direction is *passable* when no lidar point lies in the robot-wide strip (half width
+    ``robot_radius + margin``) ahead along it for ``lookahead`` metres. With a wall within
+    ``2·lookahead`` on the followed side, the robot heads for the passable direction closest to
+    that side, so it hugs the wall, turns around corners and into wide doors, and turns away in
+    dead ends; with no wall near, it takes the passable direction closest to straight ahead. With
+    nothing passable it turns on the spot. Speed drops near obstacles ahead.
     """
 
-    def __init__(self, angles: np.ndarray, side: str = "right", distance: float = 0.8,
-                 speed: float = 0.6, front_stop: float = 1.2, gain: float = 1.0):
+    def __init__(self, angles: np.ndarray, side: str = "left", lookahead: float = 1.2,
+                 speed: float = 0.6, robot_radius: float = 0.267, margin: float = 0.13, gain: float = 1.2):
         if side not in ("left", "right"):
             raise ValueError(f"side: expected 'left' or 'right', got {side!r}")
         self.angles = np.asarray(angles, float)
         self.sign = 1.0 if side == "left" else -1.0
-        self.distance, self.speed, self.front_stop, self.gain = distance, speed, front_stop, gain
-        self._since_wall = 10 ** 6      # steps since a wall was last followed
+        self.lookahead, self.speed, self.gain = lookahead, speed, gain
+        self.half_width = robot_radius + margin
+        self._u = np.stack([np.cos(self.angles), np.sin(self.angles)], -1)    # candidate directions
+
+    def passable(self, ranges: np.ndarray) -> np.ndarray:
+        """Boolean (N,): the strip ahead along beam i is free of lidar points."""
+        r = np.where(ranges > 0, ranges, np.inf)
+        ok = np.isfinite(r)
+        pts = (r[ok, None] * self._u[ok])                                     # (M, 2) robot frame
+        along = self._u @ pts.T                                               # (N, M)
+        lateral = np.abs(self._u[:, :1] * pts[None, :, 1] - self._u[:, 1:] * pts[None, :, 0])
+        hit = (along > 0) & (along < self.lookahead + self.half_width) & (lateral < self.half_width)
+        return ~hit.any(axis=1)
 
     def __call__(self, obs, info=None) -> np.ndarray:
         r = np.asarray(obs["lidar_ranges"], float)
-        front = _sector_min(r, self.angles, -0.4, 0.4, np.inf)
-        lo, hi = (0.35, 1.9) if self.sign > 0 else (-1.9, -0.35)
-        side = _sector_min(r, self.angles, lo, hi, np.inf)
-        if front < self.front_stop:                      # wall ahead: turn on the spot, away from the side
+        passable = self.passable(r) & (np.abs(self.angles) <= math.radians(100))
+        if not passable.any():
             return np.array([0.0, -self.sign * 0.4], np.float32)
-        if side < 2.5 * self.distance:                   # follow: proportional on the side distance
-            self._since_wall = 0
-            turn = float(np.clip(self.gain * (side - self.distance), -0.3, 0.3)) * self.sign
-            return np.array([self.speed, turn], np.float32)
-        self._since_wall += 1
-        if self._since_wall < 40:                        # wall ended (door, corner): curve around it
-            return np.array([0.5 * self.speed, self.sign * 0.2], np.float32)
-        return np.array([self.speed, 0.0], np.float32)   # open space: go straight until a wall
+        valid = np.where(r > 0, r, np.inf)
+        front = float(valid[np.abs(self.angles) <= 0.35].min(initial=np.inf))
+        side = _sector_min(r, self.angles * self.sign, 0.35, 1.9, np.inf)
+        cand = self.angles[passable]
+        if side < 2 * self.lookahead:
+            target = float(cand[np.argmax(cand * self.sign)])   # closest to the wall side
+        else:
+            target = float(cand[np.argmin(np.abs(cand))])       # closest to straight ahead
+        turn = float(np.clip(self.gain * target / math.pi, -0.5, 0.5))
+        if abs(target) > 1.0:                                 # sharp turn: on the spot
+            return np.array([0.0, turn], np.float32)
+        v = self.speed * float(np.clip((front - 0.4) / 1.5, 0.15, 1.0)) * (1.0 - abs(target) / 1.5)
+        return np.array([v, turn], np.float32)
 
 
 class RandomWalk:
