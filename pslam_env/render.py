@@ -30,13 +30,13 @@ class TopDownRenderer:
         self.size = (int(np.ceil((ymax - ymin) * ppm)), int(np.ceil((xmax - xmin) * ppm)))
         self.background = np.full(self.size + (3,), BACKGROUND, np.uint8)
         width = max(1, int(round(0.06 * self.ppm)))
+        for wall in world.walls:          # solid obstacles and their holes, in file order
+            if wall.filled or wall.hole:
+                fill = tuple(int(c) for c in (wall.color if wall.filled else BACKGROUND))
+                cv2.fillPoly(self.background, [self._px(wall.points)], fill, cv2.LINE_AA, shift=self._SHIFT)
         for wall in world.walls:
-            pts = self._px(np.asarray(wall.points, float))
-            color = tuple(int(c) for c in wall.color)
-            if wall.filled:
-                cv2.fillPoly(self.background, [pts], color, cv2.LINE_AA, shift=self._SHIFT)
-            cv2.polylines(self.background, [pts], wall.closed or wall.filled, color, width,
-                          cv2.LINE_AA, shift=self._SHIFT)
+            cv2.polylines(self.background, [self._px(wall.points)], wall.closed or wall.filled or wall.hole,
+                          tuple(int(c) for c in wall.color), width, cv2.LINE_AA, shift=self._SHIFT)
 
     def _px(self, xy: np.ndarray) -> np.ndarray:
         """World metres ``(N, 2)`` → fixed-point pixel coordinates for OpenCV (int32)."""

@@ -82,7 +82,7 @@ class PSlamEnv(gym.Env):
     | key | shape, dtype | meaning |
     |---|---|---|
     | ``lidar_ranges`` | (N,) float32 | metres per beam; ``range_max`` = no return (clears free space only); 0.0 = invalid/dropout |
-    | ``lidar_colors`` | (N, 3) uint8 | RGB of the wall each beam hit (0 for none) |
+    | ``lidar_colors`` | (3N,) uint8 | RGB of the wall each beam hit, interleaved (``.reshape(-1, 3)`` gives (N, 3)); 0 for none |
     | ``encoder_ticks`` | (2,) int32 | [left, right] encoder ticks since the previous step (slip included) |
     | ``gyro`` | (K,) float32 | yaw-rate samples (rad/s, CCW), evenly spaced over the step (K = period × rate) |
 
@@ -153,7 +153,7 @@ class PSlamEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.observation_space = spaces.Dict({
             "lidar_ranges": spaces.Box(0.0, self.lidar_config.range_max, (n,), np.float32),
-            "lidar_colors": spaces.Box(0, 255, (n, 3), np.uint8),
+            "lidar_colors": spaces.Box(0, 255, (3 * n,), np.uint8),   # flat: SB3 policies take 1-D vectors
             "encoder_ticks": spaces.Box(-tick_bound, tick_bound, (2,), np.int32),
             "gyro": spaces.Box(-GYRO_BOUND, GYRO_BOUND, (self.gyro.samples_per_step,), np.float32),
         })
@@ -221,7 +221,7 @@ class PSlamEnv(gym.Env):
         self._last_scan = scan
         obs = {
             "lidar_ranges": scan.ranges,
-            "lidar_colors": scan.colors,
+            "lidar_colors": scan.colors.reshape(-1),
             "encoder_ticks": np.zeros(2, np.int32),
             "gyro": np.zeros(self.gyro.samples_per_step, np.float32),
         }
@@ -256,7 +256,7 @@ class PSlamEnv(gym.Env):
         self._steps += 1
         new_area = self.coverage.update(pose, scan.angles, scan.true_ranges, self.lidar_config.range_max)
         reward = new_area - (self.cfg["collision_penalty"] if collision else 0.0)
-        obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors, "encoder_ticks": ticks, "gyro": gyro}
+        obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors.reshape(-1), "encoder_ticks": ticks, "gyro": gyro}
         return obs, float(reward), False, False, self._info(pose, collision, new_area, scan)
 
     def _info(self, pose: Pose2D, collision: bool, new_area: float, scan) -> dict:
