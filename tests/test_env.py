@@ -178,3 +178,35 @@ def test_make_vec(mode):
     obs, r, term, trunc, _ = envs.step(np.zeros((2, 2), np.float32))
     assert r.shape == (2,)
     envs.close()
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 30.0, -60.0, 80.0])
+def test_no_tunnelling_through_a_thin_wall_at_top_speed(heading_deg):
+    world = world_from_dict({
+        "name": "thin", "bounds": [-1, -1, 11, 11], "poses": {"start": [2, 5, heading_deg]},
+        "walls": [{"points": [[0, 0], [10, 0], [10, 10], [0, 10]], "closed": True},
+                  {"points": [[4, 0], [4, 10]]}],   # a zero-thickness wall between x < 4 and x > 4
+    })
+    env = PSlamEnv(world, config={"noise": False, "robot": {"max_accel": 5.0}})
+    env.reset(seed=0)
+    for _ in range(100):     # into the wall, then scraping along it into the corner
+        _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))
+        assert info["pose"][0] < 4.0 - 0.267 - 0.02 + 0.005      # radius + wall radius, ≤ 5 mm overlap
+    assert info["collision"]
+
+
+def test_ros_map_world_runs_in_the_env(tmp_path):
+    from pslam_env.geometry import GridSpec
+    from pslam_io.rosmap import write_ros_map
+
+    occ = np.zeros((80, 120), np.int8)
+    occ[5:75, 5:115] = 0
+    occ[5, 5:115] = occ[74, 5:115] = 1
+    occ[5:75, 5] = occ[5:75, 114] = 1
+    occ[5:50, 60] = 1
+    yaml_path, _ = write_ros_map(tmp_path / "map", occ, GridSpec(0.05, -1.0, -2.0, 120, 80))
+    env = gym.make("PSlam/Office-v0", world=str(yaml_path))
+    obs, info = env.reset(seed=0)
+    ranges = obs["lidar_ranges"]
+    assert (ranges[ranges > 0] < 6.0).all()      # closed room: every beam hits a wall
+    env.step(np.zeros(2, np.float32))
