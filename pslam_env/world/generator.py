@@ -18,6 +18,8 @@ Public API:
   :func:`generate_office_layout` (the world plus the rooms' rectangles, for tests and analysis);
 * :func:`office_layout` / :func:`office_world`, :func:`l_corridor_layout` / :func:`l_corridor_world`,
   the builders of ``worlds/office.yaml`` and ``worlds/l_corridor.yaml``;
+* :func:`tour_route`: a closed route from ``start`` through every reachable room of a layout
+  (the ``tour`` route of ``office`` and of generated offices);
 * ``python -m pslam_env.world.generator --write-builtin`` regenerates the built-in files,
   ``python -m pslam_env.world.generator --seed N --out file.yaml`` writes a random office.
 """
@@ -33,8 +35,8 @@ from typing import Callable
 
 import numpy as np
 
-from pslam_env.geometry import Pose2D
-from pslam_env.world.world import WORLDS_DIR, Wall, World
+from pslam_env.geometry import Pose2D, point_segment_distance
+from pslam_env.world.world import WORLDS_DIR, Wall, World, segment_segment_distance
 
 CORRIDOR_COLOR = (128, 128, 128)
 EXTERIOR_COLOR = (90, 90, 90)
@@ -365,6 +367,142 @@ def _palette(n: int, hue0: float) -> list[tuple[int, int, int]]:
     return out
 
 
+# ====================================================================== scripted routes
+#: Clearance (m) every leg of a generated route keeps from every wall: the robot's collision
+#: distance (0.267 m radius + 0.02 m wall radius in the physics) plus room for tracking error.
+#: Door legs run through the middle of the 0.9 m opening (0.45 m from the jambs).
+ROUTE_CLEARANCE = 0.4
+#: How far past the door line (m) the route's point "just inside the door" lies.
+ROUTE_DOOR_STEP = 0.7
+#: Clearances (m) tried, in order, for a room's visiting point (nearest to the room centre wins).
+ROUTE_ROOM_CLEARANCES = (0.7, 0.55, 0.45)
+
+
+def _door_centre(door) -> np.ndarray:
+    x1, y1, x2, y2 = door
+    return np.array([0.5 * (x1 + x2), 0.5 * (y1 + y2)])
+
+
+def _corridor_axis(rect: Rect) -> int:
+    """0 when a corridor runs along x (its centre line is y = const), 1 when along y."""
+    x0, y0, x1, y1 = rect
+    return 0 if (x1 - x0) >= (y1 - y0) else 1
+
+
+def _on_centre_line(rect: Rect, p) -> np.ndarray:
+    """``p`` moved across the corridor ``rect`` onto its centre line."""
+    k = _corridor_axis(rect)
+    q = np.array(p, float)
+    q[1 - k] = 0.5 * (rect[1 - k] + rect[3 - k])
+    return q
+
+
+def _clear(segs: np.ndarray, a, b, clearance: float) -> bool:
+    """Whether the leg a–b keeps ``clearance`` from every wall piece."""
+    if not len(segs):
+        return True
+    d = segment_segment_distance(np.reshape(a, (1, 2)), np.reshape(b, (1, 2)), segs[:, :2], segs[:, 2:])
+    return bool(d.min() >= clearance)
+
+
+def _room_visit(room: Space, door, segs: np.ndarray, step: float = 0.1) -> list[np.ndarray]:
+    """Waypoints of a visit through ``door``: [in front of the door, just inside, room point].
+
+    The room point is the point of a ``step`` grid in the room nearest its centre that keeps
+    :data:`ROUTE_ROOM_CLEARANCES` from every wall (partitions, closets) and whose leg from the
+    point just inside the door keeps :data:`ROUTE_CLEARANCE`.
+    """
+    m = _door_centre(door)
+    x0, y0, x1, y1 = room.rect
+    normal = np.array([0.0, 1.0]) if abs(door[1] - door[3]) < _EPS else np.array([1.0, 0.0])
+    if np.dot(np.array(room.centre) - m, normal) < 0:
+        normal = -normal
+    inside = m + ROUTE_DOOR_STEP * normal
+    pts = [inside]
+    centre = np.array(room.centre)
+    for c in ROUTE_ROOM_CLEARANCES:
+        xs = np.arange(x0 + c, x1 - c + 1e-9, step)
+        ys = np.arange(y0 + c, y1 - c + 1e-9, step)
+        if not len(xs) or not len(ys):
+            continue
+        cand = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+        ok = point_segment_distance(cand, segs[:, :2], segs[:, 2:]).min(axis=1) >= c
+        cand = cand[ok]
+        cand = cand[np.argsort(np.linalg.norm(cand - centre, axis=1), kind="stable")]
+        best = next((q for q in cand if _clear(segs, inside, q, ROUTE_CLEARANCE)), None)
+        if best is not None:
+            pts.append(best)
+            break
+    return pts
+
+
+def tour_route(layout: "OfficeLayout", start=None) -> np.ndarray:
+    """A closed route ``(W, 2)`` from ``start`` (default: the world's) through every reachable room.
+
+    It follows the centre line of the start's corridor in increasing along-corridor order of
+    the doors; at each reachable room it drives to the centre line in front of the door, through
+    the door's middle to a point just inside, on to a point in the room clear of partitions and
+    closets (:func:`_room_visit`), and back out the same way; at an opening into another reachable
+    corridor (an L or T branch) it tours that corridor the same way, away from the junction, and
+    returns to the junction. Finally it drives back to ``start``, closing the loop.
+    """
+    world = layout.world
+    segs = world.segments()
+    start = np.array([world.start.x, world.start.y] if start is None else start, float)
+    spaces = [s for s in layout.spaces if s.reachable]
+    corridors = [s for s in spaces if s.kind == "corridor"]
+
+    def holder(p):
+        for s in corridors:
+            x0, y0, x1, y1 = s.rect
+            if x0 < p[0] < x1 and y0 < p[1] < y1:
+                return s
+        raise ValueError(f"layout {world.name!r}: start {p.tolist()} is in no reachable corridor")
+
+    def other(space: Space, door):
+        return next((s for s in spaces if s is not space and door in s.doors), None)
+
+    visited: set[str] = set()
+
+    def tour(corr: Space, entry: np.ndarray, from_end: bool) -> list[np.ndarray]:
+        """Waypoints touring ``corr`` entered at ``entry``: its doors in increasing along-corridor
+        coordinate (``from_end``: the start's corridor) or distance from ``entry`` (a branch)."""
+        visited.add(corr.name)
+        k = _corridor_axis(corr.rect)
+        stops = []  # (order key, is a corridor, waypoints)
+        for door in corr.doors:
+            nb = other(corr, door)
+            if nb is None or nb.name in visited:
+                continue
+            front = _on_centre_line(corr.rect, _door_centre(door))
+            if nb.kind == "corridor":
+                sub = [front] + tour(nb, front, False) + [front]
+            elif nb.is_room:
+                visit = _room_visit(nb, door, segs)
+                sub = [front] + visit + visit[-2::-1] + [front]
+            else:
+                continue
+            key = float(front[k]) if from_end else abs(float(front[k] - entry[k]))
+            stops.append((key, nb.kind == "corridor", sub))
+        stops.sort(key=lambda t: (t[0], t[1]))
+        return [p for _, _, sub in stops for p in sub]
+
+    pts = [start] + tour(holder(start), start, True) + [start]
+    out = [pts[0]]
+    for p in pts[1:]:  # drop repeated points (two doors facing each other share the front point)
+        if np.linalg.norm(p - out[-1]) > 1e-6:
+            out.append(p)
+    return np.round(np.array(out, float), 4) + 0.0
+
+
+def _route_world_check(world: World, clearance: float = ROUTE_CLEARANCE) -> None:
+    """Validate ``world``'s routes with the generator's larger ``clearance`` (legs keep room for
+    tracking error), then with the loader's default."""
+    World(world.name, world.bounds, world.walls, {}, source=f"routes of world '{world.name}'",
+          routes=world.routes).validate(clearance)
+    world.validate()
+
+
 # ====================================================================== random offices
 _RANGE_FIELDS = ("rooms_per_side", "room_width", "room_depth", "branch_rooms")
 
@@ -554,7 +692,10 @@ def generate_office_layout(rng: np.random.Generator | int, *, params: OfficePara
             + (f", {kind}-branch with {m} rooms per side" if has_branch else ""))
     world = World(name, (ext[0] - mg, ext[1] - mg, ext[2] + mg, ext[3] + mg), walls, {"start": start}, desc)
     world.validate()
-    return OfficeLayout(world, spaces)
+    layout = OfficeLayout(world, spaces)
+    world.routes = {"tour": tour_route(layout)}
+    _route_world_check(world, min(ROUTE_CLEARANCE, 0.5 * p.door_width - 0.01))  # door legs: mid-opening
+    return layout
 
 
 def generate_office(rng: np.random.Generator | int, *, params: OfficeParams | None = None) -> World:
@@ -564,7 +705,8 @@ def generate_office(rng: np.random.Generator | int, *, params: OfficeParams | No
         rng: a ``numpy.random.Generator`` (all randomness is drawn from it) or an int seed.
         params: :class:`OfficeParams` (default: its documented defaults).
 
-    The ``start`` pose is in the west end of the main corridor, heading east (+x).
+    The ``start`` pose is in the west end of the main corridor, heading east (+x); the world's
+    ``tour`` route (:func:`tour_route`) loops from it through every room.
     """
     return generate_office_layout(rng, params=params).world
 
@@ -611,7 +753,10 @@ def office_layout() -> OfficeLayout:
     world = World("office", (ext[0] - 1.0, ext[1] - 1.0, ext[2] + 1.0, ext[3] + 1.0), walls,
                   {"start": Pose2D(1.0, 10.0, 0.0)}, OFFICE_DESCRIPTION)
     world.validate()
-    return OfficeLayout(world, spaces)
+    layout = OfficeLayout(world, spaces)
+    world.routes = {"tour": tour_route(layout)}
+    _route_world_check(world)
+    return layout
 
 
 def office_world() -> World:
@@ -659,7 +804,9 @@ def l_corridor_layout() -> OfficeLayout:
     poses = {"start": a, "A": a, "B": Pose2D(19.0, 1.0, math.pi / 2), "C": Pose2D(19.0, 14.0, math.pi / 2)}
     world = World("l_corridor", (ext[0] - 1.0, ext[1] - 1.0, ext[2] + 1.0, ext[3] + 1.0), walls, poses,
                   L_CORRIDOR_DESCRIPTION)
-    world.validate()
+    abc = np.array([[p.x, p.y] for p in (poses["A"], poses["B"], poses["C"])])  # the corridor centre line
+    world.routes = {"A_to_C": abc, "A_to_C_and_back": np.vstack([abc, abc[-2::-1]])}
+    _route_world_check(world)
     return OfficeLayout(world, spaces)
 
 
@@ -684,8 +831,11 @@ def write_world(world: World, path: str | Path, header: str = "") -> Path:
 def _header(world: World, how: str) -> str:
     segs = len(world.segments())
     x0, y0, x1, y1 = world.bounds
+    routes = ", ".join(f"{k} ({len(r)} waypoints, {np.linalg.norm(np.diff(r, axis=0), axis=1).sum():.1f} m)"
+                       for k, r in world.routes.items())
     return (f"pslam world '{world.name}': {len(world.walls)} walls, {segs} segments, "
             f"bounds {x1 - x0:g} m x {y1 - y0:g} m.\n"
+            + (f"Routes: {routes}.\n" if routes else "") +
             "Units: metres, headings in degrees CCW from +x (world frame: x east, y north).\n"
             "Walls are drawn by their faces (5 cm apart); each room's faces carry the room's colour.\n"
             f"Generated by `{how}`; edit the generator rather than this file.\n"

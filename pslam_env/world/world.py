@@ -15,6 +15,12 @@ World file format (YAML or JSON; all lengths in metres, headings in degrees)::
         filled: false                # optional: a closed solid obstacle (interior occupied)
         hole: false                  # optional: a closed outline whose interior is cleared again
                                      # (a hole in an earlier filled wall; the outline stays a wall)
+    routes:                          # optional named scripted routes: [[x, y], ...], >= 2 waypoints
+      tour: [[2.0, 9.5], [6.0, 9.5], [2.0, 9.5]]
+
+Every route waypoint must be a valid pose position (inside the bounds, clear of walls) and every
+straight leg between consecutive waypoints must keep the robot's ``clearance`` from all walls,
+so a waypoint follower driving the legs exactly never touches a wall.
 
 A ROS ``map_server`` YAML (with ``image:`` and ``resolution:`` keys) is accepted wherever a world
 file is and imported through :mod:`pslam_env.world.rosmap_import`.
@@ -81,6 +87,8 @@ class World:
         poses: named poses (``start`` is required for an environment), world frame.
         description: free text.
         source: file the world came from (for error messages), if any.
+        routes: named scripted routes, ``name -> (W, 2)`` float waypoints (metres, world frame),
+            driven leg by leg in order (e.g. by :class:`pslam_env.drivers.WaypointFollower`).
     """
 
     name: str
@@ -89,6 +97,7 @@ class World:
     poses: dict[str, Pose2D] = field(default_factory=dict)
     description: str = ""
     source: str | None = None
+    routes: dict[str, np.ndarray] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ geometry
     def segments(self) -> np.ndarray:
@@ -167,7 +176,9 @@ class World:
 
         Checks: bounds ordered and finite; every wall has ≥ 2 finite points and no zero-length
         piece; every named pose lies inside the bounds, outside filled walls (unless a later
-        ``hole`` wall frees it again) and at least ``clearance`` metres from every wall.
+        ``hole`` wall frees it again) and at least ``clearance`` metres from every wall; every
+        route has ≥ 2 waypoints that satisfy the pose rules, and each straight leg between
+        consecutive waypoints stays at least ``clearance`` metres from every wall piece.
         """
         src = self.source or f"world '{self.name}'"
         xmin, ymin, xmax, ymax = self.bounds
@@ -181,23 +192,42 @@ class World:
                 raise WorldFileError(f"{src}: walls[{i}].points[{bad[0]}]: zero-length wall piece "
                                      f"(point repeated: {seg[bad[0], :2].tolist()})")
         segs = self.segments()
-        for name, pose in self.poses.items():
-            where = f"{src}: poses.{name}"
-            if not (xmin <= pose.x <= xmax and ymin <= pose.y <= ymax):
-                raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is outside the bounds {list(self.bounds)}")
+
+        def check_point(where: str, x: float, y: float) -> None:
+            if not (xmin <= x <= xmax and ymin <= y <= ymax):
+                raise WorldFileError(f"{where}: ({x:g}, {y:g}) is outside the bounds {list(self.bounds)}")
             if len(segs):
-                d = point_segment_distance([[pose.x, pose.y]], segs[:, :2], segs[:, 2:])[0]
+                d = point_segment_distance([[x, y]], segs[:, :2], segs[:, 2:])[0]
                 j = int(np.argmin(d))
                 if d[j] < clearance:
-                    raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is inside a wall: {d[j]:.3f} m from "
+                    raise WorldFileError(f"{where}: ({x:g}, {y:g}) is inside a wall: {d[j]:.3f} m from "
                                          f"wall piece {segs[j].round(3).tolist()}, robot needs {clearance:.3f} m")
-            inside = None  # index of the filled wall covering the pose, holes in list order clear it
+            inside = None  # index of the filled wall covering the point, holes in list order clear it
             for i, wall in enumerate(self.walls):
                 if (wall.filled or wall.hole) and cv2.pointPolygonTest(
-                        np.asarray(wall.points, np.float32), (pose.x, pose.y), False) > 0:
+                        np.asarray(wall.points, np.float32), (x, y), False) > 0:
                     inside = i if wall.filled else None
             if inside is not None:
-                raise WorldFileError(f"{where}: ({pose.x:g}, {pose.y:g}) is inside filled walls[{inside}]")
+                raise WorldFileError(f"{where}: ({x:g}, {y:g}) is inside filled walls[{inside}]")
+
+        for name, pose in self.poses.items():
+            check_point(f"{src}: poses.{name}", pose.x, pose.y)
+        for name, route in self.routes.items():
+            where = f"{src}: routes.{name}"
+            pts = np.asarray(route, float)
+            if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.all(np.isfinite(pts)):
+                raise WorldFileError(f"{where}: expected at least two finite [x, y] waypoints, got shape "
+                                     f"{pts.shape}")
+            for k, (x, y) in enumerate(pts):
+                check_point(f"{where}[{k}]", float(x), float(y))
+            if len(segs):  # legs: every wall piece at least `clearance` from every leg
+                d = segment_segment_distance(pts[:-1], pts[1:], segs[:, :2], segs[:, 2:])
+                k, j = np.unravel_index(int(np.argmin(d)), d.shape)
+                if d[k, j] < clearance:
+                    a, b = pts[k].round(4).tolist(), pts[k + 1].round(4).tolist()
+                    raise WorldFileError(f"{where}[{k + 1}]: the leg from [{k}] {a} to [{k + 1}] {b} passes "
+                                         f"{d[k, j]:.3f} m from wall piece {segs[j].round(3).tolist()}, "
+                                         f"robot needs {clearance:.3f} m")
         return self
 
     # ------------------------------------------------------------------ serialisation
@@ -221,6 +251,8 @@ class World:
             "bounds": [float(b) for b in self.bounds],
             "poses": {k: [round(p.x, 4), round(p.y, 4), round(math.degrees(p.theta), 3)] for k, p in self.poses.items()},
             "walls": walls,
+            **({"routes": {k: [[round(float(x), 4), round(float(y), 4)] for x, y in np.asarray(r, float)]
+                           for k, r in self.routes.items()}} if self.routes else {}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -234,6 +266,23 @@ class World:
             text = json.dumps(d, indent=1)
         path.write_text(text)
         return path
+
+
+def segment_segment_distance(a1, a2, b1, b2) -> np.ndarray:
+    """Distances (metres) between ``(P, 2)``-``(P, 2)`` segments and ``(S, 2)``-``(S, 2)`` segments, ``(P, S)``.
+
+    Zero where two segments cross or touch; otherwise the smallest endpoint-to-segment distance.
+    """
+    a1, a2 = np.asarray(a1, float).reshape(-1, 2), np.asarray(a2, float).reshape(-1, 2)
+    b1, b2 = np.asarray(b1, float).reshape(-1, 2), np.asarray(b2, float).reshape(-1, 2)
+    d = np.minimum.reduce([point_segment_distance(a1, b1, b2), point_segment_distance(a2, b1, b2),
+                           point_segment_distance(b1, a1, a2).T, point_segment_distance(b2, a1, a2).T])
+
+    def cross(o, u, p):  # z of (u - o) x (p - o), broadcast (P, S)
+        return (u[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
+    A1, A2, B1, B2 = a1[:, None], a2[:, None], b1[None], b2[None]
+    crosses = ((cross(B1, B2, A1) * cross(B1, B2, A2) < 0) & (cross(A1, A2, B1) * cross(A1, A2, B2) < 0))
+    return np.where(crosses, 0.0, d)
 
 
 # ---------------------------------------------------------------------- parsing
@@ -257,7 +306,7 @@ def world_from_dict(d: Any, source: str = "<dict>", clearance: float = DEFAULT_C
     """Parse and validate a world dictionary (the file format above); ``source`` names it in errors."""
     if not isinstance(d, dict):
         raise WorldFileError(f"{source}: the top level must be a mapping with name, bounds, walls, poses")
-    known = {"name", "description", "bounds", "walls", "poses"}
+    known = {"name", "description", "bounds", "walls", "poses", "routes"}
     unknown = sorted(set(d) - known)
     if unknown:
         raise WorldFileError(f"{source}: {unknown[0]}: unknown field (expected one of {sorted(known)})")
@@ -306,8 +355,17 @@ def world_from_dict(d: Any, source: str = "<dict>", clearance: float = DEFAULT_C
     for name, p in pd.items():
         x, y, *h = _numbers(p, (2, 3), f"{source}: poses.{name}")
         poses[str(name)] = Pose2D(x, y, math.radians(h[0]) if h else 0.0)
+    routes = {}
+    rd = d.get("routes", {}) or {}
+    if not isinstance(rd, dict):
+        raise WorldFileError(f"{source}: routes: expected a mapping of name: [[x, y], [x, y], ...]")
+    for name, r in rd.items():
+        where = f"{source}: routes.{name}"
+        if not isinstance(r, list) or len(r) < 2:
+            raise WorldFileError(f"{where}: expected a list of at least two [x, y] waypoints, got {r!r}")
+        routes[str(name)] = np.array([_numbers(p, 2, f"{where}[{k}]") for k, p in enumerate(r)], float)
     world = World(name=d["name"], bounds=bounds, walls=walls, poses=poses,
-                  description=str(d.get("description", "") or ""), source=source)
+                  description=str(d.get("description", "") or ""), source=source, routes=routes)
     return world.validate(clearance)
 
 
