@@ -180,6 +180,7 @@ def test_error_missing_field_and_dict_source():
 @pytest.mark.parametrize("suffix", [".yaml", ".json"])
 def test_save_load_round_trip(tmp_path, suffix):
     world = load_world("l_corridor")
+    world.routes = {}          # the block below closes the corridor that the routes run along
     world.walls.append(Wall(np.array([[3.0, 0.5], [4.0, 0.5], [4.0, 1.5]]), (1, 2, 3), filled=True))
     world.walls.append(Wall(np.array([[3.4, 0.8], [3.8, 0.8], [3.8, 1.2]]), (1, 2, 3), closed=True, hole=True))
     path = world.save(tmp_path / f"copy{suffix}")
