@@ -14,8 +14,12 @@ def register(sub) -> None:
     p.add_argument("world", nargs="?", default="office",
                    help="built-in world name, world YAML/JSON, ROS map YAML, or 'random' (default: office)")
     p.add_argument("--out", default="out/drive", help="output folder (default: out/drive)")
-    p.add_argument("--steps", type=int, default=600, help="control steps of 0.1 s (default: 600)")
-    p.add_argument("--driver", choices=("wall", "random"), default="wall", help="scripted driver (default: wall)")
+    p.add_argument("--steps", type=int, default=None,
+                   help="control steps of 0.1 s (default: until the route ends, at most 8000; 600 for wall/random)")
+    p.add_argument("--driver", choices=("route", "wall", "random"), default=None,
+                   help="route: follow one of the world's named routes (privileged true pose); wall: lidar wall "
+                        "follower; random: random walk (default: route when the world has routes, else wall)")
+    p.add_argument("--route", default=None, help="route name for --driver route (default: tour, or the first route)")
     p.add_argument("--side", choices=("left", "right"), default="left", help="wall follower's side")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     p.add_argument("--video-every", type=int, default=2, metavar="K",
@@ -31,24 +35,35 @@ def run_drive(args) -> int:
     from tqdm import tqdm
 
     from pslam_cli.main import CommandError
-    from pslam_env.drivers import RandomWalk, WallFollower
+    from pslam_env.drivers import RandomWalk, WallFollower, WaypointFollower
     from pslam_env.envs.slam_env import PSlamEnv
 
-    if args.steps < 1:
+    if args.steps is not None and args.steps < 1:
         raise CommandError(f"--steps must be >= 1, got {args.steps}")
     env = PSlamEnv(args.world, config={"noise": not args.noiseless}, render_mode="rgb_array")
     obs, info = env.reset(seed=args.seed)
     angles = env.lidar.config.angles()
-    if args.driver == "wall":
-        driver = WallFollower(angles, side=args.side)
+    routes = env.world.routes
+    kind = args.driver or ("route" if routes else "wall")
+    if kind == "route":
+        if not routes:
+            raise CommandError(f"world '{env.world.name}' has no routes: use --driver wall or random")
+        name = args.route or ("tour" if "tour" in routes else next(iter(routes)))
+        if name not in routes:
+            raise CommandError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
+        driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+        steps = args.steps or 8000
     else:
-        driver = RandomWalk(angles, np.random.default_rng(args.seed))
+        driver = (WallFollower(angles, side=args.side) if kind == "wall"
+                  else RandomWalk(angles, np.random.default_rng(args.seed)))
+        steps = args.steps or 600
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     video = None
     total_reward, collisions = 0.0, 0
     path_length, last = 0.0, info["pose"][:2].copy()
-    for t in tqdm(range(args.steps), desc=f"drive {env.world.name}", unit="step"):
+    bar = tqdm(range(steps), desc=f"drive {env.world.name} ({kind})", unit="step")
+    for t in bar:
         obs, reward, terminated, truncated, info = env.step(driver(obs, info))
         total_reward += reward
         collisions += int(info["collision"])
@@ -61,12 +76,15 @@ def run_drive(args) -> int:
                 video = cv2.VideoWriter(str(out / "drive.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
                                         env.metadata["render_fps"] / args.video_every, (w, h))
             video.write(frame[:, :, ::-1])
+        if kind == "route" and driver.done:
+            bar.close()
+            break
     if video is not None:
         video.release()
     frame = env.render()
     cv2.imwrite(str(out / "drive.png"), frame[:, :, ::-1])
     summary = {
-        "world": env.world.name, "steps": args.steps, "seed": args.seed, "driver": args.driver,
+        "world": env.world.name, "steps": t + 1, "seed": args.seed, "driver": kind,
         "path_length_m": round(path_length, 3), "seen_area_m2": round(info["seen_area"], 3),
         "floor_area_m2": round(env.coverage.floor_area, 3), "total_reward": round(total_reward, 3),
         "collision_steps": collisions, "final_pose": [round(float(v), 4) for v in info["pose"]],
