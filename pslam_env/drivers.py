@@ -29,7 +29,7 @@ class WallFollower:
     ``robot_radius + margin``) ahead along it for ``lookahead`` metres. With a wall within
     ``2·lookahead`` on the followed side, the robot heads for the passable direction closest to
     that side, so it hugs the wall, turns around corners and into wide doors, and turns away in
-    dead ends; with no wall near, it takes the passable direction closest to straight ahead. With
+    dead ends (once boxed in, it keeps turning until the way straight ahead is free); with no wall near, it takes the passable direction closest to straight ahead. With
     nothing passable it turns on the spot. Speed drops near obstacles ahead.
     """
 
@@ -42,6 +42,7 @@ class WallFollower:
         self.lookahead, self.speed, self.gain = lookahead, speed, gain
         self.half_width = robot_radius + margin
         self._u = np.stack([np.cos(self.angles), np.sin(self.angles)], -1)    # candidate directions
+        self._escaping = False
 
     def passable(self, ranges: np.ndarray) -> np.ndarray:
         """Boolean (N,): the strip ahead along beam i is free of lidar points."""
@@ -56,7 +57,11 @@ class WallFollower:
     def __call__(self, obs, info=None) -> np.ndarray:
         r = np.asarray(obs["lidar_ranges"], float)
         passable = self.passable(r) & (np.abs(self.angles) <= math.radians(100))
-        if not passable.any():
+        ahead = passable[np.abs(self.angles) <= 0.15]
+        if self._escaping and ahead.size and ahead.all():
+            self._escaping = False
+        if self._escaping or not passable.any():          # boxed in: turn away until the way ahead is free
+            self._escaping = True
             return np.array([0.0, -self.sign * 0.4], np.float32)
         valid = np.where(r > 0, r, np.inf)
         front = float(valid[np.abs(self.angles) <= 0.35].min(initial=np.inf))
