@@ -184,43 +184,73 @@ def simplify_path(path: np.ndarray, tolerance: float = 0.05) -> np.ndarray:
 class PathFollower:
     """Pure pursuit along a world path, from the *estimated* pose; returns normalised (v, ω).
 
-    ``lookahead`` (m) sets the carrot distance; the robot turns on the spot when the carrot is more
-    than ``turn_in_place`` rad off its heading. ``max_speed`` / ``max_yaw_rate`` are the robot's
-    limits (m/s, rad/s) used to normalise the action; ``speed`` is the cruise speed (m/s).
+    The carrot is the point ``lookahead`` metres of arc length beyond the robot's projection on
+    the path (the projection never moves backwards). Heading error ``e`` to the carrot gives
+    ``ω = gain·e`` (clipped to ``max_turn`` rad/s, gentle enough for the Pioneer's 100 °/s²
+    yaw acceleration); beyond ``turn_in_place`` rad the robot turns on the spot. ``max_speed`` /
+    ``max_yaw_rate`` (m/s, rad/s) normalise the action; ``speed`` is the cruise speed (m/s).
     """
 
-    def __init__(self, lookahead: float = 0.6, speed: float = 0.6, turn_in_place: float = 0.9,
-                 max_speed: float = 1.2, max_yaw_rate: float = math.radians(300.0), goal_tolerance: float = 0.2):
+    def __init__(self, lookahead: float = 0.6, speed: float = 0.6, turn_in_place: float = 0.7,
+                 gain: float = 1.5, max_turn: float = 1.2, max_speed: float = 1.2,
+                 max_yaw_rate: float = math.radians(300.0), goal_tolerance: float = 0.15):
         self.lookahead, self.speed, self.turn_in_place = lookahead, speed, turn_in_place
+        self.gain, self.max_turn = gain, max_turn
         self.max_speed, self.max_yaw_rate, self.goal_tolerance = max_speed, max_yaw_rate, goal_tolerance
         self.path: np.ndarray | None = None
-        self._i = 0
+        self._s = 0.0
 
     def set_path(self, path: np.ndarray | None) -> None:
-        """Follow ``path`` ``(K, 2)`` from its start (None stops)."""
-        self.path = None if path is None or len(path) == 0 else np.asarray(path, float)
-        self._i = 0
+        """Follow ``path`` ``(K, 2)`` (world metres) from its start; None stops."""
+        if path is None or len(path) == 0:
+            self.path = None
+            return
+        p = np.asarray(path, float).reshape(-1, 2)
+        if len(p) == 1:
+            p = np.vstack([p, p])
+        self.path = p
+        self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        self._s = 0.0
 
     @property
     def done(self) -> bool:
+        """True once the end of the path was reached (or no path is set)."""
         return self.path is None
+
+    def _point_at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self._cum[-1])
+        i = min(int(np.searchsorted(self._cum, s, side="right")) - 1, len(self.path) - 2)
+        seg = self._cum[i + 1] - self._cum[i]
+        t = 0.0 if seg <= 0 else (s - self._cum[i]) / seg
+        return self.path[i] + t * (self.path[i + 1] - self.path[i])
+
+    def _project(self, xy: np.ndarray) -> float:
+        a, b = self.path[:-1], self.path[1:]
+        ab = b - a
+        L2 = np.maximum((ab ** 2).sum(1), 1e-12)
+        t = np.clip(((xy - a) * ab).sum(1) / L2, 0.0, 1.0)
+        d = np.hypot(*(a + t[:, None] * ab - xy).T)
+        s = self._cum[:-1] + t * np.sqrt(L2)
+        ok = s >= self._s - 1e-9                 # never project backwards along the path
+        if not ok.any():
+            return self._s
+        k = np.flatnonzero(ok)[np.argmin(d[ok])]
+        return float(s[k])
 
     def __call__(self, pose_xyt) -> np.ndarray:
         if self.path is None:
             return np.zeros(2, np.float32)
         x, y, th = (float(v) for v in pose_xyt)
-        d = np.hypot(self.path[:, 0] - x, self.path[:, 1] - y)
-        self._i = max(self._i, int(np.argmin(d[self._i:])) + self._i) if len(d) > self._i else self._i
-        if np.hypot(*(self.path[-1] - (x, y))) < self.goal_tolerance:
+        xy = np.array([x, y])
+        self._s = self._project(xy)
+        if np.hypot(*(self.path[-1] - xy)) < self.goal_tolerance:
             self.path = None
             return np.zeros(2, np.float32)
-        ahead = np.flatnonzero(d[self._i:] >= self.lookahead)
-        j = self._i + int(ahead[0]) if ahead.size else len(self.path) - 1
-        gx, gy = self.path[j]
+        gx, gy = self._point_at(self._s + self.lookahead)
         err = float(wrap_angle(math.atan2(gy - y, gx - x) - th))
-        w = float(np.clip(2.0 * err, -1.5, 1.5))
+        w = float(np.clip(self.gain * err, -self.max_turn, self.max_turn))
         if abs(err) > self.turn_in_place:
-            return np.array([0.0, w / self.max_yaw_rate * 1.0], np.float32)
-        dist = math.hypot(gx - x, gy - y)
-        v = self.speed * (1.0 - abs(err) / self.turn_in_place) * min(1.0, dist / self.lookahead + 0.3)
+            return np.array([0.0, w / self.max_yaw_rate], np.float32)
+        remaining = self._cum[-1] - self._s
+        v = self.speed * (1.0 - abs(err) / self.turn_in_place) * min(1.0, 0.3 + remaining / self.lookahead)
         return np.array([v / self.max_speed, w / self.max_yaw_rate], np.float32)

@@ -1,0 +1,62 @@
+"""Planner and path follower on ground-truth rasters."""
+import numpy as np
+import pytest
+
+from pslam_agent.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam_env.envs.slam_env import PSlamEnv
+from pslam_env.geometry import GridSpec
+from pslam_env.world.world import load_world
+
+
+def office_tri(res=0.1):
+    occ, spec = load_world("office").occupancy_raster(res)
+    return np.where(occ, 1, 0).astype(np.int8), spec
+
+
+def test_path_keeps_clear_of_walls_and_unreachable_is_none():
+    tri, spec = office_tri()
+    pl = GridPlanner(tri, spec)
+    path = pl.plan((1.0, 10.0), (14.0, 15.0))      # corridor → a northern room
+    assert path is not None and np.hypot(*(path[-1] - (14.0, 15.0))) < 0.1
+    rc = spec.world_to_cell(path)
+    assert (pl.clearance[rc[:, 0], rc[:, 1]] >= 0.267 + 0.05 - 1e-6).all()
+    steps = np.hypot(*np.diff(path, axis=0).T)
+    assert steps.max() < 0.1 * 1.5                   # 8-connected, no jumps
+    assert pl.plan((1.0, 10.0), (27.0, 10.0)) is None   # the closed wing
+
+
+def test_distance_field_is_geodesic():
+    tri = np.zeros((50, 50), np.int8)
+    tri[10:40, 25] = 1                                # a wall with open ends
+    spec = GridSpec(0.1, 0.0, 0.0, 50, 50)
+    pl = GridPlanner(tri, spec, PlannerConfig(robot_radius=0.05, margin=0.0, comfort_weight=0.0))
+    d = pl.distance_from((1.0, 2.5))
+    straight = 3.0
+    behind = d[25, 35]                                # (3.55, 2.55): straight line crosses the wall
+    assert behind > straight + 1.0
+    assert np.isinf(d[tri == 1]).all()
+
+
+def test_unknown_space_cost_and_blocking():
+    tri = np.full((30, 60), -1, np.int8)
+    tri[10:20, :] = 0
+    spec = GridSpec(0.1, 0.0, 0.0, 60, 30)
+    blocked = GridPlanner(tri, spec, PlannerConfig(unknown_cost=np.inf))
+    assert blocked.plan((0.5, 1.5), (5.5, 0.5)) is None   # goal in unknown space
+    open_ = GridPlanner(tri, spec, PlannerConfig(unknown_cost=1.5))
+    assert open_.plan((0.5, 1.5), (5.5, 0.5)) is not None
+
+
+def test_follower_drives_a_planned_path_without_collision():
+    tri, spec = office_tri()
+    path = simplify_path(GridPlanner(tri, spec).plan((1.0, 10.0), (14.0, 15.0)))
+    env = PSlamEnv("office", config={"noise": False})
+    obs, info = env.reset(seed=0)
+    follower = PathFollower()
+    follower.set_path(path)
+    for step in range(600):
+        obs, _, _, _, info = env.step(follower(info["pose"]))
+        assert not info["collision"]
+        if follower.done:
+            break
+    assert follower.done and np.hypot(*(info["pose"][:2] - (14.0, 15.0))) < 0.3
