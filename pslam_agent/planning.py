@@ -96,7 +96,7 @@ class PlannerConfig:
     """
 
     robot_radius: float = 0.267
-    margin: float = 0.05
+    margin: float = 0.1
     comfort: float = 0.5
     comfort_weight: float = 2.0
     unknown_cost: float = 1.5
@@ -189,11 +189,16 @@ class PathFollower:
     ``ω = gain·e`` (clipped to ``max_turn`` rad/s, gentle enough for the Pioneer's 100 °/s²
     yaw acceleration); beyond ``turn_in_place`` rad the robot turns on the spot. ``max_speed`` /
     ``max_yaw_rate`` (m/s, rad/s) normalise the action; ``speed`` is the cruise speed (m/s).
+    The robot brakes ahead of sharp corners and of the path's end so that, with deceleration
+    ``max_accel`` (m/s²), it can stop there: ``v ≤ sqrt(2·a·d)`` with d the distance to the
+    first path vertex whose turn exceeds ``turn_in_place``.
     """
 
-    def __init__(self, lookahead: float = 0.6, speed: float = 0.6, turn_in_place: float = 0.7,
+    def __init__(self, lookahead: float = 0.4, speed: float = 0.6, turn_in_place: float = 0.7,
                  gain: float = 1.5, max_turn: float = 1.2, max_speed: float = 1.2,
-                 max_yaw_rate: float = math.radians(300.0), goal_tolerance: float = 0.15):
+                 max_yaw_rate: float = math.radians(300.0), goal_tolerance: float = 0.15,
+                 max_accel: float = 0.3):
+        self.max_accel = max_accel
         self.lookahead, self.speed, self.turn_in_place = lookahead, speed, turn_in_place
         self.gain, self.max_turn = gain, max_turn
         self.max_speed, self.max_yaw_rate, self.goal_tolerance = max_speed, max_yaw_rate, goal_tolerance
@@ -209,7 +214,12 @@ class PathFollower:
         if len(p) == 1:
             p = np.vstack([p, p])
         self.path = p
-        self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        d = np.diff(p, axis=0)
+        self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(*d.T))])
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        turn = np.abs(wrap_angle(np.diff(heading))) if len(heading) > 1 else np.zeros(0)
+        # arc length of the vertices where the robot must (nearly) stop: sharp corners and the end
+        self._stops = np.append(self._cum[1:-1][turn > self.turn_in_place], self._cum[-1])
         self._s = 0.0
 
     @property
@@ -251,6 +261,8 @@ class PathFollower:
         w = float(np.clip(self.gain * err, -self.max_turn, self.max_turn))
         if abs(err) > self.turn_in_place:
             return np.array([0.0, w / self.max_yaw_rate], np.float32)
-        remaining = self._cum[-1] - self._s
-        v = self.speed * (1.0 - abs(err) / self.turn_in_place) * min(1.0, 0.3 + remaining / self.lookahead)
+        to_stop = float(self._stops[np.searchsorted(self._stops, self._s + 1e-6)] - self._s) \
+            if self._s + 1e-6 < self._stops[-1] else 0.0
+        v_brake = math.sqrt(2.0 * self.max_accel * max(to_stop, 0.0)) + 0.05
+        v = min(self.speed, v_brake) * (1.0 - abs(err) / self.turn_in_place)
         return np.array([v / self.max_speed, w / self.max_yaw_rate], np.float32)

@@ -1,0 +1,105 @@
+"""Frontier exploration (Yamauchi 1997) on the agent's own map, optionally prediction-aware.
+
+At each decision the explorer takes the tri-state map (int8: 1 occupied, 0 free, -1 unknown),
+finds the frontier clusters (:mod:`pslam_agent.frontier`), computes one Dijkstra travel-distance
+field from the *estimated* robot position (:class:`~pslam_agent.planning.GridPlanner`) and drives
+to the reachable frontier cell with the smallest travel distance (nearest frontier), following
+the path with pure pursuit. It re-decides every ``replan_every`` steps, when the path ends, or
+when the goal stops being a frontier.
+
+**Prediction-aware** variant: cells already covered by a trusted prediction (a confirmed or
+high-Ψ hypothesis, supplied as a boolean mask) no longer count as unknown when frontiers are
+found, so frontiers whose unknown side is predicted are skipped: the robot only travels where
+prediction cannot help.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pslam_agent.frontier import find_frontiers
+from pslam_agent.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam_env.geometry import GridSpec
+
+
+@dataclass
+class ExplorerConfig:
+    """``replan_every``: steps between re-decisions. ``min_frontier``: smallest frontier cluster
+    (cells). ``min_goal_distance``: frontier cells nearer than this (m) to the robot are skipped
+    (it is standing on them). ``blacklist_radius``: goals the robot failed to reach within
+    ``give_up_steps`` are excluded within this radius (m)."""
+
+    replan_every: int = 10
+    min_frontier: int = 6
+    min_goal_distance: float = 0.4
+    give_up_steps: int = 150
+    blacklist_radius: float = 0.5
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+class FrontierExplorer:
+    """Nearest-frontier explorer producing normalised (v, ω) actions; see the module docstring."""
+
+    def __init__(self, config: ExplorerConfig | None = None, follower: PathFollower | None = None):
+        self.config = config or ExplorerConfig()
+        self.follower = follower or PathFollower()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the current goal, path and blacklist."""
+        self.goal_xy: np.ndarray | None = None
+        self.finished = False
+        self._since_plan = 10 ** 9
+        self._goal_steps = 0
+        self._blacklist: list[np.ndarray] = []
+        self.follower.set_path(None)
+
+    def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
+                    predicted: np.ndarray | None = None) -> np.ndarray | None:
+        """The nearest reachable frontier cell (world metres) and its path, or None.
+
+        ``predicted``: boolean mask of cells covered by trusted predictions (same shape as ``tri``).
+        """
+        c = self.config
+        unknown = np.asarray(tri) < 0
+        if predicted is not None:
+            unknown = unknown & ~np.asarray(predicted, bool)
+        frontiers = find_frontiers(tri, min_size=c.min_frontier, predictable=unknown)
+        if not frontiers:
+            return None
+        planner = GridPlanner(tri, spec, c.planner)
+        dist = planner.distance_from(position_xy)
+        cells = np.concatenate([f.cells for f in frontiers])
+        d = dist[cells[:, 0], cells[:, 1]]
+        xy = spec.cell_to_world(cells)
+        here = np.asarray(position_xy, float)
+        ok = np.isfinite(d) & (np.hypot(*(xy - here).T) >= c.min_goal_distance)
+        for b in self._blacklist:
+            ok &= np.hypot(*(xy - b).T) > c.blacklist_radius
+        if not ok.any():
+            return None
+        i = np.flatnonzero(ok)[np.argmin(d[ok])]
+        path = planner.path_to_cell(cells[i])
+        self.follower.set_path(simplify_path(path))
+        return xy[i]
+
+    def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:
+        """One action from the current map and the *estimated* pose ``(x, y, θ)``."""
+        c = self.config
+        self._since_plan += 1
+        self._goal_steps += 1
+        if self.goal_xy is not None and self._goal_steps > c.give_up_steps:
+            self._blacklist.append(self.goal_xy)     # could not get there: stop trying it
+            self.goal_xy = None
+        if self.goal_xy is None or self.follower.done or self._since_plan >= c.replan_every:
+            previous = self.goal_xy
+            self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted)
+            self._since_plan = 0
+            if self.goal_xy is None:
+                self.finished = True
+                return np.zeros(2, np.float32)
+            if previous is None or np.hypot(*(self.goal_xy - previous)) > c.blacklist_radius:
+                self._goal_steps = 0
+        self.finished = False
+        return self.follower(pose_xyt)

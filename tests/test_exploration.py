@@ -1,0 +1,48 @@
+"""Frontier exploration on a map built with known poses (the SLAM-driven version lives in the
+exploration environment)."""
+import numpy as np
+import pytest
+
+from pslam_agent.exploration import FrontierExplorer
+from pslam_agent.occupancy_grid import GridConfig, MapStore
+from pslam_env.envs.slam_env import PSlamEnv
+
+
+def explore(world, max_steps, predicted_fn=None):
+    env = PSlamEnv(world, config={"noise": False})
+    obs, info = env.reset(seed=0)
+    angles = env.lidar.config.angles()
+    grid = MapStore(GridConfig(resolution=0.1, bounds=tuple(env.world.bounds))).new_grid()
+    explorer = FrontierExplorer()
+    collisions, travel, last = 0, 0.0, info["pose"][:2].copy()
+    for step in range(max_steps):
+        grid.integrate_scan(info["pose"], obs["lidar_ranges"], angles, env.lidar.config.range_max)
+        tri = grid.tri_state()
+        action = explorer(tri, grid.spec, info["pose"], predicted_fn(tri, grid.spec) if predicted_fn else None)
+        if explorer.finished:
+            break
+        obs, _, _, _, info = env.step(action)
+        collisions += info["collision"]
+        travel += float(np.hypot(*(info["pose"][:2] - last)))
+        last = info["pose"][:2].copy()
+    free, spec = env.world.free_raster(0.1)
+    return explorer, step, collisions, travel, info["seen_area"] / (free.sum() * spec.cell_area)
+
+
+def test_frontier_explorer_covers_the_l_corridor():
+    explorer, steps, collisions, travel, coverage = explore("l_corridor", 1500)
+    assert explorer.finished and steps < 1000
+    assert coverage > 0.95 and collisions == 0
+
+
+def test_frontier_explorer_covers_the_office_within_a_step_bound():
+    explorer, steps, collisions, travel, coverage = explore("office", 4000)
+    assert explorer.finished and steps < 3000
+    assert coverage > 0.97
+    assert collisions < 0.03 * steps          # brushes against door jambs, never stuck
+
+
+def test_predicted_cells_are_skipped():
+    # everything predicted: no frontier is worth visiting, the explorer stops at once
+    explorer, steps, *_ = explore("office", 50, predicted_fn=lambda tri, spec: np.ones(tri.shape, bool))
+    assert explorer.finished and steps == 0
