@@ -15,10 +15,13 @@ copied from a reference region by a rigid transform, with its similarity Ψ; ``H
   - predicted free: the map cell is free, or it is occupied within ``tolerance`` cells of a
     predicted-occupied cell (the same wall, shifted);
 
-  with ``n_obs`` of its cells observed and ``n_agree`` agreeing, a hypothesis is **retired** when
-  ``n_obs >= max(min_observed, retire_observed_frac · n)`` and ``n_agree / n_obs < retire_agreement``
-  (its cells leave the layer), and **confirmed** when ``n_obs >= confirm_observed_frac · n`` and
-  ``n_agree / n_obs >= confirm_agreement``.
+  per class (predicted occupied / predicted free), with ``n_obs`` of its cells of that class
+  observed and ``n_agree`` agreeing, a hypothesis is **retired** when, for either class,
+  ``n_obs >= max(min_observed_class, retire_observed_frac · n_class)`` and
+  ``n_agree < retire_agreement · n_obs`` (its cells leave the layer) — walls are judged on their own,
+  so a wall predicted in the wrong place is not outvoted by the free floor around it; it is
+  **confirmed** when ``confirm_observed_frac`` of all its cells are observed and each class with at
+  least ``min_observed_class`` observed cells agrees at ``confirm_agreement`` or better.
 
 Cells are ``(row, col)`` of the prediction raster (:class:`~pslam_env.geometry.GridSpec` order).
 """
@@ -40,6 +43,7 @@ class VerificationConfig:
 
     tolerance: int = 1
     min_observed: int = 30
+    min_observed_class: int = 10
     retire_observed_frac: float = 0.1
     retire_agreement: float = 0.75
     confirm_observed_frac: float = 0.5
@@ -51,8 +55,9 @@ class VerificationConfig:
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"VerificationConfig.{name} must be in [0, 1], got {v!r}")
-        if self.tolerance < 0 or self.min_observed < 1 or self.min_cells < 1:
-            raise ValueError("VerificationConfig: tolerance must be >= 0, min_observed and min_cells >= 1")
+        if self.tolerance < 0 or self.min_observed < 1 or self.min_cells < 1 or self.min_observed_class < 1:
+            raise ValueError("VerificationConfig: tolerance must be >= 0, min_observed, min_observed_class "
+                             "and min_cells >= 1")
 
 
 @dataclass
@@ -64,7 +69,8 @@ class Hypothesis:
     coordinates); ``window``: the target window ``(r0, c0, h, w)``; ``source_centre``: Γ(window
     centre), the centre of the reference region (cell coordinates ``(x, y)``); ``created``: step
     (scan index) of creation; ``status``: active / confirmed / retired; ``n_observed``,
-    ``n_agree``: verification counts; ``resolved``: step of confirmation / retirement.
+    ``n_agree``: verification counts over all its cells, ``n_observed_occ``, ``n_agree_occ``: over
+    its predicted-occupied cells; ``resolved``: step of confirmation / retirement.
     """
 
     id: int
@@ -79,6 +85,8 @@ class Hypothesis:
     status: str = ACTIVE
     n_observed: int = 0
     n_agree: int = 0
+    n_observed_occ: int = 0
+    n_agree_occ: int = 0
     resolved: int | None = None
     meta: dict = field(default_factory=dict)
 
@@ -94,7 +102,8 @@ class Hypothesis:
         return {"id": self.id, "psi": round(self.psi, 4), "cells": self.n_cells,
                 "occupied_cells": int((self.states == 1).sum()), "status": self.status,
                 "created": self.created, "resolved": self.resolved, "observed": self.n_observed,
-                "agree": self.n_agree, "window": [int(v) for v in self.window],
+                "agree": self.n_agree, "observed_occupied": self.n_observed_occ,
+                "agree_occupied": self.n_agree_occ, "window": [int(v) for v in self.window],
                 "source_centre_cells": [round(float(v), 2) for v in self.source_centre],
                 "transform": self.transform.as_dict()}
 
@@ -195,15 +204,33 @@ class HypothesisLayer:
         # a cell's prediction is the one of its owner; cells of retired owners were cleared
         obs = observed[rows, cols]
         agr = obs & agrees[rows, cols]
-        n_obs = np.bincount(idx, weights=obs, minlength=len(act)).astype(np.int64)
-        n_agr = np.bincount(idx, weights=agr, minlength=len(act)).astype(np.int64)
+        is_occ = np.concatenate([h.states for h in act]) == 1
+        nb = len(act)
+        n_obs = np.bincount(idx, weights=obs, minlength=nb).astype(np.int64)
+        n_agr = np.bincount(idx, weights=agr, minlength=nb).astype(np.int64)
+        n_obs_o = np.bincount(idx, weights=obs & is_occ, minlength=nb).astype(np.int64)
+        n_agr_o = np.bincount(idx, weights=agr & is_occ, minlength=nb).astype(np.int64)
+        n_occ = np.bincount(idx, weights=is_occ, minlength=nb).astype(np.int64)
         confirmed, retired = [], []
-        for h, no, na in zip(act, n_obs, n_agr):   # loop over hypotheses, not cells
-            h.n_observed, h.n_agree = int(no), int(na)
-            if no >= max(cfg.min_observed, cfg.retire_observed_frac * h.n_cells) and na < cfg.retire_agreement * no:
+        for k, h in enumerate(act):   # loop over hypotheses, not cells
+            h.n_observed, h.n_agree = int(n_obs[k]), int(n_agr[k])
+            h.n_observed_occ, h.n_agree_occ = int(n_obs_o[k]), int(n_agr_o[k])
+            bad = good = False
+            classes = ((n_obs_o[k], n_agr_o[k], n_occ[k]),
+                       (n_obs[k] - n_obs_o[k], n_agr[k] - n_agr_o[k], h.n_cells - n_occ[k]))
+            judged = 0
+            ok = True
+            for no, na, n in classes:
+                if no >= max(cfg.min_observed_class, cfg.retire_observed_frac * n) and na < cfg.retire_agreement * no:
+                    bad = True
+                if no >= cfg.min_observed_class:
+                    judged += 1
+                    ok &= na >= cfg.confirm_agreement * no
+            good = judged > 0 and ok and n_obs[k] >= max(cfg.min_observed, cfg.confirm_observed_frac * h.n_cells)
+            if bad and n_obs[k] >= cfg.min_observed:
                 self.retire(h, step)
                 retired.append(h.id)
-            elif no >= cfg.confirm_observed_frac * h.n_cells and no > 0 and na >= cfg.confirm_agreement * no:
+            elif good:
                 h.status, h.resolved = CONFIRMED, int(step)
                 confirmed.append(h.id)
         return confirmed, retired

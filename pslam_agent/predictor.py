@@ -8,8 +8,8 @@ cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction res
 0. **verifies** the live hypotheses against the map (:meth:`HypothesisLayer.verify`);
 1. **targets**: frontier clusters next to predictable unknown space that no live hypothesis covers
    (:mod:`pslam_agent.frontier`), chosen by ``target_strategy``, at most ``max_targets``;
-2. **local structure** S_f: the ``window_m × window_m`` window of the map centred on the target
-   (known cells only) and the corners inside it (:mod:`pslam_agent.features`; lines and corners of
+2. **local structure** S_f: the ``window_m × window_m`` window of the map at the target (centred
+   on it, moved up to ``window_shift · window_m`` towards the unknown space; known cells only) and the corners inside it (:mod:`pslam_agent.features`; lines and corners of
    the whole map are extracted once per call);
 3. **search**: registration of the window's corners against every corner of the map gives
    candidate rigid transforms Γ, scored by Ψ (:mod:`pslam_agent.registration`,
@@ -85,7 +85,8 @@ class PredictorConfig:
     ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
     unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
     ``min_shift_frac``: the reference must be at least this × d_s away from the target (f' ≠ f).
-    ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
+    ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
+    (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
     up to this wide separate spaces). ``include_occupied_frontiers``: also
     target walls next to unknown space. ``retry_known_frac``: retry a failed target once this share
     of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
@@ -103,6 +104,7 @@ class PredictorConfig:
     confine: bool = True
     wall_cells: int = 2
     door_m: float = 1.0
+    window_shift: float = 0.0
     include_occupied_frontiers: bool = False
     retry_known_frac: float = 0.03
     features: FeatureParams = field(default_factory=FeatureParams)
@@ -184,17 +186,37 @@ class StructurePredictor:
         d = self.window_cells
         return (int(target[0]) - d // 2, int(target[1]) - d // 2, d, d)
 
+    def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
+        """The target window: centred on the frontier's target cell, then moved towards the
+        centroid ``u`` of the predictable unknown cells in it by ``min(|u − target|,
+        window_shift · d_s)`` (so the window holds more of the space to predict)."""
+        win = self.window_at(fr.target)
+        f = self.config.window_shift
+        if f <= 0:
+            return win
+        pw = crop_window(pred_unknown.astype(np.uint8), win, 0)
+        rr, cc = np.nonzero(pw)
+        if not len(rr):
+            return win
+        d = np.array([rr.mean() + win[0], cc.mean() + win[1]]) - np.asarray(fr.target, float)
+        n = float(np.hypot(*d))
+        if n < 1.0:
+            return win
+        step = d / n * min(n, f * self.window_cells)
+        return self.window_at(np.round(np.asarray(fr.target, float) + step).astype(int))
+
     @staticmethod
     def _confine(fill, ref, known_free, seeds, wall_cells: int, door_cells: int) -> np.ndarray:
         """The part of ``fill`` that belongs to the space the frontier opens into.
 
         Passable cells = predicted free (``fill & ref == 0``) or known free. Eroding them with a
         disk of ``door_cells`` diameter D leaves the *cores* of spaces wider than D, separated at
-        openings narrower than D (doors); the space is the core component(s) within D/2 of the
-        frontier ``seeds``, dilated back by the same disk and cut to the passable cells (a cell
-        beyond a door is farther than D/2 from the room's core, so it stays out). The prediction
-        keeps the space's predicted-free cells plus the predicted-occupied cells within
-        ``wall_cells`` (geodesic 8-neighbour steps) of them (its walls).
+        openings narrower than D (doors); every passable cell then joins the core it is reached from
+        first when all cores grow together one 8-neighbour step at a time (a geodesic Voronoi split:
+        a door is shared at its middle, a room keeps its corners). The space is the core region(s)
+        containing the frontier ``seeds``. The prediction keeps the space's predicted-free cells
+        plus the predicted-occupied cells within ``wall_cells`` (geodesic 8-neighbour steps) of
+        them (its walls).
         """
         pfree = fill & (ref == 0)
         passable = (pfree | known_free).astype(np.uint8)
@@ -202,11 +224,17 @@ class StructurePredictor:
             disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (door_cells, door_cells))
             core = cv2.erode(passable, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
             n, lab = cv2.connectedComponents(core, connectivity=4)
-            near = cv2.dilate(seeds.astype(np.uint8), disk).astype(bool)
-            hit = np.unique(lab[near & core.astype(bool)])
-            hit = hit[hit > 0]
-            chosen = np.isin(lab, hit).astype(np.uint8)
-            space = cv2.dilate(chosen, disk).astype(bool) & passable.astype(bool)
+            lab = lab.astype(np.uint16)
+            pb = passable.astype(bool)
+            k3 = np.ones((3, 3), np.uint8)
+            for _ in range(2 * door_cells):     # grow every core over the passable cells (a few steps)
+                grown = cv2.dilate(lab, k3)
+                new = (lab == 0) & pb & (grown > 0)
+                if not new.any():
+                    break
+                lab[new] = grown[new]
+            hit = np.unique(lab[seeds & pb])
+            space = np.isin(lab, hit[hit > 0])
         else:
             n, lab = cv2.connectedComponents(passable, connectivity=4)
             hit = np.unique(lab[seeds & passable.astype(bool)])
@@ -247,7 +275,7 @@ class StructurePredictor:
         for fr in targets:                               # loop over frontier clusters
             if n_tried >= cfg.max_targets:
                 break
-            win = self.window_at(fr.target)
+            win = self.window_for(fr, pred_unknown)
             known_now = int((crop_window(tri, win) >= 0).sum())
             key = (fr.target[0] * 4 // self.window_cells, fr.target[1] * 4 // self.window_cells)
             last = self._memo.get(key)

@@ -1,0 +1,93 @@
+"""Hypotheses never overwrite observed cells; verification retires a wrong one and confirms a right one."""
+import numpy as np
+import pytest
+
+from pslam_agent.hypothesis import CONFIRMED, RETIRED, HypothesisLayer, VerificationConfig
+from pslam_agent.registration import RigidTransform
+
+TF = RigidTransform(0.0, 0.0, 0.0)
+
+
+def _block(r0, r1, c0, c1):
+    rr, cc = np.mgrid[r0:r1, c0:c1]
+    return rr.ravel(), cc.ravel()
+
+
+def test_add_never_overwrites_observed_or_claimed_cells():
+    tri = np.full((40, 40), -1, np.int8)
+    tri[:, :10] = 0                         # observed free
+    tri[5, 5] = 1
+    layer = HypothesisLayer(tri.shape)
+    r, c = _block(0, 20, 0, 20)
+    h = layer.add(tri, r, c, np.ones(len(r), np.int8), 0.9, TF, (0, 0, 20, 20), (10, 10))
+    assert h is not None
+    assert h.n_cells == 20 * 10              # only the unknown half
+    assert (layer.state[:, :10] == -1).all()
+    view = layer.view(tri)
+    np.testing.assert_array_equal(view[:, :10], tri[:, :10])      # observed cells unchanged
+    assert (view[:20, 10:20] == 1).all()
+    # a second hypothesis over the same cells keeps only the unclaimed ones
+    r2, c2 = _block(10, 30, 10, 30)
+    h2 = layer.add(tri, r2, c2, np.zeros(len(r2), np.int8), 0.95, TF, (10, 10, 20, 20), (20, 20))
+    assert h2.n_cells == 20 * 20 - 10 * 10
+    assert (layer.state[10:20, 10:20] == 1).all()
+    # cells observed later are shown as observed, whatever was predicted
+    tri2 = tri.copy()
+    tri2[15, 15] = 0
+    assert layer.view(tri2)[15, 15] == 0
+    assert not layer.predicted_mask(tri2)[15, 15]
+
+
+def test_too_small_hypothesis_is_dropped():
+    tri = np.zeros((10, 10), np.int8)
+    tri[0, :5] = -1
+    layer = HypothesisLayer(tri.shape, VerificationConfig(min_cells=10))
+    r, c = _block(0, 10, 0, 10)
+    assert layer.add(tri, r, c, np.zeros(100, np.int8), 0.9, TF, (0, 0, 10, 10), (5, 5)) is None
+    assert layer.hypotheses == []
+
+
+def test_verification_retires_wrong_and_confirms_right():
+    shape = (60, 60)
+    truth = np.zeros(shape, np.int8)
+    truth[30, :] = 1                                   # a wall along row 30
+    tri = np.full(shape, -1, np.int8)
+    layer = HypothesisLayer(shape)
+    r, c = _block(20, 40, 0, 30)
+    right = layer.add(tri, r, c, truth[r, c], 0.9, TF, (20, 0, 20, 30), (15, 30))
+    r, c = _block(20, 40, 30, 60)
+    wrong_states = np.where(r == 25, 1, 0).astype(np.int8)     # wall predicted 5 cells off
+    wrong = layer.add(tri, r, c, wrong_states, 0.9, TF, (20, 30, 20, 30), (45, 30))
+    assert right is not None and wrong is not None
+    # the robot observes the rows 22..38 of everything
+    seen = tri.copy()
+    seen[22:39] = truth[22:39]
+    confirmed, retired = layer.verify(seen, step=7)
+    assert wrong.id in retired and wrong.status == RETIRED and wrong.resolved == 7
+    assert right.id in confirmed and right.status == CONFIRMED
+    assert (layer.state[20:40, 30:60] == -1).all()              # the wrong one left the layer
+    assert (layer.owner[20:40, 30:60] == -1).all()
+    assert layer.counts() == {"active": 0, "confirmed": 1, "retired": 1}
+
+
+def test_wall_one_cell_off_is_tolerated():
+    shape = (40, 40)
+    tri = np.full(shape, -1, np.int8)
+    layer = HypothesisLayer(shape, VerificationConfig(tolerance=1))
+    r, c = _block(10, 30, 0, 40)
+    pred = np.where(r == 20, 1, 0).astype(np.int8)
+    h = layer.add(tri, r, c, pred, 0.8, TF, (10, 0, 20, 40), (20, 20))
+    seen = np.zeros(shape, np.int8)
+    seen[21, :] = 1                                              # the wall is one row higher
+    layer.verify(seen)
+    assert h.status == CONFIRMED and h.agreement == 1.0
+
+
+def test_layer_errors():
+    layer = HypothesisLayer((5, 5))
+    with pytest.raises(ValueError, match="does not match"):
+        layer.view(np.zeros((4, 4), np.int8))
+    with pytest.raises(ValueError, match="0 \\(free\\) or 1"):
+        layer.add(np.full((5, 5), -1, np.int8), [0], [0], [2], 0.5, TF, (0, 0, 1, 1), (0, 0))
+    with pytest.raises(ValueError, match="retire_agreement"):
+        VerificationConfig(retire_agreement=1.5)

@@ -1,0 +1,169 @@
+"""The predictor on synthetic maps: a repeated room is predicted, a unique one is not."""
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from pslam_agent.frontier import find_frontiers, frontier_mask, predictable_unknown, select_targets
+from pslam_agent.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam_env.geometry import GridSpec
+
+RES = 0.1
+
+
+def _raster(walls, shape):
+    img = np.zeros(shape, np.uint8)
+    for (ax, ay), (bx, by) in walls:       # metres -> cells (x = col, y = row)
+        cv2.line(img, (int(round(ax / RES * 16)), int(round(ay / RES * 16))),
+                 (int(round(bx / RES * 16)), int(round(by / RES * 16))), 1, 1, cv2.LINE_8, shift=4)
+    return img.astype(bool)
+
+
+def _visible(occ, viewpoints, max_range=15.0, n_rays=1440):
+    """Cells seen from the viewpoints (metres): free up to and including the first occupied cell."""
+    H, W = occ.shape
+    seen = np.zeros(occ.shape, bool)
+    # rays stop at 4-connected walls (a ray cannot slip between the diagonal cells of a slanted wall)
+    block = cv2.dilate(occ.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))).astype(bool)
+    steps = np.arange(0, max_range / RES, 0.25)
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    for vx, vy in viewpoints:
+        x = vx / RES + np.cos(ang)[:, None] * steps[None]
+        y = vy / RES + np.sin(ang)[:, None] * steps[None]
+        c = np.clip(np.floor(x + 0.5).astype(int), 0, W - 1)
+        r = np.clip(np.floor(y + 0.5).astype(int), 0, H - 1)
+        hit = block[r, c]
+        first = np.where(hit.any(1), hit.argmax(1), len(steps) - 1)
+        keep = np.arange(len(steps))[None, :] <= first[:, None]
+        seen[r[keep], c[keep]] = True
+    # the wall cells next to seen floor are seen too
+    near = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return seen | (near & occ)
+
+
+def _room_row(widths, depth=5.0, y0=2.0, corridor=2.0, door=(0.4, 1.3)):
+    """South rooms of the given widths along a corridor (metres); door near each room's west end."""
+    walls = []
+    x = 1.0
+    y1 = y0 + depth
+    for w in widths:
+        walls += [((x, y0), (x + w, y0)), ((x, y0), (x, y1)), ((x + w, y0), (x + w, y1)),
+                  ((x, y1), (x + door[0], y1)), ((x + door[1], y1), (x + w, y1))]
+        x += w
+    walls += [((1.0, y1 + corridor), (x, y1 + corridor)), ((1.0, y1), (1.0, y1 + corridor)),
+              ((x, y1), (x, y1 + corridor))]
+    return walls, x
+
+
+def _scenario(widths, shape=(110, 220)):
+    walls, x_end = _room_row(widths)
+    occ = _raster(walls, shape)
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    # the robot went along the corridor and through the first rooms; the last room only seen from
+    # the corridor in front of its door
+    xs = np.cumsum([1.0] + list(widths))
+    vps = [(x, 8.0) for x in np.arange(1.6, xs[-2] - 1.0, 0.5)]
+    for k in range(len(widths) - 1):
+        vps += [(xs[k] + 0.85, 6.2), (xs[k] + widths[k] / 2, 4.5), (xs[k] + widths[k] - 0.8, 3.0)]
+    seen = _visible(occ, vps)
+    tri = np.where(seen, truth, -1).astype(np.int8)
+    return tri, truth, xs
+
+
+def _run(tri, cfg=None, calls=3):
+    spec = GridSpec(RES, 0.0, 0.0, tri.shape[1], tri.shape[0])
+    p = StructurePredictor(spec, cfg or PredictorConfig(max_targets=6))
+    for k in range(calls):
+        p.step(tri, None, k)
+    return p
+
+
+def test_repeated_room_is_predicted_with_high_hit_rate():
+    tri, truth, xs = _scenario([4.0, 4.0, 4.0, 4.0])
+    p = _run(tri)
+    pred = p.layer.predicted_mask(tri)
+    # the unseen part of the last room
+    last = np.zeros(tri.shape, bool)
+    c0, c1 = int(xs[-2] / RES) + 1, int(xs[-1] / RES)
+    last[21:70, c0:c1] = True
+    unseen = last & (tri < 0)
+    assert unseen.sum() > 500
+    covered = (pred & unseen).sum() / unseen.sum()
+    assert covered > 0.7, covered
+    st = p.layer.state
+    acc = (st[pred] == truth[pred]).mean()
+    occ_prec = (truth[pred & (st == 1)] == 1).mean()
+    assert acc > 0.97, acc
+    assert occ_prec > 0.85, occ_prec
+    # nothing was written into observed cells
+    assert (p.view(tri)[tri >= 0] == tri[tri >= 0]).all()
+    assert all(h.psi >= p.config.psi_threshold for h in p.hypotheses)
+
+
+def test_no_repetition_gives_no_accepted_hypothesis():
+    # one visited room and one, of another shape, seen through its door: nothing to copy from
+    walls = [((1, 2), (5, 2)), ((1, 2), (1, 7)), ((5, 2), (5, 7)), ((1, 7), (1.4, 7)), ((2.3, 7), (5, 7)),
+             # second room: 7 m wide, 3 m deep, slanted back wall, door in the middle
+             ((5, 7), (8, 7)), ((9, 7), (12, 7)), ((5, 4), (12, 3.0)), ((12, 3.0), (12, 7)),
+             ((1, 9), (12, 9)), ((1, 7), (1, 9)), ((12, 7), (12, 9))]
+    occ = _raster(walls, (110, 140))
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    vps = [(x, 8.0) for x in np.arange(1.6, 11.5, 0.5)] + [(1.85, 6.2), (3.0, 4.5), (4.2, 3.0)]
+    tri = np.where(_visible(occ, vps), truth, -1).astype(np.int8)
+    p = _run(tri)
+    st = p.layer.state
+    pred = p.layer.predicted_mask(tri)
+    # the visited room is not pasted into the other one: at most a sliver of generic wall-and-floor
+    # continuation (< 2 m²) is predicted, and that is right
+    assert pred.sum() * RES ** 2 < 2.0, pred.sum()
+    if pred.any():
+        assert (st[pred] == truth[pred]).mean() > 0.9
+    assert all(h.n_cells * RES ** 2 < 2.0 for h in p.hypotheses)
+
+
+def test_frontiers_and_targets():
+    tri = np.full((40, 60), -1, np.int8)
+    tri[5:35, 5:30] = 0
+    tri[5:35, 30] = 1
+    tri[18:22, 30] = 0                       # an opening in the wall -> a frontier there
+    tri[2, 2] = 0                            # isolated speckle known free
+    pu = predictable_unknown(tri, min_area=20)
+    fm = frontier_mask(tri, pu)
+    assert fm[19, 30] and not fm[19, 10]
+    fr = find_frontiers(tri, min_size=3, predictable=pu)
+    assert len(fr) >= 1
+    big = fr[0]
+    assert big.size >= 25
+    t = select_targets(fr, 1, "nearest", robot_rc=(20, 31))
+    assert len(t) == 1
+    with pytest.raises(ValueError, match="needs the robot"):
+        select_targets(fr, 1, "nearest")
+    with pytest.raises(ValueError, match="strategy"):
+        select_targets(fr, 1, "random")
+
+
+def test_downsample_tristate():
+    fine = np.array([[1, 0, -1, -1],
+                     [0, 0, -1, 0],
+                     [-1, -1, 0, 0],
+                     [-1, -1, 0, 1]], np.int8)
+    spec = GridSpec(0.05, 1.0, 2.0, 4, 4)
+    coarse, cs = downsample_tristate(fine, 2, spec)
+    np.testing.assert_array_equal(coarse, [[1, 0], [-1, 1]])
+    assert cs == GridSpec(0.1, 1.0, 2.0, 2, 2)
+    c2, cs2 = downsample_tristate(fine, 2, spec, offset=(1, 1))
+    assert c2.shape == (1, 1) and c2[0, 0] == 0 and cs2.origin_x == pytest.approx(1.05)
+    with pytest.raises(ValueError, match="factor"):
+        downsample_tristate(fine, 0)
+
+
+def test_predictor_input_errors():
+    spec = GridSpec(RES, 0.0, 0.0, 20, 10)
+    p = StructurePredictor(spec)
+    with pytest.raises(ValueError, match="does not match"):
+        p.step(np.zeros((5, 5), np.int8))
+    with pytest.raises(ValueError, match="tri-state"):
+        p.step(np.zeros((10, 20), float))
+    with pytest.raises(ValueError, match="psi_threshold"):
+        PredictorConfig(psi_threshold=1.5)
