@@ -209,7 +209,7 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
     d = np.zeros(3)
     cost, n_good = _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, mu, P,
                           H, g)
-    lam = 1e-3
+    lam = 0.1
     it = 0
     for it in range(max_iter):
         for a in range(3):
@@ -229,11 +229,11 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
                 g[a] = gt[a]
                 for b in range(3):
                     H[a, b] = Ht[a, b]
-            lam = max(lam * 0.3, 1e-7)
-            if abs(d[0]) < 1e-4 and abs(d[1]) < 1e-4 and abs(d[2]) < 1e-4:
+            lam = max(lam * 0.5, 1e-7)
+            if abs(d[0]) < 3e-4 and abs(d[1]) < 3e-4 and abs(d[2]) < 1.5e-4:
                 break
         else:
-            lam *= 10.0
+            lam *= 5.0
             if lam > 1e4:
                 break
     for a in range(3):

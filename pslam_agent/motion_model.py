@@ -42,7 +42,7 @@ class MotionConfig:
     """Odometry noise ``alphas = (a1, a2, a3, a4)`` (rad/rad, rad/m, m/m, m/rad) plus optional
     floors ``min_sd_xy`` (m) / ``min_sd_theta`` (rad) added to every step that moves."""
 
-    alphas: tuple[float, float, float, float] = (0.05, 0.01, 0.05, 0.01)
+    alphas: tuple[float, float, float, float] = (0.05, 0.02, 0.01, 0.002)
     min_sd_xy: float = 0.005
     min_sd_theta: float = 0.002
     min_trans_for_rot1: float = 0.01

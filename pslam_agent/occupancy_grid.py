@@ -57,7 +57,7 @@ class GridConfig:
     ``l_occ`` / ``l_free``: log-odds added at a hit / along a beam. ``l_min`` / ``l_max``: clamp.
     ``l_field``: cells above it count as obstacles for the likelihood field. ``occupied_logodds`` /
     ``free_logodds``: thresholds of the tri-state view. ``field_sigma``: Gaussian sigma of the
-    likelihood field in metres (kernel radius ``3 sigma + 1/2`` cells). ``max_hits``: hits after
+    likelihood field in metres (kernel radius ``field_radius_sigmas * sigma + 1/2`` cells). ``max_hits``: hits after
     which a cell's mean hit position is frozen (and its tile no longer copied for it). ``hit_margin_cells``: a beam with a
     return does not clear the last k cells before its endpoint (the occupied band of the inverse
     sensor model has a thickness; clearing right up to the hit erodes the near face of walls seen
@@ -75,9 +75,10 @@ class GridConfig:
     occupied_logodds: float = 0.2
     free_logodds: float = -0.2
     field_sigma: float = 0.05
+    field_radius_sigmas: float = 2.5
     bounds: tuple[float, float, float, float] | None = None
     min_range: float = 0.05
-    usable_range: float = 30.0
+    usable_range: float = 20.0
     hit_margin_cells: int = 1
     max_hits: int = 15
     initial_capacity_tiles: int = 1 << 19
@@ -247,7 +248,9 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
                     nv = lo_min
                 elif nv > lo_max:
                     nv = lo_max
-                nh = 0 if t < 0 else np.int32(pool_h[t, rr, cc, 2])
+                nh = 0
+                if is_hit and t >= 0:
+                    nh = np.int32(pool_h[t, rr, cc, 2])
                 update_mean = is_hit and nh < max_hits
                 if nv != v or update_mean:  # saturated cells need neither a write nor a copy
                     if t < 0 or refcount[t] != 1:
@@ -318,11 +321,11 @@ def read_cells_kernel(table, pool, shift, rows, cols, out):
 # --------------------------------------------------------------------------------------------
 
 
-def field_kernel_table(sigma_cells: float) -> np.ndarray:
+def field_kernel_table(sigma_cells: float, radius_sigmas: float = 2.5) -> np.ndarray:
     """1-D Gaussian kernels (x256, int32) for centre offsets q/16 cell, q = -8..8: shape
-    ``(17, 2 rad + 1)``, ``rad = ceil(3 sigma + 0.5)``. The 2-D stamp is ``(kx * ky) >> 6``
+    ``(17, 2 rad + 1)``, ``rad = ceil(radius_sigmas * sigma + 0.5)``. The 2-D stamp is ``(kx * ky) >> 6``
     (peak 1024), so adding and removing a stamp are exact integer inverses."""
-    rad = max(1, int(math.ceil(3.0 * sigma_cells + 0.5)))
+    rad = max(1, int(math.ceil(radius_sigmas * sigma_cells + 0.5)))
     d = np.arange(-rad, rad + 1, dtype=np.float64)
     q = np.arange(-8, 9, dtype=np.float64)[:, None] / 16.0
     k = np.round(256.0 * np.exp(-0.5 * (d[None, :] - q) ** 2 / sigma_cells ** 2))
@@ -349,7 +352,7 @@ class MapStore:
         self.free_stack = np.arange(cap - 1, -1, -1, dtype=np.int32)
         self.free_top = np.array([cap], np.int64)
         sigma_cells = max(cfg.field_sigma / cfg.resolution, 0.5)
-        self.ktab = field_kernel_table(sigma_cells)
+        self.ktab = field_kernel_table(sigma_cells, cfg.field_radius_sigmas)
         # field value of an infinite straight wall of occupied cells (centred hits), on the wall
         k0 = self.ktab[8]
         self.field_line_peak = float(((k0[:, None] * k0[None, :]) >> 6)[:, k0.shape[0] // 2].sum())

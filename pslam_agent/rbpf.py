@@ -64,8 +64,8 @@ class RBPFConfig:
     measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
     matcher: MatcherConfig = field(default_factory=MatcherConfig)
     proposal: str = "improved"
-    proposal_noise_scale: float = 1.0
-    scan_weight: float = 1.0
+    proposal_noise_scale: float = 0.3
+    scan_weight: float = 3.0
     min_match_fraction: float = 0.25
     likelihood_gain: float = 0.05
     resample_threshold: float = 0.5
@@ -321,13 +321,20 @@ class RBPF:
             info_m = np.linalg.inv(cov)
             z = self.rng.standard_normal((n, 3))
             new = sampled.copy()
+            matched = np.zeros(n, bool)
+            mposes = np.zeros((n, 3))
+            hess = np.tile(np.eye(3), (n, 1, 1))
             for i in range(n):
                 m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i],
                                        cfg.scan_weight)
                 self.n_searches += int(m.searched)
                 fractions[i] = m.good_fraction
                 if m.good_fraction >= cfg.min_match_fraction:
-                    new[i] = self._draw_around(m, z[i])
+                    matched[i] = True
+                    mposes[i] = m.pose
+                    hess[i] = m.hessian
+            if matched.any():
+                new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
             self.poses = new
         else:
             self.poses = sampled
@@ -356,23 +363,27 @@ class RBPF:
         self.timing["resample"] += time.perf_counter() - t2
         return StepInfo(step, True, resampled, neff, 0, float(np.mean(fractions)))
 
-    def _draw_around(self, m, z) -> np.ndarray:
-        """A draw from N(match, scale^2 H^-1), the Gaussian approximation of the improved proposal."""
-        pose = m.pose
+    def _draw_around(self, poses: np.ndarray, hessians: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Draws from N(match, scale^2 H^-1), the Gaussian approximation of the improved proposal
+        (batched over particles; a draw never moves further than a few cells from its match)."""
         k = self.cfg.proposal_noise_scale
         if k <= 0:
-            return pose
+            return poses.copy()
+        H = hessians + 1e-9 * np.eye(3)
         try:
-            cov = np.linalg.inv(m.hessian)
-            L = np.linalg.cholesky(0.5 * (cov + cov.T))
+            L = np.linalg.cholesky(np.linalg.inv(H))
         except np.linalg.LinAlgError:
-            return pose
-        d = k * (L @ z)
-        # a draw never moves further than a few cells from the match
-        d[:2] = np.clip(d[:2], -0.1, 0.1)
-        d[2] = float(np.clip(d[2], -0.03, 0.03))
-        out = pose + d
-        out[2] = float(wrap_angle(out[2]))
+            L = np.zeros_like(H)
+            for i in range(len(H)):
+                try:
+                    L[i] = np.linalg.cholesky(np.linalg.inv(H[i]))
+                except np.linalg.LinAlgError:
+                    pass
+        d = k * np.einsum("nij,nj->ni", L, z)
+        d[:, :2] = np.clip(d[:, :2], -0.1, 0.1)
+        d[:, 2] = np.clip(d[:, 2], -0.03, 0.03)
+        out = poses + d
+        out[:, 2] = wrap_angle(out[:, 2])
         return out
 
     def _resample(self, w: np.ndarray) -> None:

@@ -30,13 +30,14 @@ class MatcherConfig:
     > 0.3 after LM, run the grid search over ``search_xy`` (m, half-width, step ``search_xy_step``)
     and ``search_theta`` (rad, half-width, step ``search_theta_step``) and restart LM."""
 
-    max_iterations: int = 15
-    min_good_fraction: float = 0.5
+    max_iterations: int = 10
+    min_good_fraction: float = 0.3
     search_xy: float = 0.15
     search_xy_step: float = 0.05
     search_theta: float = 0.06
     search_theta_step: float = 0.02
     search_beam_step: int = 3
+    theta_starts: tuple[float, ...] = (0.0,)
 
 
 @dataclass
@@ -84,6 +85,15 @@ class ScanMatcher:
         rx, ry, rth, cost, ng, _ = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
                                             s.resolution, inv_peak, points, x, y, th,
                                             cfg.max_iterations, w, mu, P, H)
+        for dth in cfg.theta_starts:
+            if dth == 0.0:
+                continue
+            H2 = np.zeros((3, 3))
+            r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
+                          inv_peak, points, x, y, th + dth, cfg.max_iterations, w, mu, P, H2)
+            if r2[3] < cost:
+                rx, ry, rth, cost, ng, _ = r2
+                H = H2
         searched = False
         if ng < cfg.min_good_fraction * n and cfg.search_xy > 0:
             sub = np.ascontiguousarray(points[::max(1, cfg.search_beam_step)])
