@@ -83,17 +83,24 @@ def _fallback_route(world) -> np.ndarray:
     return np.array(wp, float)
 
 
-def route_of(world) -> tuple[np.ndarray, str]:
-    """The route to drive in ``world``: its ``tour`` route if it has one, else the generator's
-    :func:`tour_route` of its layout (built-in and generated offices), else a fallback."""
+def route_of(world, name: str | None = None) -> tuple[np.ndarray, str]:
+    """The route to drive in ``world``: ``world.routes[name]`` if given, else its ``tour`` route, else
+    its first route, else (built-in office only) :func:`_fallback_route`."""
     routes = getattr(world, "routes", None) or {}
+    if name is not None:
+        if name not in routes:
+            raise ValueError(f"world {world.name!r} has no route {name!r} (routes: {', '.join(routes) or 'none'})")
+        return np.asarray(routes[name], float), f"world.routes[{name!r}]"
     if "tour" in routes:
         return np.asarray(routes["tour"], float), "world.routes['tour']"
+    if routes:
+        k = next(iter(routes))
+        return np.asarray(routes[k], float), f"world.routes[{k!r}]"
     return _fallback_route(world), "hitrate._fallback_route"
 
 
-def simulate_run(world="office", waypoints=None, lidar: dict | None = None, max_steps: int = 6000,
-                 seed: int = 0, progress=None) -> RunData:
+def simulate_run(world="office", waypoints=None, lidar: dict | None = None, max_steps: int = 8000,
+                 seed: int = 0, progress=None, route: str | None = None) -> RunData:
     """Drive ``world`` (name, path, or :class:`~pslam_env.world.world.World`) along ``waypoints``
     (default :func:`route_of`) with the :class:`~pslam_env.drivers.WaypointFollower` and exact
     sensors; record the true poses and the lidar ranges of every step (including the reset scan)."""
@@ -103,7 +110,7 @@ def simulate_run(world="office", waypoints=None, lidar: dict | None = None, max_
     env = PSlamEnv(world, config={"noise": False, "lidar": dict(lidar or {})})
     route_src = "given"
     if waypoints is None:
-        waypoints, route_src = route_of(env.world)
+        waypoints, route_src = route_of(env.world, route)
     waypoints = np.asarray(waypoints, float)
     drv = WaypointFollower(waypoints)
     obs, info = env.reset(seed=seed)
@@ -123,20 +130,32 @@ def simulate_run(world="office", waypoints=None, lidar: dict | None = None, max_
                     "lidar": {"num_beams": cfg.num_beams, "fov_deg": cfg.fov_deg, "range_max": cfg.range_max}})
 
 
-def carmen_run(path, max_scans: int | None = None, stride: int = 1) -> RunData:
-    """A CARMEN log's laser scans with the poses they carry (corrected logs: the corrected poses)."""
+def carmen_run(path, max_scans: int | None = None, stride: int = 1, drop_no_return: bool = True) -> RunData:
+    """A CARMEN log's laser scans with the poses they carry (corrected logs: the corrected poses).
+
+    ``drop_no_return``: beams at or beyond the max range ("no return": glass, open doors, far
+    space) are marked invalid (0) instead of clearing the map along their whole length, so that
+    a window or an open door does not paint a fan of free space outside the building.
+    """
     from pslam_io.carmen import read_carmen
 
+    if int(stride) < 1:
+        raise ValueError(f"stride must be >= 1, got {stride!r}")
     log = read_carmen(path, max_scans=max_scans)
-    scans = log.scans[::max(1, int(stride))]
+    scans = log.scans[::int(stride)]
     n_beams = {len(s.ranges) for s in scans}
     if len(n_beams) != 1:
         raise ValueError(f"{path}: scans with different beam counts {sorted(n_beams)} are not supported")
     s0 = scans[0]
     name = Path(path).name.split(".")[0]
-    return RunData(name, np.array([s.pose for s in scans], float), np.array([s.ranges for s in scans], float),
+    ranges = np.array([s.ranges for s in scans], float)
+    n_nr = int((ranges >= s0.max_range).sum())
+    if drop_no_return:
+        ranges[ranges >= s0.max_range] = 0.0
+    return RunData(name, np.array([s.pose for s in scans], float), ranges,
                    np.asarray(s0.angles, float), float(s0.max_range), None, None, None,
-                   {"scans": len(scans), "stride": stride})
+                   {"scans": len(scans), "stride": stride, "no_return_beams": n_nr,
+                    "no_return_dropped": bool(drop_no_return)})
 
 
 # ====================================================================== evaluation
@@ -144,13 +163,16 @@ def carmen_run(path, max_scans: int | None = None, stride: int = 1) -> RunData:
 class EvalConfig:
     """``map_resolution``: SLAM grid cell (m); ``factor``: prediction cell = factor × map cell;
     ``offset``: phase of the coarse grid (fine cells dropped at the low edge, (row, col));
-    ``predict_every``: scans between predictor calls; ``usable_range``: beams integrated up to (m)."""
+    ``predict_every``: scans between predictor calls; ``usable_range``: beams integrated up to (m);
+    ``log_margin``: for a log (no world bounds) the map covers the poses' bounding box plus this
+    margin (m); hits farther out are clipped."""
 
     map_resolution: float = 0.05
     factor: int = 2
     offset: tuple[int, int] = (1, 1)
     predict_every: int = 10
     usable_range: float = 30.0
+    log_margin: float = 6.0
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
 
 
@@ -274,6 +296,7 @@ class EvalResult:
     predictor: StructurePredictor
     run: RunData
     timing: dict
+    snapshots: dict = field(default_factory=dict)
 
 
 def _map_bounds(run: RunData, margin: float) -> tuple:
@@ -284,17 +307,19 @@ def _map_bounds(run: RunData, margin: float) -> tuple:
             float(xy[:, 0].max() + margin), float(xy[:, 1].max() + margin))
 
 
-def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt: str = "auto") -> EvalResult:
+def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt: str = "auto",
+                 keep_snapshots: bool = False) -> EvalResult:
     """Map ``run`` with known poses, predict every ``predict_every`` scans, and :func:`score`.
 
     ``gt``: ``auto`` = the world's occupancy raster for a simulated run, the final map for a log.
+    ``keep_snapshots``: keep the map of every call that scored a target (for :func:`exactness_study`).
     """
     from .occupancy_grid import GridConfig, MapStore
 
     cfg = cfg or EvalConfig()
     if len(run) == 0:
         raise ValueError("run has no scans")
-    margin = min(cfg.usable_range, 0.9 * run.max_range) if run.bounds is None else 0.0
+    margin = min(cfg.log_margin, cfg.usable_range) if run.bounds is None else 0.0
     bounds = _map_bounds(run, margin)
     store = MapStore(GridConfig(resolution=cfg.map_resolution, bounds=bounds, usable_range=cfg.usable_range))
     grid = store.new_grid()
@@ -306,6 +331,7 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
     t_map = t_pred = 0.0
     n_calls = 0
     tri = None
+    snapshots: dict[int, np.ndarray] = {}
     t_all = time.perf_counter()
     for k in range(len(run)):
         t0 = time.perf_counter()
@@ -316,9 +342,11 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
             tri, _ = downsample_tristate(grid.tri_state(), cfg.factor, None, cfg.offset)
             rec.observe(tri, pred.layer.state)
             t2 = time.perf_counter()
-            pred.step(tri, run.poses[k, :2], k)
+            sr = pred.step(tri, run.poses[k, :2], k)
             t_pred += time.perf_counter() - t2
             n_calls += 1
+            if keep_snapshots and any(a.predictable is not None for a in sr.attempts):
+                snapshots[k] = tri.copy()
         if progress is not None:
             progress(1)
     # final observation and verification pass
@@ -340,7 +368,73 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
                          "ground_truth": "world occupancy raster" if gt_occ is not None else "final map"}
     metrics["run"] = {"name": run.name, "scans": len(run), **run.meta}
     return EvalResult(run.name, metrics, spec, tri, rec.first_pred, pred.layer.state.copy(), gt_occ, pred, run,
-                      timing)
+                      timing, snapshots)
+
+
+# ====================================================================== exactness
+def exactness_study(result: EvalResult, n_targets: int, rng: np.random.Generator, rotations_deg=None,
+                    subcell: int = 1, progress=None) -> dict:
+    """Registration vs brute force on ``n_targets`` target windows drawn (with ``rng``) from the
+    scored attempts of an :func:`evaluate_run` made with ``keep_snapshots=True``.
+
+    Both searches run on the map of the call that produced the target, with the same acceptance
+    tests. Brute force: every integer placement (or 1/``subcell`` cell) × ``rotations_deg``
+    (default 0..359 in 1° steps), :func:`~pslam_agent.registration.brute_force_search`. Per target:
+    Ψ of both, their ratio, both times. Ψ_reg can exceed Ψ_bf: registration's translations and
+    rotations are continuous.
+    """
+    from .features import extract_features
+    from .registration import brute_force_search, register
+
+    pred = result.predictor
+    cand = [a for a in pred.attempts if a.predictable is not None and a.step in result.snapshots]
+    if not cand:
+        raise ValueError("no scored target with a stored map: run evaluate_run(..., keep_snapshots=True)")
+    idx = rng.choice(len(cand), size=min(int(n_targets), len(cand)), replace=False)
+    rows = []
+    feats = {}
+    for i in sorted(idx):
+        a = cand[i]
+        tri = result.snapshots[a.step]
+        if a.step not in feats:
+            feats[a.step] = extract_features(tri == 1, pred.config.features)
+        f = feats[a.step]
+        r0, c0, h, w = a.window
+        xy = f.corners.xy
+        inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
+        t0 = time.perf_counter()
+        reg = register(tri, a.window, f.corners.subset(inwin), f.corners, a.predictable, pred.reg_config)
+        t1 = time.perf_counter()
+        bf = brute_force_search(tri, a.window, a.predictable, rotations_deg, pred.reg_config, subcell)
+        t2 = time.perf_counter()
+        rows.append({"step": a.step, "target": list(a.target), "psi_reg": reg.psi, "psi_bf": bf.psi,
+                     "reg_ms": 1000 * (t1 - t0), "bf_ms": 1000 * (t2 - t1),
+                     "reg_candidates": reg.n_candidates, "bf_candidates": bf.n_candidates,
+                     "reg_theta_deg": None if reg.transform is None else math.degrees(reg.transform.theta) % 360,
+                     "bf_theta_deg": None if bf.transform is None else math.degrees(bf.transform.theta) % 360})
+        if progress is not None:
+            progress(1)
+    pr = np.array([r["psi_reg"] for r in rows])
+    pb = np.array([r["psi_bf"] for r in rows])
+    both = pb > 0
+    ratio = np.where(both, pr / np.where(both, pb, 1), np.nan)
+    tr = np.array([r["reg_ms"] for r in rows])
+    tb = np.array([r["bf_ms"] for r in rows])
+    thr = pred.config.psi_threshold
+    summary = {"targets": len(rows), "rotations": "0..359 step 1 deg" if rotations_deg is None else
+               f"{len(np.atleast_1d(rotations_deg))} rotations", "subcell": subcell,
+               "bf_found": int(both.sum()), "reg_found": int((pr > 0).sum()),
+               "ratio_mean": float(np.nanmean(ratio)) if both.any() else float("nan"),
+               "ratio_median": float(np.nanmedian(ratio)) if both.any() else float("nan"),
+               "ratio_p10": float(np.nanpercentile(ratio, 10)) if both.any() else float("nan"),
+               "reg_within_0.05": float(np.mean(pr[both] >= pb[both] - 0.05)) if both.any() else float("nan"),
+               "reg_at_or_above_bf": float(np.mean(pr[both] >= pb[both] - 1e-9)) if both.any() else float("nan"),
+               "same_decision_at_threshold": float(np.mean((pr >= thr) == (pb >= thr))),
+               "psi_threshold": thr,
+               "reg_ms_median": float(np.median(tr)), "bf_ms_median": float(np.median(tb)),
+               "speedup_median": float(np.median(tb / np.maximum(tr, 1e-6))),
+               "speedup_total": float(tb.sum() / max(tr.sum(), 1e-9))}
+    return {"summary": summary, "rows": rows}
 
 
 # ====================================================================== figures and tables
@@ -380,6 +474,49 @@ def _f(v, pct=True) -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "  n/a"
     return f"{100 * v:5.1f}" if pct else f"{v:7.1f}"
+
+
+def pooled(metrics: list[dict]) -> dict:
+    """Pool several runs' metrics by summing their cell and hypothesis counts (micro-average), in
+    the layout :func:`table_row` reads."""
+    def cls(path):
+        n = sum(_get(m, path + ["cells"]) for m in metrics)
+        c = sum(_get(m, path + ["correct"]) for m in metrics)
+        return {"cells": n, "correct": c, "precision": c / n if n else float("nan")}
+
+    def prf(path):
+        tp = sum(_get(m, path + ["tp"]) for m in metrics)
+        fp = sum(_get(m, path + ["fp"]) for m in metrics)
+        fn = sum(_get(m, path + ["fn"]) for m in metrics)
+        return {"tp": tp, "fp": fp, "fn": fn, "precision": tp / (tp + fp) if tp + fp else float("nan"),
+                "recall": tp / (tp + fn) if tp + fn else float("nan"),
+                "iou": tp / (tp + fp + fn) if tp + fp + fn else float("nan")}
+
+    hit, gt = {}, {}
+    for mode in ("strict", "tolerance1"):
+        o, f = cls(["hit", mode, "occupied"]), cls(["hit", mode, "free"])
+        n = o["cells"] + f["cells"]
+        hit[mode] = {"occupied": o, "free": f, "accuracy": (o["correct"] + f["correct"]) / n if n else float("nan")}
+        o, f = prf(["ground_truth", mode, "occupied"]), prf(["ground_truth", mode, "free"])
+        n = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
+        gt[mode] = {"occupied": o, "free": f, "accuracy": (o["tp"] + f["tp"]) / n if n else float("nan")}
+    hit["observed_predicted_cells"] = sum(m["hit"]["observed_predicted_cells"] for m in metrics)
+    gt["predicted_cells"] = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
+    hy = {k: sum(m["hypotheses"][k] for m in metrics) for k in ("total", "active", "confirmed", "retired")}
+    res = hy["confirmed"] + hy["retired"]
+    hy["hit_rate"] = hy["confirmed"] / res if res else float("nan")
+    area = {k: sum(m["area"][k] for m in metrics) for k in ("predicted_m2", "predicted_then_observed_m2",
+                                                            "predicted_never_observed_m2", "final_map_m2",
+                                                            "attempted_m2")}
+    area["share_first_known_by_prediction"] = (area["predicted_m2"] / area["final_map_m2"]
+                                               if area["final_map_m2"] else float("nan"))
+    return {"hit": hit, "ground_truth": gt, "hypotheses": hy, "area": area}
+
+
+def _get(d, path):
+    for k in path:
+        d = d[k]
+    return d
 
 
 def table_header() -> str:

@@ -127,7 +127,8 @@ class PredictorConfig:
 @dataclass
 class TargetAttempt:
     """What happened at one target: ``psi`` of the best match (0 if none), ``accepted``,
-    ``hypothesis`` id or None, ``reason`` when rejected, ``seconds`` spent."""
+    ``hypothesis`` id or None, ``reason`` when rejected, ``seconds`` spent, the ``step`` and the
+    window's ``predictable`` mask (bool ``(h, w)``; for re-running the search offline)."""
 
     target: tuple[int, int]
     window: tuple
@@ -137,6 +138,8 @@ class TargetAttempt:
     reason: str
     seconds: float
     n_candidates: int = 0
+    step: int = 0
+    predictable: np.ndarray | None = None
 
 
 @dataclass
@@ -287,6 +290,7 @@ class StructurePredictor:
                 self.features = extract_features(tri == 1, cfg.features)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, fr, win, pred_unknown, step)
+            att.step = int(step)
             attempts.append(att)
             if h is None:
                 self._memo[key] = known_now
@@ -320,10 +324,10 @@ class StructurePredictor:
         self.timing["register"] += t1 - t0
         if res.transform is None:
             return TargetAttempt(fr.target, win, 0.0, False, None, "no valid match", t1 - t0,
-                                 res.n_candidates), None
+                                 res.n_candidates, predictable=pw), None
         if res.psi < cfg.psi_threshold:
             return TargetAttempt(fr.target, win, res.psi, False, None, "psi below threshold", t1 - t0,
-                                 res.n_candidates), None
+                                 res.n_candidates, predictable=pw), None
         tf = res.transform
         ref = sample_transformed(tri, win, tf.theta, tf.tx, tf.ty)
         fill = pw & (ref >= 0)
@@ -345,7 +349,7 @@ class StructurePredictor:
         self.timing["hypothesis"] += t2 - t1
         reason = "accepted" if hyp is not None else "too few cells after confinement"
         return TargetAttempt(fr.target, win, res.psi, hyp is not None, None if hyp is None else hyp.id,
-                             reason, t2 - t0, res.n_candidates), hyp
+                             reason, t2 - t0, res.n_candidates, predictable=pw), hyp
 
     # ------------------------------------------------------------------ views
     def view(self, tri) -> np.ndarray:

@@ -323,7 +323,7 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
         F_occ = _scatter_template(s_occ, oy, ox, shape)
         F_known = _scatter_template(s_known, oy, ox, shape)
         F_pred = _scatter_template(s_pred, oy, ox, shape)
-        m = lambda img, tpl: np.rint(cv2.matchTemplate(img, tpl, cv2.TM_CCORR))
+        m = lambda img, tpl: np.rint(cv2.matchTemplate(img, tpl, cv2.TM_CCORR)).astype(np.float64)
         I = m(g_occ, F_occ)
         JS = m(g_known, F_occ)
         JC = m(g_occ, F_known)
