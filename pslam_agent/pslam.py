@@ -1,0 +1,133 @@
+"""The P-SLAM agent: RBPF SLAM fed by encoders + gyro + lidar, plus the structure predictor.
+
+Per control step (:meth:`PSlamAgent.observe`):
+
+1. dead-reckon the odometry pose from the encoder ticks and gyro samples
+   (:class:`~pslam_agent.motion_model.EncoderGyroOdometry`);
+2. run one RBPF step with that odometry and the scan (:class:`~pslam_agent.rbpf.RBPF`);
+3. every ``predict_every`` steps, coarsen the best particle's map to the prediction resolution
+   and run the structure predictor on it (:class:`~pslam_agent.predictor.StructurePredictor`):
+   it verifies the live hypotheses and adds new ones (seed 000's H(m^(best), x^(best), ...)).
+
+The agent is told its start pose (the paper's star); the map frame is then the world frame, so
+its maps can be scored cell by cell against a world's ground-truth raster. With ``bounds`` the
+grids have a fixed extent (needed for a fixed prediction raster); otherwise they grow.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pslam_agent.motion_model import EncoderGyroOdometry, WheelParams
+from pslam_agent.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam_agent.rbpf import RBPF, RBPFConfig
+from pslam_env.geometry import GridSpec
+
+
+@dataclass
+class AgentConfig:
+    """``particles``: RBPF particles. ``rbpf``: filter parameters (``n_particles`` is overridden).
+    ``prediction``: run the structure predictor. ``predict_every``: steps between predictor calls.
+    ``prediction_factor``: the prediction raster is the SLAM grid coarsened by this integer factor
+    (0.05 m × 2 = 0.1 m by default). ``predictor``: its parameters. ``use_gyro``: yaw from the gyro
+    (seed 001) rather than from the wheel difference."""
+
+    particles: int = 30
+    rbpf: RBPFConfig = field(default_factory=RBPFConfig)
+    prediction: bool = True
+    predict_every: int = 10
+    prediction_factor: int = 2
+    predictor: PredictorConfig = field(default_factory=PredictorConfig)
+    use_gyro: bool = True
+
+
+class PSlamAgent:
+    """RBPF SLAM + structure prediction on the simulator's sensor stream (see module docstring).
+
+    Args:
+        wheel: wheel geometry of the robot (for the encoders).
+        angles: lidar beam angles (rad, CCW from the heading).
+        max_range: lidar range_max (m); readings at it are "no return".
+        control_period: seconds per step.
+        start_pose: the robot's start pose ``(x, y, θ)`` in the world frame.
+        bounds: ``(xmin, ymin, xmax, ymax)`` of a fixed map extent, or None to grow.
+        rng: the random generator (the env's ``np_random``).
+    """
+
+    def __init__(self, wheel: WheelParams, angles, max_range: float, control_period: float,
+                 start_pose, bounds=None, config: AgentConfig | None = None,
+                 rng: np.random.Generator | None = None, texture: bool = False):
+        self.config = c = config or AgentConfig()
+        grid_cfg = replace(c.rbpf.grid, bounds=None if bounds is None else tuple(float(b) for b in bounds))
+        rbpf_cfg = replace(c.rbpf, n_particles=int(c.particles), grid=grid_cfg)
+        self.rbpf = RBPF(rbpf_cfg, rng=rng if rng is not None else np.random.default_rng(0), texture=texture)
+        self.odometry = EncoderGyroOdometry(wheel, pose=tuple(start_pose), use_gyro=c.use_gyro)
+        self.angles = np.asarray(angles, np.float64)
+        self.max_range = float(max_range)
+        self.dt = float(control_period)
+        self.steps = 0
+        self.predictor: StructurePredictor | None = None
+        self._pred_spec: GridSpec | None = None
+        self._tri_cache = None
+        self.timing = {"slam": 0.0, "predict": 0.0}
+        self.last_prediction = None
+
+    # ------------------------------------------------------------------ stream
+    def observe(self, obs: dict):
+        """Feed one env observation (``encoder_ticks``, ``gyro``, ``lidar_ranges``, ``lidar_colors``)."""
+        t0 = time.perf_counter()
+        odom = self.odometry.step(obs["encoder_ticks"], obs["gyro"], self.dt) if self.steps else self.odometry.pose
+        colors = obs.get("lidar_colors")
+        if colors is not None:
+            colors = np.asarray(colors).reshape(-1, 3)
+        info = self.rbpf.process(odom, obs["lidar_ranges"], self.angles, self.max_range,
+                                 timestamp=self.steps * self.dt, colors=colors)
+        self._tri_cache = None
+        t1 = time.perf_counter()
+        self.timing["slam"] += t1 - t0
+        c = self.config
+        if c.prediction and self.steps % max(1, c.predict_every) == 0:
+            coarse, spec = self.coarse_tri_state()
+            if self.predictor is None or spec != self._pred_spec:
+                self.predictor = StructurePredictor(spec, c.predictor)
+                self._pred_spec = spec
+            self.last_prediction = self.predictor.step(coarse, self.pose[:2], self.steps)
+            self.timing["predict"] += time.perf_counter() - t1
+        self.steps += 1
+        return info
+
+    # ------------------------------------------------------------------ estimates and maps
+    @property
+    def pose(self) -> np.ndarray:
+        """Best particle's pose ``(x, y, θ)`` (world frame)."""
+        return self.rbpf.best_pose()
+
+    @property
+    def odometry_pose(self) -> np.ndarray:
+        """Dead-reckoned pose from encoders + gyro alone."""
+        return self.odometry.pose.copy()
+
+    def tri_state(self) -> tuple[np.ndarray, GridSpec]:
+        """Best particle's map (int8 1/0/-1) at the SLAM resolution and its spec."""
+        if self._tri_cache is None:
+            grid = self.rbpf.best_map
+            self._tri_cache = (grid.tri_state(), grid.spec)
+        return self._tri_cache
+
+    def coarse_tri_state(self) -> tuple[np.ndarray, GridSpec]:
+        """Best particle's map at the prediction resolution."""
+        tri, spec = self.tri_state()
+        return downsample_tristate(tri, self.config.prediction_factor, spec)
+
+    def combined(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
+        """``(observed, predicted, spec)`` at the prediction resolution: the coarse observed map
+        (int8 1/0/-1) and the predicted states of its unknown cells (int8 1/0, -1 = no prediction)."""
+        observed, spec = self.coarse_tri_state()
+        predicted = np.full(observed.shape, -1, np.int8)
+        if self.predictor is not None and self._pred_spec == spec:
+            view = self.predictor.view(observed)
+            unk = observed < 0
+            predicted[unk] = view[unk]
+        return observed, predicted, spec

@@ -1,0 +1,88 @@
+"""The exploration environment: checkers, determinism, the documented reward formula."""
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pslam_env  # noqa: F401
+
+
+def make(env_id="PSlam/LCorridor-Explore-v0", **config):
+    return gym.make(env_id, config={"particles": 5, **config})
+
+
+def test_explore_env_passes_both_checkers():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    env = make()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check(env.unwrapped)
+        sb3_check(env.unwrapped, warn=True)
+    obs, info = env.reset(seed=0)
+    assert obs["map"].shape == (4, 64, 64) and obs["map"].dtype == np.uint8
+    assert set(info["reward_terms"]) == {"correct", "wrong", "collision", "time"}
+
+
+def test_seeded_explore_episodes_are_identical():
+    def run():
+        env = make()
+        obs, _ = env.reset(seed=4)
+        out = []
+        for k in range(25):
+            obs, r, term, trunc, info = env.step(np.array([0.6, 0.1 * np.sin(k / 3)], np.float32))
+            out.append((obs["map"].copy(), obs["state"].copy(), r, info["pose_estimate"].copy()))
+        return out
+
+    for a, b in zip(run(), run()):
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+        assert a[2] == b[2]
+        np.testing.assert_array_equal(a[3], b[3])
+
+
+def test_reward_formula_on_a_hand_made_case():
+    env = make(wrong_weight=2.0, time_penalty=0.01, collision_penalty=1.0)
+    env.reset(seed=0)
+    e = env.unwrapped
+    # a 1 x 6 strip: truth wall, floor, floor, floor, floor, don't-care
+    e.truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
+    e.evaluated = e.truth >= 0
+    e.reachable = e.truth == 0
+    e._correct = np.zeros((1, 6), bool)
+    e._wrong = np.zeros((1, 6), bool)
+    e._first_pred = np.full((1, 6), -1, np.int8)
+    e._scored = np.zeros((1, 6), bool)
+    a = e.cell_area
+    unknown = np.full((1, 6), -1, np.int8)
+    # the agent observes nothing, but predicts the wall and two floor cells correctly, one floor cell wrongly
+    predicted = np.array([[1, 0, 0, 1, -1, 0]], np.int8)
+    terms, cov = e._score(unknown, predicted, collision=False)
+    assert terms["correct"] == pytest.approx(3 * a)          # correct predictions earn without travel
+    assert terms["wrong"] == pytest.approx(-2.0 * 1 * a)     # a wrong prediction costs (weight 2)
+    assert terms["time"] == -0.01 and terms["collision"] == 0.0
+    assert cov[0] == pytest.approx(3 / 4) and cov[1] == 0.0
+    # the same map again: nothing new, only the time penalty
+    terms, _ = e._score(unknown, predicted, collision=True)
+    assert terms["correct"] == 0 and terms["wrong"] == 0 and terms["collision"] == -1.0
+    # observation corrects the wrong cell: it becomes correct (reward), no new wrong
+    observed = np.array([[-1, -1, -1, 0, -1, -1]], np.int8)
+    terms, _ = e._score(observed, predicted, collision=False)
+    assert terms["correct"] == pytest.approx(a) and terms["wrong"] == 0
+    assert e._scored_n == 1 and e._hits == 0                   # the prediction was wrong: a miss
+
+
+def test_coverage_reward_option_ignores_predictions():
+    env = make(reward="coverage")
+    obs, info = env.reset(seed=0)
+    _, r, _, _, info = env.step(np.zeros(2, np.float32))
+    assert info["reward_terms"]["wrong"] == 0.0
+
+
+def test_bad_explore_config():
+    with pytest.raises(ValueError, match="config.reward"):
+        gym.make("PSlam/LCorridor-Explore-v0", config={"reward": "fun"})
+    with pytest.raises(ValueError, match="config.crop_size"):
+        gym.make("PSlam/LCorridor-Explore-v0", config={"crop_size": 16})
