@@ -12,10 +12,10 @@ since they split.
 
 Each cell stores
 
-* its **log-odds** ``l = log(p / (1 - p))`` as int16 fixed point (``LOGODDS_SCALE`` steps per unit,
-  i.e. a quantum of 1/256), clamped to ``[l_min, l_max]``;
-* the **mean position of the beam endpoints** that fell in it (int8 x/y offsets in 1/256 cell, and
-  a hit count that stops the running mean after ``max_hits``), as GMapping keeps per cell: walls are
+* its **log-odds** ``l = log(p / (1 - p))`` as int8 fixed point (``LOGODDS_SCALE`` = 32 steps per
+  unit, |l| < 3.97, i.e. p in [0.019, 0.981]), clamped to ``[l_min, l_max]``;
+* the **mean position of the beam endpoints** that fell in it (x/y offsets in 1/64 cell and a hit
+  count, packed in a uint16; the running mean stops after ``max_hits`` <= 15), as GMapping keeps: walls are
   located to sub-cell precision, free of the half-cell quantisation and erosion bias of cell centres;
 * a **likelihood field** value (uint16): the sum, over the *occupied* cells (``l > l_field``)
   around it, of a Gaussian kernel of the distance to their mean hit (kernel centre quantised to
@@ -46,8 +46,10 @@ from numba import njit
 
 from pslam_env.geometry import GridSpec
 
-#: int16 log-odds steps per unit of log-odds.
-LOGODDS_SCALE = 256.0
+#: int8 log-odds steps per unit of log-odds.
+LOGODDS_SCALE = 32.0
+#: Bytes per cell: int8 log-odds, uint16 field, uint16 packed hit mean.
+CELL_BYTES = 5
 
 
 @dataclass(frozen=True)
@@ -69,8 +71,8 @@ class GridConfig:
     tile_size: int = 16
     l_occ: float = 0.85
     l_free: float = -0.4
-    l_min: float = -4.0
-    l_max: float = 4.0
+    l_min: float = -2.0
+    l_max: float = 3.5
     l_field: float = 0.0
     occupied_logodds: float = 0.2
     free_logodds: float = -0.2
@@ -80,7 +82,7 @@ class GridConfig:
     min_range: float = 0.05
     usable_range: float = 20.0
     hit_margin_cells: int = 1
-    max_hits: int = 15
+    max_hits: int = 5
     initial_capacity_tiles: int = 1 << 19
 
     def __post_init__(self):
@@ -92,8 +94,10 @@ class GridConfig:
             raise ValueError("need l_min < 0 < l_max")
         if self.l_occ <= 0 or self.l_free >= 0:
             raise ValueError("need l_occ > 0 and l_free < 0")
-        if max(abs(self.l_min), abs(self.l_max)) * LOGODDS_SCALE > 32000:
-            raise ValueError("|l_min|, |l_max| must be <= 125")
+        if max(abs(self.l_min), abs(self.l_max)) * LOGODDS_SCALE > 127:
+            raise ValueError(f"|l_min|, |l_max| must be <= {127 / LOGODDS_SCALE:.2f}")
+        if not 0 <= self.max_hits <= 15:
+            raise ValueError("max_hits must be in 0..15")
         if self.bounds is not None:
             x0, y0, x1, y1 = self.bounds
             if not (x1 > x0 and y1 > y0):
@@ -131,16 +135,14 @@ def _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount, free_stack, free
             for j in range(T):
                 pool_lo[n, i, j] = pool_lo[t, i, j]
                 pool_f[n, i, j] = pool_f[t, i, j]
-                for k in range(3):
-                    pool_h[n, i, j, k] = pool_h[t, i, j, k]
+                pool_h[n, i, j] = pool_h[t, i, j]
         refcount[t] -= 1
     else:
         for i in range(T):
             for j in range(T):
                 pool_lo[n, i, j] = 0
                 pool_f[n, i, j] = 0
-                for k in range(3):
-                    pool_h[n, i, j, k] = 0
+                pool_h[n, i, j] = 0
     refcount[n] = 1
     table[tr, tc] = n
     return n
@@ -250,7 +252,7 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
                     nv = lo_max
                 nh = 0
                 if is_hit and t >= 0:
-                    nh = np.int32(pool_h[t, rr, cc, 2])
+                    nh = np.int32(pool_h[t, rr, cc]) & 15
                 update_mean = is_hit and nh < max_hits
                 if nv != v or update_mean:  # saturated cells need neither a write nor a copy
                     if t < 0 or refcount[t] != 1:
@@ -259,29 +261,28 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
                     if t < 0:
                         ok = False
                     else:
-                        mx = np.int32(pool_h[t, rr, cc, 0])
-                        my = np.int32(pool_h[t, rr, cc, 1])
+                        hv = np.int32(pool_h[t, rr, cc])
+                        mx = ((hv >> 4) & 63) - 32
+                        my = ((hv >> 10) & 63) - 32
                         was = v > lo_field
                         now = nv > lo_field
                         nmx = mx
                         nmy = my
                         if update_mean:
-                            # running mean of the hit position inside the cell, 1/256 cell units
-                            qx = int(round((ex - c1 - 0.5) * 256.0))
-                            qy = int(round((ey - r1 - 0.5) * 256.0))
-                            qx = min(max(qx, -127), 127)
-                            qy = min(max(qy, -127), 127)
+                            # running mean of the hit position inside the cell, 1/64 cell units
+                            qx = int(round((ex - c1 - 0.5) * 64.0))
+                            qy = int(round((ey - r1 - 0.5) * 64.0))
+                            qx = min(max(qx, -32), 31)
+                            qy = min(max(qy, -32), 31)
                             nmx = mx + int(round((qx - mx) / (nh + 1.0)))
                             nmy = my + int(round((qy - my) / (nh + 1.0)))
-                            pool_h[t, rr, cc, 0] = nmx
-                            pool_h[t, rr, cc, 1] = nmy
-                            pool_h[t, rr, cc, 2] = nh + 1
+                            pool_h[t, rr, cc] = (nh + 1) | ((nmx + 32) << 4) | ((nmy + 32) << 10)
                         pool_lo[t, rr, cc] = nv
                         # keep the field = kernels at the (1/16-cell) mean hit of occupied cells
-                        ox = (mx + 8) >> 4
-                        oy = (my + 8) >> 4
-                        nox = (nmx + 8) >> 4
-                        noy = (nmy + 8) >> 4
+                        ox = (mx + 2) >> 2
+                        oy = (my + 2) >> 2
+                        nox = (nmx + 2) >> 2
+                        noy = (nmy + 2) >> 2
                         if was and (not now or nox != ox or noy != oy):
                             if not _stamp(table, r, c, -1, ox, oy, ktab, shift, height, width,
                                           pool_lo, pool_f, pool_h, refcount, free_stack, free_top):
@@ -345,9 +346,9 @@ class MapStore:
         cap = int(cfg.initial_capacity_tiles)
         t = self.tile_size
         # np.zeros is lazily committed by the OS: unused capacity costs no resident memory.
-        self.pool_lo = np.zeros((cap, t, t), np.int16)
+        self.pool_lo = np.zeros((cap, t, t), np.int8)
         self.pool_f = np.zeros((cap, t, t), np.uint16)
-        self.pool_h = np.zeros((cap, t, t, 3), np.int8)
+        self.pool_h = np.zeros((cap, t, t), np.uint16)
         self.refcount = np.zeros(cap, np.int32)
         self.free_stack = np.arange(cap - 1, -1, -1, dtype=np.int32)
         self.free_top = np.array([cap], np.int64)
@@ -427,7 +428,7 @@ class MapStore:
 
     @property
     def tile_bytes(self) -> int:
-        return self.tile_size * self.tile_size * (2 + 2 + 3)
+        return self.tile_size * self.tile_size * CELL_BYTES
 
     def memory_bytes(self) -> int:
         """Bytes of map data in use (tiles in use; tables excluded)."""
@@ -440,11 +441,11 @@ class MapStore:
         cap = len(self.refcount)
         new_cap = max(int(cap * 1.5), cap + n - self.free_tiles + 1024)
         t = self.tile_size
-        lo = np.zeros((new_cap, t, t), np.int16)
+        lo = np.zeros((new_cap, t, t), np.int8)
         lo[:cap] = self.pool_lo
         f = np.zeros((new_cap, t, t), np.uint16)
         f[:cap] = self.pool_f
-        hh = np.zeros((new_cap, t, t, 3), np.int8)
+        hh = np.zeros((new_cap, t, t), np.uint16)
         hh[:cap] = self.pool_h
         rc = np.zeros(new_cap, np.int32)
         rc[:cap] = self.refcount
@@ -625,7 +626,7 @@ class OccupancyGrid:
     def log_odds_at(self, xy) -> np.ndarray:
         """Log-odds at world points ``(N, 2)`` (0 outside / unknown)."""
         rc = self.spec.world_to_cell(np.asarray(xy, float).reshape(-1, 2))
-        out = np.zeros(len(rc), np.int16)
+        out = np.zeros(len(rc), np.int8)
         read_cells_kernel(self.table, self.store.pool_lo, self.store.shift,
                           np.ascontiguousarray(rc[:, 0]), np.ascontiguousarray(rc[:, 1]), out)
         return out.astype(np.float32) / LOGODDS_SCALE
