@@ -46,20 +46,35 @@ class MotionConfig:
     min_sd_xy: float = 0.005
     min_sd_theta: float = 0.002
     min_trans_for_rot1: float = 0.01
+    """Below this translation (m) the turn is not split into rot1 / rot2 for the noise."""
 
 
-def odometry_increment(prev, cur, min_trans_for_rot1: float = 0.01) -> tuple[float, float, float]:
-    """``(rot1, trans, rot2)`` taking odometry pose ``prev`` to ``cur`` (backwards motion → trans < 0)."""
+def odometry_increment(prev, cur) -> tuple[float, float, float]:
+    """``(rot1, trans, rot2)`` taking odometry pose ``prev`` exactly to ``cur`` (mostly backwards
+    motion gives ``trans < 0`` and a small ``rot1``)."""
     x0, y0, t0 = (float(v) for v in prev)
     x1, y1, t1 = (float(v) for v in cur)
     dx, dy = x1 - x0, y1 - y0
     trans = math.hypot(dx, dy)
-    rot1 = float(wrap_angle(math.atan2(dy, dx) - t0)) if trans > min_trans_for_rot1 else 0.0
+    rot1 = float(wrap_angle(math.atan2(dy, dx) - t0)) if trans > 0.0 else 0.0
     if abs(rot1) > math.pi / 2:
         rot1 = float(wrap_angle(rot1 - math.pi))
         trans = -trans
     rot2 = float(wrap_angle(t1 - t0 - rot1))
     return rot1, trans, rot2
+
+
+def noise_sds(rot1: float, trans: float, rot2: float, cfg: "MotionConfig") -> tuple[float, float, float]:
+    """Standard deviations of (rot1, trans, rot2). For a translation below ``min_trans_for_rot1``
+    the direction of motion is meaningless, so the whole turn is counted as ``rot2`` (else a jitter
+    of a few mm would produce huge rot1/rot2 noise)."""
+    if abs(trans) < cfg.min_trans_for_rot1:
+        rot2 = float(wrap_angle(rot1 + rot2))
+        rot1 = 0.0
+    a1, a2, a3, a4 = cfg.alphas
+    return (a1 * abs(rot1) + a2 * abs(trans),
+            a3 * abs(trans) + a4 * (abs(rot1) + abs(rot2)),
+            a1 * abs(rot2) + a2 * abs(trans))
 
 
 def apply_increment(poses: np.ndarray, rot1, trans, rot2) -> np.ndarray:
@@ -77,12 +92,9 @@ def sample_motion(poses: np.ndarray, prev_odom, cur_odom, cfg: MotionConfig,
                   rng: np.random.Generator) -> np.ndarray:
     """Draw new particle poses ``(N, 3)`` given the odometry poses before and after the step."""
     poses = np.asarray(poses, np.float64).reshape(-1, 3)
-    rot1, trans, rot2 = odometry_increment(prev_odom, cur_odom, cfg.min_trans_for_rot1)
-    a1, a2, a3, a4 = cfg.alphas
+    rot1, trans, rot2 = odometry_increment(prev_odom, cur_odom)
     n = len(poses)
-    sd1 = a1 * abs(rot1) + a2 * abs(trans)
-    sdt = a3 * abs(trans) + a4 * (abs(rot1) + abs(rot2))
-    sd2 = a1 * abs(rot2) + a2 * abs(trans)
+    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, cfg)
     z = rng.standard_normal((n, 3))
     moved = abs(trans) > 0 or abs(rot1) > 0 or abs(rot2) > 0
     r1 = rot1 + sd1 * z[:, 0]
@@ -103,10 +115,8 @@ def motion_covariance(poses: np.ndarray, rot1: float, trans: float, rot2: float,
     from ``poses`` ``(N, 3)``: the alphas' noise on (rot1, trans, rot2) pushed through the motion
     model's Jacobian (first order), plus the floors ``min_sd_xy`` / ``min_sd_theta``."""
     p = np.asarray(poses, np.float64).reshape(-1, 3)
-    a1, a2, a3, a4 = cfg.alphas
-    v1 = (a1 * abs(rot1) + a2 * abs(trans)) ** 2
-    vt = (a3 * abs(trans) + a4 * (abs(rot1) + abs(rot2))) ** 2
-    v2 = (a1 * abs(rot2) + a2 * abs(trans)) ** 2
+    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, cfg)
+    v1, vt, v2 = sd1 ** 2, sdt ** 2, sd2 ** 2
     h = p[:, 2] + rot1
     c, s = np.cos(h), np.sin(h)
     n = len(p)

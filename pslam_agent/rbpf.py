@@ -296,14 +296,14 @@ class RBPF:
             turned = abs(float(wrap_angle(odom[2] - ref[2])))
             process = moved >= lu or turned >= au
         if not process:
-            r1, tr, r2 = odometry_increment(self.prev_odom, odom, cfg.motion.min_trans_for_rot1)
+            r1, tr, r2 = odometry_increment(self.prev_odom, odom)
             self.poses = apply_increment(self.poses, r1, tr, r2)
             return StepInfo(step, False, False, self.neff(), 0, float("nan"))
 
         base = self.last_update_odom
         n = self.n
         # noise-free prediction (skipped steps already followed the odometry), and motion samples
-        r1, tr, r2 = odometry_increment(self.prev_odom, odom, cfg.motion.min_trans_for_rot1)
+        r1, tr, r2 = odometry_increment(self.prev_odom, odom)
         pred = apply_increment(self.poses, r1, tr, r2)
         rel = _rel(base, odom)
         noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, cfg.motion, self.rng)
@@ -314,7 +314,7 @@ class RBPF:
         ll = np.zeros(n)
         fractions = np.zeros(n)
         if cfg.proposal == "improved" and len(pts) >= 3:
-            b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel, cfg.motion.min_trans_for_rot1)
+            b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel)
             base_poses = pred.copy()
             base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
             cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)

@@ -1,0 +1,61 @@
+"""Trajectory / map metrics; the dead-reckoning table of the data sets' README."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pslam_agent.metrics import associate, ate, map_scores, rpe, trajectory_scores
+from pslam_env.geometry import GridSpec
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
+
+
+def test_ate_rpe_on_known_errors():
+    ref = np.stack([np.arange(11) * 0.5, np.zeros(11), np.zeros(11)], 1)   # 5 m straight
+    est = ref.copy()
+    est[:, 1] += 0.1                                   # constant offset: ATE 0.1, RPE 0
+    assert ate(est, ref) == pytest.approx(0.1)
+    t, r, n = rpe(est, ref)
+    assert t == pytest.approx(0.0, abs=1e-12) and r == pytest.approx(0.0) and n == 9
+    est2 = ref.copy()
+    est2[:, 0] *= 1.01                                 # 1 % scale error: 1 cm per metre
+    t, r, _ = rpe(est2, ref)
+    assert t == pytest.approx(0.01) and r == pytest.approx(0.0)
+
+
+def test_association_drops_out_of_order_and_unmatched():
+    t_ref = np.array([0.0, 1.0, 3.0, 2.0, 4.0, 5.0])   # 3.0 / 2.0 are out of order
+    t_est = np.array([0.0, 1.0, 2.0, 3.0, 4.001, 7.0])
+    ie, ir = associate(t_est, t_ref, max_dt=0.02)
+    assert list(ir) == [0, 1, 4]
+    assert list(ie) == [0, 1, 4]
+
+
+def test_map_scores():
+    spec = GridSpec(0.1, 0.0, 0.0, 20, 20)
+    gt = np.zeros(spec.shape, bool)
+    gt[5, 2:18] = True
+    est = np.zeros(spec.shape, bool)
+    est[5, 2:10] = True
+    est[6, 10:18] = True                               # off by one cell
+    m = map_scores(est, spec, gt, spec)
+    assert m.precision == pytest.approx(0.5) and m.recall == pytest.approx(0.5)
+    assert m.iou == pytest.approx(8 / 24)
+    m1 = map_scores(est, spec, gt, spec, tolerance_cells=1)
+    assert m1.precision == 1.0 and m1.recall == 1.0 and m1.iou == 1.0
+    fine = GridSpec(0.05, 0.0, 0.0, 40, 40)            # estimate on a finer grid
+    est_f = np.zeros(fine.shape, bool)
+    est_f[11, 4:36] = True
+    assert map_scores(est_f, fine, gt, spec).iou == 1.0
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
+@pytest.mark.parametrize("name,expect", [("intel", (9.24, 0.047, 2.28)),
+                                         ("freiburg-079", (21.98, 0.044, 3.38))])
+def test_dead_reckoning_matches_readme(name, expect):
+    from pslam_io.carmen import read_carmen
+    from pslam_io.tum import read_tum
+    log = read_carmen(SHARED / f"{name}-noisy.log.gz")
+    ref = read_tum(SHARED / f"{name}-ref.tum")
+    s = trajectory_scores(log.scan_timestamps(), log.scan_odometry(), ref.timestamps, ref.poses)
+    assert (round(s.ate_m, 2), round(s.rpe_trans_m, 3), round(s.rpe_rot_deg, 2)) == expect
