@@ -3,7 +3,9 @@
 :func:`run_exploration` drives a ``PSlam/*-Explore-v0`` environment with a frontier explorer
 that plans on the P-SLAM agent's own map from its *estimated* pose (plain nearest-frontier, or
 prediction-aware: frontiers whose unknown side a trusted hypothesis already predicts are
-skipped) and records per step what the metrics need. Travel is the true path length (m).
+skipped) — or with ``explorer="route"``, a scripted drive along one of the world's named routes
+(true pose, as the paper's Pioneer was driven from A to C) — and records per step what the
+metrics need. Travel is the true path length (m).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import numpy as np
 
 from pslam_agent.exploration import ExplorerConfig, FrontierExplorer, trusted_prediction_mask
 
-EXPLORERS = ("frontier", "prediction-aware")
+EXPLORERS = ("frontier", "prediction-aware", "route")
 
 
 @dataclass
@@ -35,6 +37,7 @@ class EpisodeResult:
     finished: bool
     trajectory_true: np.ndarray = field(repr=False, default=None)
     trajectory_est: np.ndarray = field(repr=False, default=None)
+    trajectory_odom: np.ndarray = field(repr=False, default=None)
     frames: list = field(repr=False, default_factory=list)
 
     def first_reaching(self, series: np.ndarray, level: float) -> tuple[int | None, float | None]:
@@ -68,11 +71,13 @@ class EpisodeResult:
 
 def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: int | None = None,
                     psi_trust: float = 0.8, stop_at: float | None = None, progress: bool = False,
-                    frame_every: int = 0, explorer_config: ExplorerConfig | None = None) -> EpisodeResult:
+                    frame_every: int = 0, explorer_config: ExplorerConfig | None = None,
+                    route: str | None = None) -> EpisodeResult:
     """Run one episode of ``env`` (a ``PSlamExploreEnv``, possibly wrapped) with ``explorer``.
 
     ``stop_at``: end when the observed coverage reaches it (default: run until the env ends or
     the explorer runs out of frontiers). ``frame_every``: keep a rendered frame every k steps.
+    ``route``: the route name for ``explorer="route"`` (default: the world's first route).
     """
     if explorer not in EXPLORERS:
         raise ValueError(f"explorer must be one of {EXPLORERS}, got {explorer!r}")
@@ -80,9 +85,21 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     limit = max_steps or (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 3000)
     obs, info = env.reset(seed=seed)
     ex = FrontierExplorer(explorer_config)
+    follower = None
+    if explorer == "route":
+        from pslam_env.drivers import WaypointFollower
+
+        routes = base.sim.world.routes
+        if not routes:
+            raise ValueError(f"world '{base.sim.world.name}' has no routes")
+        name = route or next(iter(routes))
+        if name not in routes:
+            raise ValueError(f"world '{base.sim.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
+        follower = WaypointFollower(routes[name], robot=base.sim.robot_params, control_period=base.sim.control_period)
     travel, cov, cov_obs, err, rew = [0.0], [info["coverage"]], [info["coverage_observed"]], \
         [info["pose_error_m"]], [0.0]
     true_xy, est_xy = [info["pose"].copy()], [info["pose_estimate"].copy()]
+    odom_xy = [base.agent.odometry_pose]
     frames = []
     t0 = time.perf_counter()
     bar = None
@@ -92,14 +109,20 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     finished = False
     step = 0
     for step in range(1, limit + 1):
-        observed, predicted, spec = base.agent.combined()
-        mask = None
-        if explorer == "prediction-aware" and base.agent.predictor is not None:
-            mask = trusted_prediction_mask(base.agent.predictor.layer, observed, psi_trust)
-        action = ex(observed, spec, info["pose_estimate"], mask)
-        if ex.finished:
-            finished = True
-            break
+        if follower is not None:
+            action = follower(None, info)
+            if follower.done:
+                finished = True
+                break
+        else:
+            observed, predicted, spec = base.agent.combined()
+            mask = None
+            if explorer == "prediction-aware" and base.agent.predictor is not None:
+                mask = trusted_prediction_mask(base.agent.predictor.layer, observed, psi_trust)
+            action = ex(observed, spec, info["pose_estimate"], mask)
+            if ex.finished:
+                finished = True
+                break
         obs, r, terminated, truncated, info = env.step(action)
         travel.append(travel[-1] + float(np.hypot(*(info["pose"][:2] - true_xy[-1][:2]))))
         cov.append(info["coverage"])
@@ -108,6 +131,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         rew.append(r)
         true_xy.append(info["pose"].copy())
         est_xy.append(info["pose_estimate"].copy())
+        odom_xy.append(base.agent.odometry_pose)
         if frame_every and step % frame_every == 0 and base.render_mode == "rgb_array":
             frames.append(env.render())
         if bar is not None:
@@ -121,7 +145,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         bar.close()
     return EpisodeResult(explorer, seed, step, np.array(travel), np.array(cov), np.array(cov_obs),
                          np.array(err), np.array(rew), info, time.perf_counter() - t0, finished,
-                         np.array(true_xy), np.array(est_xy), frames)
+                         np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames)
 
 
 def summarize(results: list[EpisodeResult], keys=("travel_to_85_observed_m", "travel_to_90_observed_m",

@@ -268,23 +268,14 @@ class PSlamExploreEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def map_image(self, height: int) -> np.ndarray:
-        """The agent's combined map as RGB (north up), ``height`` pixels tall, with the estimated
-        trajectory: occupied black, free white, unknown grey, predicted occupied red, predicted
-        free pale green."""
+        """The agent's combined map (RGB, north up, ``height`` pixels tall) with its estimated
+        trajectory; colours as :func:`pslam_agent.visualize.map_image`."""
+        from pslam_agent.visualize import map_image
+
         observed, predicted, spec = self.agent.combined()
-        img = np.full(observed.shape + (3,), 190, np.uint8)
-        img[observed == 0] = (255, 255, 255)
-        img[observed == 1] = (0, 0, 0)
-        unk = observed < 0
-        img[unk & (predicted == 0)] = (200, 240, 200)
-        img[unk & (predicted == 1)] = (220, 30, 30)
-        traj = np.asarray(self._estimates)
-        px = spec.world_to_pixel(traj[:, :2])
-        pts = np.round(px * 16).astype(np.int32)
-        cv2.polylines(img, [pts], False, (40, 90, 220), 1, cv2.LINE_AA, 4)
-        img = np.flipud(img)
-        scale = height / img.shape[0]
-        return cv2.resize(img, (max(1, int(round(img.shape[1] * scale))), height), interpolation=cv2.INTER_NEAREST)
+        traj = np.asarray(self._estimates)[:, :2]
+        return map_image(observed, predicted, spec, scale=height / observed.shape[0],
+                         trajectories={"estimate": (traj, (40, 90, 220))})
 
     def render(self):
         if self.render_mode != "rgb_array":
