@@ -209,10 +209,7 @@ def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
         q = pts[band]
         if len(q) < p.min_length:
             continue
-        m = q.mean(0)
-        cq = q - m
-        w, v = np.linalg.eigh(cq.T @ cq)
-        dd = v[:, 1]
+        m, dd = _pca_line(q)
         nn = np.array([-dd[1], dd[0]])
         # re-select the band around the refitted line, then split at gaps
         off = (pts - m) @ nn
@@ -249,6 +246,19 @@ def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
     return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
 
 
+def _pca_line(q: np.ndarray):
+    """Centroid and unit principal direction of points ``q`` ``(k, 2)``: with the scatter
+    ``sxx, syy, sxy`` about the centroid, the direction angle is ``½ atan2(2 sxy, sxx − syy)``
+    (closed form of the 2×2 eigenproblem)."""
+    m = q.mean(0)
+    d = q - m
+    sxx = float((d[:, 0] ** 2).sum())
+    syy = float((d[:, 1] ** 2).sum())
+    sxy = float((d[:, 0] * d[:, 1]).sum())
+    a = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    return m, np.array([math.cos(a), math.sin(a)])
+
+
 def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0.8, iters: int = 2):
     """Total-least-squares line through cells ``q`` ``(k, 2)``, refitted ``iters`` times on the cells
     within ``tol`` cells of the previous fit (so that the first cells of a perpendicular wall, which
@@ -258,11 +268,7 @@ def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0
         sel = np.abs((q - m) @ n) <= tol
         if sel.sum() < 3:
             break
-        qq = q[sel]
-        m = qq.mean(0)
-        cq = qq - m
-        _, v = np.linalg.eigh(cq.T @ cq)
-        d = v[:, 1]
+        m, d = _pca_line(q[sel])
     return m, d
 
 

@@ -332,6 +332,7 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
     n_calls = 0
     tri = None
     snapshots: dict[int, np.ndarray] = {}
+    call_s: list[float] = []
     t_all = time.perf_counter()
     for k in range(len(run)):
         t0 = time.perf_counter()
@@ -343,7 +344,8 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
             rec.observe(tri, pred.layer.state)
             t2 = time.perf_counter()
             sr = pred.step(tri, run.poses[k, :2], k)
-            t_pred += time.perf_counter() - t2
+            call_s.append(time.perf_counter() - t2)
+            t_pred += call_s[-1]
             n_calls += 1
             if keep_snapshots and any(a.predictable is not None for a in sr.attempts):
                 snapshots[k] = tri.copy()
@@ -360,6 +362,10 @@ def evaluate_run(run: RunData, cfg: EvalConfig | None = None, progress=None, gt:
     timing = {"scans": len(run), "predict_calls": n_calls, "map_s": t_map, "predict_s": t_pred,
               "predict_ms_per_scan": 1000.0 * t_pred / len(run),
               "predict_ms_per_call": 1000.0 * t_pred / max(n_calls, 1),
+              "predict_call_ms_p50": 1000.0 * float(np.percentile(call_s, 50)) if call_s else float("nan"),
+              "predict_call_ms_p95": 1000.0 * float(np.percentile(call_s, 95)) if call_s else float("nan"),
+              "predict_call_ms_max": 1000.0 * float(np.max(call_s)) if call_s else float("nan"),
+              "calls_per_scan": n_calls / len(run),
               "wall_s": time.perf_counter() - t_all, **{f"predictor_{k}": v for k, v in pred.timing.items()}}
     metrics["timing"] = timing
     metrics["config"] = {"map_resolution": cfg.map_resolution, "prediction_resolution": spec.resolution,

@@ -85,7 +85,8 @@ class PredictorConfig:
     ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
     unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
     ``min_shift_frac``: the reference must be at least this × d_s away from the target (f' ≠ f).
-    ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
+    ``walls_only``: predict as occupied only reference cells on extracted wall lines (not
+    clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
     (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
     up to this wide separate spaces). ``include_occupied_frontiers``: also
     target walls next to unknown space. ``retry_known_frac``: retry a failed target once this share
@@ -94,7 +95,7 @@ class PredictorConfig:
     """
 
     window_m: float = 6.0
-    psi_threshold: float = 0.6
+    psi_threshold: float = 0.8
     max_targets: int = 3
     target_strategy: str = "size"
     min_frontier_m: float = 0.5
@@ -105,6 +106,7 @@ class PredictorConfig:
     wall_cells: int = 2
     door_m: float = 1.0
     window_shift: float = 0.0
+    walls_only: bool = False
     include_occupied_frontiers: bool = False
     retry_known_frac: float = 0.03
     features: FeatureParams = field(default_factory=FeatureParams)
@@ -171,6 +173,7 @@ class StructurePredictor:
         self.attempted = np.zeros(spec.shape, bool)   # predictable cells inside a processed window
         self._memo: dict[tuple[int, int], int] = {}
         self.features: MapFeatures | None = None
+        self._walls: np.ndarray | None = None
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -188,6 +191,18 @@ class StructurePredictor:
         """The ``(r0, c0, h, w)`` window of side d_s centred on cell ``target`` (row, col)."""
         d = self.window_cells
         return (int(target[0]) - d // 2, int(target[1]) - d // 2, d, d)
+
+    def _wall_mask(self, tri) -> np.ndarray:
+        """int8 raster: 1 on occupied cells within one cell of an extracted line segment, else 0."""
+        if self._walls is None:
+            lines = self.features.lines
+            img = np.zeros(tri.shape, np.uint8)
+            if len(lines):
+                p = np.round(np.concatenate([lines.p0, lines.p1], 1) * 16).astype(np.int32)
+                for x0, y0, x1, y1 in p:            # one cv2.line per segment (tens to hundreds)
+                    cv2.line(img, (int(x0), int(y0)), (int(x1), int(y1)), 1, 3, cv2.LINE_8, shift=4)
+            self._walls = (img.astype(bool) & (tri == 1)).astype(np.int8)
+        return self._walls
 
     def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
         """The target window: centred on the frontier's target cell, then moved towards the
@@ -299,6 +314,7 @@ class StructurePredictor:
                 new.append(h)
                 pred_unknown &= self.layer.state < 0
         self.features = None
+        self._walls = None
         self.attempts.extend(attempts)
         dt = time.perf_counter() - t0
         self.timing["calls"] += 1
@@ -338,6 +354,10 @@ class StructurePredictor:
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
             fill = self._confine(fill, ref, S == 0, seeds, cfg.wall_cells, self.door_cells)
+        if cfg.walls_only:
+            # occupied reference cells off the extracted wall lines (clutter) are not predicted
+            wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
+            fill &= ~((ref == 1) & (wl != 1))
         ii, jj = np.nonzero(fill)
         hyp = None
         if len(ii) >= self.reg_config.min_gain:
