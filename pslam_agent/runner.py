@@ -48,3 +48,85 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
     _, online = slam.online_trajectory()
     odo = np.array([s.pose for s in scans]).reshape(-1, 3)
     return RunResult(slam, ts, poses, online, odo, dt, len(scans))
+
+
+@dataclass
+class SimRunResult:
+    """A finished simulated run: SLAM estimate, true and dead-reckoned poses, the world raster."""
+
+    slam: RBPF
+    timestamps: np.ndarray
+    poses: np.ndarray
+    online_poses: np.ndarray
+    truth: np.ndarray
+    odometry: np.ndarray
+    world_occupied: np.ndarray
+    world_spec: object
+    seconds: float
+    n_scans: int
+    world_name: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ms_per_scan(self) -> float:
+        return 1000.0 * self.seconds / max(self.n_scans, 1)
+
+
+def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
+            max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
+            texture: bool = True, progress=None) -> SimRunResult:
+    """Drive the simulator along one of the world's scripted routes (the driver steers with the
+    privileged true pose), run SLAM on the encoder + gyro odometry and the lidar, and return the
+    estimate with the truth and the dead reckoning of the same encoders + gyro.
+
+    The map frame is the true start pose (both SLAM and dead reckoning start there), so no
+    alignment is needed for the metrics.
+    """
+    from pslam_env.drivers import WaypointFollower
+    from pslam_env.envs.slam_env import PSlamEnv
+
+    from .motion_model import EncoderGyroOdometry, WheelParams
+
+    env = PSlamEnv(world, config=sim_config or {})
+    obs, info = env.reset(seed=seed)
+    routes = env.world.routes
+    if not routes:
+        raise ValueError(f"world '{env.world.name}' has no scripted routes")
+    name = route or ("tour" if "tour" in routes else next(iter(routes)))
+    if name not in routes:
+        raise ValueError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
+    driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+    rp = env.robot_params
+    odo = EncoderGyroOdometry(WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev),
+                              pose=tuple(info["pose"]))
+    angles = np.asarray(env.lidar.config.angles(), np.float64)
+    max_range = float(env.lidar.config.range_max)
+    slam = RBPF(config, seed=seed, texture=texture)
+    truth, odom = [], []
+    steps = max_steps or 20000
+    t_slam = 0.0
+    n = 0
+    for k in range(steps):
+        if k > 0:
+            obs, _, terminated, truncated, info = env.step(driver(obs, info))
+            pose_odo = odo.step(obs["encoder_ticks"], obs["gyro"], env.control_period)
+        else:
+            pose_odo = odo.pose.copy()
+        colors = np.asarray(obs["lidar_colors"]).reshape(-1, 3)
+        t0 = time.perf_counter()
+        slam.process(pose_odo, obs["lidar_ranges"], angles, max_range, timestamp=k * env.control_period,
+                     colors=colors)
+        t_slam += time.perf_counter() - t0
+        n += 1
+        truth.append(np.asarray(info["pose"], np.float64).copy())
+        odom.append(pose_odo.copy())
+        if progress is not None:
+            progress(1)
+        if driver.done:
+            break
+    ts, poses = slam.trajectory()
+    _, online = slam.online_trajectory()
+    occ, spec = env.world.occupancy_raster(slam.cfg.grid.resolution)
+    env.close()
+    return SimRunResult(slam, ts, poses, online, np.array(truth), np.array(odom), occ, spec, t_slam, n,
+                        env.world.name, {"route": name, "control_period": env.control_period})

@@ -21,7 +21,7 @@ class TextureMap:
         self.sum = None if spec is None else np.zeros(spec.shape + (3,), np.float32)
         self.count = None if spec is None else np.zeros(spec.shape, np.uint32)
 
-    def _fit(self, spec: GridSpec) -> None:
+    def fit(self, spec: GridSpec) -> None:
         """Re-grid to ``spec`` (same resolution, cell-aligned, containing the old extent)."""
         if self.spec == spec:
             return
@@ -41,7 +41,7 @@ class TextureMap:
     def add_scan(self, spec: GridSpec, pose, ranges, angles, colors, max_range: float,
                  min_range: float = 0.05) -> None:
         """Add one scan's colours (``colors`` uint8 ``(N, 3)``) seen from ``pose``."""
-        self._fit(spec)
+        self.fit(spec)
         r = np.asarray(ranges, np.float64)
         a = np.asarray(angles, np.float64)
         ok = (r >= min_range) & (r < max_range) & np.isfinite(r)

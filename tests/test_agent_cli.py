@@ -1,0 +1,71 @@
+"""``pslam slam`` end to end (short runs) and the simulator mode."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
+
+
+def _main(argv):
+    from pslam_cli.main import main
+    return main(argv)
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
+def test_slam_cli_on_log(tmp_path):
+    out = tmp_path / "o"
+    rc = _main(["slam", str(SHARED / "intel-noisy.log.gz"), "--particles", "5", "--out", str(out),
+                "--ref", str(SHARED / "intel-ref.tum"), "--max-scans", "40", "--seed", "2"])
+    assert rc == 0
+    for f in ("trajectory.tum", "trajectory_online.tum", "odometry.tum", "map.png", "map.yaml",
+              "map.pgm", "trajectory.png", "metrics.json"):
+        assert (out / f).is_file(), f
+    assert not (out / "texture.png").exists()                     # no colour in a CARMEN log
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["run"]["scans"] == 40 and m["slam"]["pairs"] == 40
+    assert m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]
+    from pslam_io.rosmap import read_ros_map
+    from pslam_io.tum import read_tum
+    rm = read_ros_map(out / "map.yaml")
+    assert (rm.state == 1).sum() > 100 and (rm.state == 0).sum() > 1000
+    assert len(read_tum(out / "trajectory.tum")) == 40
+
+
+def test_slam_cli_bad_input(tmp_path, capsys):
+    bad = tmp_path / "bad.log"
+    bad.write_text("ODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1 2\n")
+    assert _main(["slam", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("pslam: error:") and "no laser messages" in err[0]
+    assert _main(["slam", str(bad), "--particles", "0", "--out", str(tmp_path / "o")]) == 2
+    assert _main(["slam", "no_such_world_xyz", "--out", str(tmp_path / "o")]) == 2
+
+
+def test_sim_slam_beats_dead_reckoning():
+    """Simulated office route (1000 steps = 100 s, a stronger gyro bias and wheel-scale error than
+    the defaults so that the drift is clear in a short run). Measured: ATE 0.04 m vs 0.45 m."""
+    pytest.importorskip("pslam_env.envs.slam_env")
+    from pslam_agent.metrics import map_scores, trajectory_scores
+    from pslam_agent.rbpf import RBPFConfig
+    from pslam_agent.runner import run_sim
+    sim = {"gyro": {"initial_bias_std": 0.003}, "encoder": {"scale_error_std": 0.01}}
+    r = run_sim("office", RBPFConfig(n_particles=10), seed=0, max_steps=1000, sim_config=sim)
+    t = np.arange(r.n_scans) * r.extra["control_period"]
+    s = trajectory_scores(r.timestamps, r.poses, t, r.truth)
+    d = trajectory_scores(t, r.odometry, t, r.truth)
+    assert s.ate_m < 0.1 and d.ate_m > 4 * s.ate_m
+    g = r.slam.best_map
+    m = map_scores(g.occupied(), g.spec, r.world_occupied, r.world_spec, tolerance_cells=1)
+    assert m.precision > 0.85
+    assert r.slam.texture.has_data
+
+
+def test_slam_cli_sim_writes_texture(tmp_path):
+    pytest.importorskip("pslam_env.envs.slam_env")
+    out = tmp_path / "s"
+    assert _main(["slam", "office", "--particles", "3", "--out", str(out), "--max-scans", "150"]) == 0
+    assert (out / "texture.png").is_file()
+    m = json.loads((out / "metrics.json").read_text())
+    assert {"ate_m", "dead_reckoning_ate_m", "occupied_iou"} <= set(m["summary"])
