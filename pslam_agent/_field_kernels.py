@@ -197,9 +197,10 @@ def _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, m
 
 @njit(cache=True)
 def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_iter, scan_w, mu, P,
-             H_out):
+             H_out, xy_tol=1e-3, rel_tol=1e-4):
     """Levenberg-Marquardt minimisation of ``scan_w * sum (1 - F)^2 + (x - mu)^T P (x - mu)`` from
-    (x, y, th) (``P`` = 0 for pure scan matching). Returns (x, y, th, cost, n_good, iterations);
+    (x, y, th) (``P`` = 0 for pure scan matching). Stops after ``max_iter`` iterations, a step below
+    ``xy_tol`` m (``xy_tol / 2`` rad) or a relative cost decrease below ``rel_tol``. Returns (x, y, th, cost, n_good, iterations);
     ``H_out`` receives the Gauss-Newton Hessian ``scan_w J^T J + P`` at the result."""
     H = np.zeros((3, 3))
     g = np.zeros(3)
@@ -224,13 +225,16 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
         ncost, ngood = _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, nx, ny, nth, scan_w,
                               mu, P, Ht, gt)
         if ncost < cost:
+            gain = cost - ncost
             x, y, th, cost, n_good = nx, ny, nth, ncost, ngood
             for a in range(3):
                 g[a] = gt[a]
                 for b in range(3):
                     H[a, b] = Ht[a, b]
             lam = max(lam * 0.5, 1e-7)
-            if abs(d[0]) < 3e-4 and abs(d[1]) < 3e-4 and abs(d[2]) < 1.5e-4:
+            # converged: sub-millimetre step, or a negligible decrease of the cost
+            if (abs(d[0]) < xy_tol and abs(d[1]) < xy_tol and abs(d[2]) < 0.5 * xy_tol) \
+                    or gain < rel_tol * cost:
                 break
         else:
             lam *= 5.0

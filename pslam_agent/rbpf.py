@@ -182,6 +182,7 @@ class RBPF:
         self.n_searches = 0
         self.texture = TextureMap() if texture else None
         self.timing = {"predict": 0.0, "match": 0.0, "map_update": 0.0, "resample": 0.0}
+        self.peak_tiles = 0
 
     # ------------------------------------------------------------------ estimates
     @property
@@ -229,6 +230,10 @@ class RBPF:
         """Map data in use (tiles) plus tile tables."""
         return self.store.memory_bytes() + sum(g.table.nbytes for g in self.grids)
 
+    def peak_map_bytes(self) -> int:
+        """Largest tile data held at the end of any step so far, plus the tile tables."""
+        return self.peak_tiles * self.store.tile_bytes + sum(g.table.nbytes for g in self.grids)
+
     # ------------------------------------------------------------------ the step
     def process(self, odom_pose, ranges, angles, max_range: float, timestamp: float | None = None,
                 colors=None) -> StepInfo:
@@ -256,6 +261,7 @@ class RBPF:
         if self.texture is not None and colors is not None and info.updated:
             self.texture.add_scan(self.store.spec, self.poses[b], ranges, angles, colors, max_range,
                                   cfg.grid.min_range)
+        self.peak_tiles = max(self.peak_tiles, self.store.tiles_in_use)
         if self.tree.n > 50 * self.n + 100000:
             self.nodes = self.tree.compact(self.nodes)
         self.step_count += 1

@@ -26,11 +26,14 @@ from ._field_kernels import grid_search, lm_match  # noqa: F401 (re-exported)
 
 @dataclass(frozen=True)
 class MatcherConfig:
-    """``max_iterations`` of LM; ``min_good_fraction``: below this fraction of endpoints with field
+    """``max_iterations`` of LM, which also stops at a step below ``xy_tolerance`` m (half that in
+    rad) or a relative cost decrease below ``relative_tolerance``; ``min_good_fraction``: below this fraction of endpoints with field
     > 0.3 after LM, run the grid search over ``search_xy`` (m, half-width, step ``search_xy_step``)
     and ``search_theta`` (rad, half-width, step ``search_theta_step``) and restart LM."""
 
     max_iterations: int = 10
+    xy_tolerance: float = 1e-3
+    relative_tolerance: float = 1e-3
     min_good_fraction: float = 0.3
     search_xy: float = 0.15
     search_xy_step: float = 0.05
@@ -84,13 +87,15 @@ class ScanMatcher:
         w = float(scan_weight)
         rx, ry, rth, cost, ng, _ = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
                                             s.resolution, inv_peak, points, x, y, th,
-                                            cfg.max_iterations, w, mu, P, H)
+                                            cfg.max_iterations, w, mu, P, H, cfg.xy_tolerance,
+                                            cfg.relative_tolerance)
         for dth in cfg.theta_starts:
             if dth == 0.0:
                 continue
             H2 = np.zeros((3, 3))
             r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
-                          inv_peak, points, x, y, th + dth, cfg.max_iterations, w, mu, P, H2)
+                          inv_peak, points, x, y, th + dth, cfg.max_iterations, w, mu, P, H2,
+                          cfg.xy_tolerance, cfg.relative_tolerance)
             if r2[3] < cost:
                 rx, ry, rth, cost, ng, _ = r2
                 H = H2
@@ -103,7 +108,8 @@ class ScanMatcher:
                                       self.z_hit, self.z_rand)
             H2 = np.zeros((3, 3))
             r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
-                          inv_peak, points, gx, gy, gth, cfg.max_iterations, w, mu, P, H2)
+                          inv_peak, points, gx, gy, gth, cfg.max_iterations, w, mu, P, H2,
+                          cfg.xy_tolerance, cfg.relative_tolerance)
             searched = True
             if r2[3] < cost:
                 rx, ry, rth, cost, ng, _ = r2
