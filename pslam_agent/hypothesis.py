@@ -201,10 +201,11 @@ class HypothesisLayer:
         rows = np.concatenate([h.rows for h in act])
         cols = np.concatenate([h.cols for h in act])
         idx = np.repeat(np.arange(len(act)), [h.n_cells for h in act])
-        # a cell's prediction is the one of its owner; cells of retired owners were cleared
-        obs = observed[rows, cols]
+        ids = np.repeat(np.array([h.id for h in act]), [h.n_cells for h in act])
+        held = self.owner[rows, cols] == ids          # cells pruned from the layer no longer count
+        obs = observed[rows, cols] & held
         agr = obs & agrees[rows, cols]
-        is_occ = np.concatenate([h.states for h in act]) == 1
+        is_occ = (np.concatenate([h.states for h in act]) == 1) & held
         nb = len(act)
         n_obs = np.bincount(idx, weights=obs, minlength=nb).astype(np.int64)
         n_agr = np.bincount(idx, weights=agr, minlength=nb).astype(np.int64)
@@ -234,6 +235,36 @@ class HypothesisLayer:
                 h.status, h.resolved = CONFIRMED, int(step)
                 confirmed.append(h.id)
         return confirmed, retired
+
+    def prune_disconnected(self, tri, wall_cells: int = 2) -> int:
+        """Drop predictions cut off from the observed free space; returns the cells dropped.
+
+        Passable = observed free, or unknown and predicted free. Predicted-free cells in a
+        4-connected passable component with no observed-free cell (e.g. a room predicted beyond a
+        wall the robot has since seen to be closed) leave the layer, and so do predicted-occupied
+        unknown cells farther than ``wall_cells`` (8-neighbour steps through predicted walls) from
+        the remaining passable space.
+        """
+        tri = self._check(tri)
+        unk = tri < 0
+        pfree = unk & (self.state == 0)
+        passable = ((tri == 0) | pfree).astype(np.uint8)
+        n, lab = cv2.connectedComponents(passable, connectivity=4)
+        anchored = np.zeros(n, bool)
+        anchored[np.unique(lab[tri == 0])] = True
+        anchored[0] = False
+        keep_space = anchored[lab]
+        drop = pfree & ~keep_space
+        pocc = unk & (self.state == 1)
+        near = keep_space.copy()
+        k3 = np.ones((3, 3), np.uint8)
+        for _ in range(int(wall_cells)):
+            near |= cv2.dilate(near.astype(np.uint8), k3).astype(bool) & pocc
+        drop |= pocc & ~near
+        if drop.any():
+            self.state[drop] = -1
+            self.owner[drop] = -1
+        return int(drop.sum())
 
     def retire(self, h: Hypothesis, step: int = 0) -> None:
         """Mark ``h`` retired and remove its cells from the layer."""

@@ -5,7 +5,8 @@ Input: a **tri-state int8 raster** ``[row, col]`` (``1`` occupied, ``0`` free, `
 cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction resolution). Each
 :meth:`StructurePredictor.step` call
 
-0. **verifies** the live hypotheses against the map (:meth:`HypothesisLayer.verify`);
+0. **verifies** the live hypotheses against the map (:meth:`HypothesisLayer.verify`) and drops
+   predictions that new observations have cut off from the free space (``prune_disconnected``);
 1. **targets**: frontier clusters next to predictable unknown space that no live hypothesis covers
    (:mod:`pslam_agent.frontier`), chosen by ``target_strategy``, at most ``max_targets``;
 2. **local structure** S_f: the ``window_m × window_m`` window of the map at the target (centred
@@ -85,7 +86,8 @@ class PredictorConfig:
     ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
     unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
     ``min_shift_frac``: the reference must be at least this × d_s away from the target (f' ≠ f).
-    ``walls_only``: predict as occupied only reference cells on extracted wall lines (not
+    ``prune_disconnected``: drop predictions cut off from the observed free space at every call
+    (:meth:`~pslam_agent.hypothesis.HypothesisLayer.prune_disconnected`). ``walls_only``: predict as occupied only reference cells on extracted wall lines (not
     clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
     (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
     up to this wide separate spaces). ``include_occupied_frontiers``: also
@@ -107,6 +109,7 @@ class PredictorConfig:
     door_m: float = 1.0
     window_shift: float = 0.0
     walls_only: bool = False
+    prune_disconnected: bool = True
     include_occupied_frontiers: bool = False
     retry_known_frac: float = 0.03
     features: FeatureParams = field(default_factory=FeatureParams)
@@ -172,6 +175,7 @@ class StructurePredictor:
         self.layer = HypothesisLayer(spec.shape, cfg.verification)
         self.attempted = np.zeros(spec.shape, bool)   # predictable cells inside a processed window
         self._memo: dict[tuple[int, int], int] = {}
+        self.pruned_cells = 0
         self.features: MapFeatures | None = None
         self._walls: np.ndarray | None = None
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
@@ -230,9 +234,11 @@ class StructurePredictor:
         Passable cells = predicted free (``fill & ref == 0``) or known free. Eroding them with a
         disk of ``door_cells`` diameter D leaves the *cores* of spaces wider than D, separated at
         openings narrower than D (doors); every passable cell then joins the core it is reached from
-        first when all cores grow together one 8-neighbour step at a time (a geodesic Voronoi split:
-        a door is shared at its middle, a room keeps its corners). The space is the core region(s)
-        containing the frontier ``seeds``. The prediction keeps the space's predicted-free cells
+        first when all cores grow together one 8-neighbour step at a time, for ``D/2 + 1`` steps (a
+        geodesic Voronoi split: a room's corners are ``D/2`` Chebyshev steps from its core and are
+        kept, while cells beyond a door are more than ``D/2`` steps away, so a stretch of corridor
+        with no core of its own — cut by the window's edge — is not absorbed through the door).
+        The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the space's predicted-free cells
         plus the predicted-occupied cells within ``wall_cells`` (geodesic 8-neighbour steps) of
         them (its walls).
         """
@@ -245,7 +251,7 @@ class StructurePredictor:
             lab = lab.astype(np.uint16)
             pb = passable.astype(bool)
             k3 = np.ones((3, 3), np.uint8)
-            for _ in range(2 * door_cells):     # grow every core over the passable cells (a few steps)
+            for _ in range(door_cells // 2 + 1):   # grow every core over the passable cells, D/2 + 1 steps
                 grown = cv2.dilate(lab, k3)
                 new = (lab == 0) & pb & (grown > 0)
                 if not new.any():
@@ -277,6 +283,8 @@ class StructurePredictor:
         tri = self._check(tri)
         ta = time.perf_counter()
         confirmed, retired = self.layer.verify(tri, step)
+        if cfg.prune_disconnected:
+            self.pruned_cells += self.layer.prune_disconnected(tri, cfg.wall_cells)
         tb = time.perf_counter()
         self.timing["verify"] += tb - ta
         pred_unknown = predictable_unknown(tri, self.min_unknown) & (self.layer.state < 0)
