@@ -1,0 +1,96 @@
+"""Hit-rate metrics on hand-made rasters, pruning, and a short end-to-end run through the CLI."""
+import json
+
+import numpy as np
+import pytest
+
+from pslam_agent.hitrate import HitRecorder, pooled, score, table_row
+from pslam_agent.hypothesis import HypothesisLayer
+from pslam_agent.registration import RigidTransform
+from pslam_env.geometry import GridSpec
+
+SPEC = GridSpec(0.1, 0.0, 0.0, 10, 10)
+
+
+def test_score_strict_and_tolerance():
+    final = np.zeros((10, 10), np.int8)
+    final[5, :] = 1                                     # observed wall on row 5
+    first = np.full((10, 10), -1, np.int8)
+    first[4, 0:4] = 1                                   # predicted wall one row low: wrong strictly
+    first[5, 4:8] = 1                                   # predicted wall in place: right
+    first[7, 0:6] = 0                                   # predicted floor: right
+    first[5, 8:10] = 0                                  # predicted floor on the wall: wrong
+    layer = HypothesisLayer((10, 10))
+    m = score(first, final, np.full((10, 10), -1, np.int8), np.ones((10, 10), bool), SPEC, layer,
+              gt_occ=final == 1)
+    s, t = m["hit"]["strict"], m["hit"]["tolerance1"]
+    assert s["occupied"] == {"cells": 8, "correct": 4, "precision": 0.5}
+    assert s["free"]["cells"] == 8 and s["free"]["correct"] == 6
+    assert s["accuracy"] == pytest.approx(10 / 16)
+    assert t["occupied"]["precision"] == 1.0                       # one row off is within tolerance
+    # (5, 8) is next to the predicted wall at (5, 7): tolerated; (5, 9) is not
+    assert t["free"]["correct"] == 7
+    g = m["ground_truth"]["strict"]
+    assert g["occupied"]["tp"] == 4 and g["occupied"]["fp"] == 4 and g["occupied"]["fn"] == 6
+    assert m["area"]["predicted_m2"] == pytest.approx(16 * 0.01)
+    row = table_row("x", m)
+    assert row.startswith("| x |") and " 50.0 (8)" in row
+    p = pooled([m, m])
+    assert p["hit"]["strict"]["occupied"]["cells"] == 16
+    assert p["hit"]["strict"]["occupied"]["precision"] == 0.5
+
+
+def test_recorder_keeps_prediction_at_first_observation():
+    rec = HitRecorder((4, 4))
+    tri = np.full((4, 4), -1, np.int8)
+    state = np.full((4, 4), -1, np.int8)
+    state[0, 0] = 1
+    rec.observe(tri, state)
+    tri[0, 0] = 0                       # observed (free) while predicted occupied
+    rec.observe(tri, state)
+    state[0, 0] = 0                     # a later change of the layer does not rewrite history
+    rec.observe(tri, state)
+    assert rec.first_pred[0, 0] == 1
+
+
+def test_prune_drops_predictions_behind_an_observed_wall():
+    tri = np.full((20, 30), -1, np.int8)
+    tri[:, :10] = 0
+    tri[:, 10] = 1                                    # the wall is now fully observed
+    layer = HypothesisLayer(tri.shape)
+    rr, cc = np.mgrid[0:20, 11:30]
+    st = np.where(cc == 20, 1, 0).astype(np.int8)
+    layer.add(np.full(tri.shape, -1, np.int8), rr.ravel(), cc.ravel(), st.ravel(), 0.9,
+              RigidTransform(0, 0, 0), (0, 11, 20, 19), (0, 0))
+    assert layer.prune_disconnected(tri) == 20 * 19
+    assert (layer.state == -1).all()
+    # with an opening in the wall the predicted room (up to and including its predicted far wall,
+    # column 20) stays; the cells behind that predicted wall are cut off and go
+    tri[5:9, 10] = 0
+    layer2 = HypothesisLayer(tri.shape)
+    layer2.add(np.full(tri.shape, -1, np.int8), rr.ravel(), cc.ravel(), st.ravel(), 0.9,
+               RigidTransform(0, 0, 0), (0, 11, 20, 19), (0, 0))
+    assert layer2.prune_disconnected(tri) == 20 * 9
+    assert (layer2.state[:, 11:20] == 0).all() and (layer2.state[:, 20] == 1).all()
+    assert (layer2.state[:, 21:] == -1).all()
+
+
+def test_cli_predict_short_office_run(tmp_path):
+    from pslam_cli.main import main
+
+    rc = main(["predict", "office", "--max-steps", "700", "--out", str(tmp_path), "--scale", "1"])
+    assert rc == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert {"hit", "ground_truth", "hypotheses", "area", "timing", "config"} <= set(m)
+    assert m["config"]["prediction_resolution"] == pytest.approx(0.1)
+    assert (tmp_path / "predict.png").stat().st_size > 1000
+    assert "| office |" in (tmp_path / "hitrate.md").read_text()
+
+
+def test_cli_bad_input(capsys):
+    from pslam_cli.main import main
+
+    assert main(["predict", "no_such_world", "--out", "/tmp/x"]) == 2
+    assert "error" in capsys.readouterr().err
+    assert main(["eval", "hitrate", "--worlds", "gen:3-1"]) == 2
+    assert main(["predict", "office", "--every", "0", "--max-steps", "5"]) == 2
