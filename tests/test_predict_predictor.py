@@ -112,10 +112,14 @@ def test_no_repetition_gives_no_accepted_hypothesis():
     vps = [(x, 8.0) for x in np.arange(1.6, 11.5, 0.5)] + [(1.85, 6.2), (3.0, 4.5), (4.2, 3.0)]
     tri = np.where(_visible(occ, vps), truth, -1).astype(np.int8)
     p = _run(tri)
+    # at the default threshold nothing is accepted: the best match (a generic wall-and-corner
+    # continuation, Ψ ≈ 0.66) is rejected
+    assert p.hypotheses == []
+    assert any(a.reason == "psi below threshold" for a in p.attempts)
+    # with a permissive threshold at most a sliver (< 2 m²) is predicted, and it is right
+    p = _run(tri, PredictorConfig(max_targets=6, psi_threshold=0.5))
     st = p.layer.state
     pred = p.layer.predicted_mask(tri)
-    # the visited room is not pasted into the other one: at most a sliver of generic wall-and-floor
-    # continuation (< 2 m²) is predicted, and that is right
     assert pred.sum() * RES ** 2 < 2.0, pred.sum()
     if pred.any():
         assert (st[pred] == truth[pred]).mean() > 0.9
