@@ -105,7 +105,8 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=limit, desc=f"{base.sim.world.name} {explorer} seed {seed}", unit="step", leave=False)
+        bar = tqdm(total=limit, desc=f"{base.sim.world.name} {explorer} seed {seed}", unit="step", leave=False,
+                   mininterval=1.0)
     finished = False
     step = 0
     for step in range(1, limit + 1):

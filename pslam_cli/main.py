@@ -14,7 +14,8 @@ import importlib
 import sys
 
 #: Modules that contribute subcommands through ``register(subparsers)``.
-SUBCOMMAND_MODULES = ("pslam_cli.drive_cmd", "pslam_cli.slam_cmd", "pslam_cli.predict_cmd", "pslam_cli.reproduce_cmd")
+SUBCOMMAND_MODULES = ("pslam_cli.drive_cmd", "pslam_cli.slam_cmd", "pslam_cli.predict_cmd", "pslam_cli.reproduce_cmd",
+                      "pslam_cli.compare_cmd")
 
 
 class CommandError(Exception):
