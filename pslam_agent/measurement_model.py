@@ -33,7 +33,7 @@ class MeasurementConfig:
     z_hit: float = 0.95
     z_rand: float = 0.05
     min_range: float = 0.1
-    max_match_range: float = 20.0
+    max_match_range: float = 15.0
     beam_step: int = 1
 
 

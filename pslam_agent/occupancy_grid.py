@@ -15,20 +15,26 @@ Each cell stores
 * its **log-odds** ``l = log(p / (1 - p))`` as int8 fixed point (``LOGODDS_SCALE`` = 32 steps per
   unit, |l| < 3.97, i.e. p in [0.019, 0.981]), clamped to ``[l_min, l_max]``;
 * the **mean position of the beam endpoints** that fell in it (x/y offsets in 1/64 cell and a hit
-  count, packed in a uint16; the running mean stops after ``max_hits`` <= 15), as GMapping keeps: walls are
-  located to sub-cell precision, free of the half-cell quantisation and erosion bias of cell centres;
+  count, packed in a uint16; the running mean stops after ``max_hits`` <= 15), as GMapping keeps:
+  walls are located to sub-cell precision, free of the half-cell quantisation and erosion bias of
+  cell centres;
 * a **likelihood field** value (uint16): the sum, over the *occupied* cells (``l > l_field``)
   around it, of a Gaussian kernel of the distance to their mean hit (kernel centre quantised to
   1/16 cell). It is maintained incrementally: when a cell crosses ``l_field`` or its quantised mean
   moves, its kernel is removed / added (exact integer arithmetic), so scan matching reads one
   smooth value per beam (see :mod:`pslam_agent.measurement_model`) instead of searching a window.
 
+That is ``CELL_BYTES`` = 5 bytes per cell (a 16 x 16 tile: 1280 bytes), against 4 for a plain
+float32 grid; sharing is what saves memory. Cells are written only when their value changes
+(saturated free / occupied cells with a frozen hit mean are skipped), so re-observing known space
+does not copy tiles. Pool capacity is reserved as lazily committed zero pages: unused capacity
+costs address space, not resident memory.
+
 Ray integration (:meth:`OccupancyGrid.integrate_scan`) is the inverse sensor model of Probabilistic
 Robotics (table 9.2) with a Bresenham ray (seed 001's ``bresenham2D``) per beam, in one numba
 kernel: cells the beam passes get ``l_free`` (except the last ``hit_margin_cells`` before a hit),
-the endpoint cell gets ``l_occ``; beams at or beyond
-the max range ("no return") and beams longer than ``usable_range`` only clear free space up to
-``usable_range``; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
+the endpoint cell gets ``l_occ``; beams at or beyond the max range ("no return") and beams longer
+than ``usable_range`` only clear free space up to ``usable_range``; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
 several beams of one scan is updated once per beam (the usual per-beam formulation).
 
 Extent: with ``bounds`` known up front the grid is fixed (scans beyond it are clipped); otherwise it
@@ -80,7 +86,7 @@ class GridConfig:
     field_radius_sigmas: float = 2.5
     bounds: tuple[float, float, float, float] | None = None
     min_range: float = 0.05
-    usable_range: float = 20.0
+    usable_range: float = 15.0
     hit_margin_cells: int = 1
     max_hits: int = 5
     initial_capacity_tiles: int = 1 << 19

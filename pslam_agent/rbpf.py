@@ -7,28 +7,36 @@ best one at the end, can be read back.
 
 One step (:meth:`RBPF.process`), given the odometry pose and the scan:
 
-1. **Predict**: every particle's pose is drawn from the odometry motion model
+1. **Predict**: each particle's noise-free odometry prediction ``x'`` (its pose composed with the
+   odometry increment) and the motion model's covariance ``Sigma_u`` there (the Probabilistic
+   Robotics odometry model's ``rot1, trans, rot2`` noise pushed through the motion Jacobian,
+   :func:`pslam_agent.motion_model.motion_covariance`); a motion-model sample is drawn too
    (:func:`pslam_agent.motion_model.sample_motion`).
-2. **Improved proposal** (Grisetti et al. 2007; ``proposal="improved"``): the sample is refined by
-   matching the scan against the particle's own map (:mod:`pslam_agent.scan_matching`). The new pose
-   is drawn from a Gaussian around the match whose covariance is the match's ``sigma^2 (J^T J)^-1``
-   times ``proposal_noise_scale`` (0 gives GMapping's implementation, which takes the match itself).
-   If the match is poor (few endpoints near obstacles), the motion sample is kept, as GMapping does.
-   ``proposal="motion"`` skips matching (plain SIR: sample from the motion model, weight by the
-   likelihood).
+2. **Improved proposal** (Grisetti et al. 2007, ``proposal="improved"``): the target
+   ``p(z | x, m) p(x | x', u)`` is maximised by Levenberg-Marquardt on the particle's own map,
+   ``scan_weight * sum (1 - F)^2 + (x - x')^T Sigma_u^-1 (x - x')``
+   (:mod:`pslam_agent.scan_matching`), and the new pose is drawn from the Gaussian approximation
+   ``N(x*, proposal_noise_scale^2 H^-1)`` of the proposal at the optimum (``H`` the Gauss-Newton
+   Hessian). The paper finds ``x*`` by scan matching *from* the motion sample and ignores the
+   motion term in the optimum; we keep the prior, which matters when odometry is locally better
+   than the scan (translation in corridors) and makes the match a proper MAP estimate. If the
+   match is poor (few endpoints near obstacles) the motion sample is kept, as GMapping does.
+   ``proposal="motion"`` skips matching (plain SIR: motion sample, weighted by the likelihood),
+   which needs many more particles.
 3. **Weight**: ``log w += likelihood_gain * log p(z | x, m)`` with the likelihood-field model
-   (:mod:`pslam_agent.measurement_model`) at the new pose. For the improved proposal this is the
-   usual approximation of the normaliser ``eta = int p(z | x, m) p(x | x', u) dx`` by its value at
-   the mode. ``likelihood_gain`` < 1 (GMapping's ``1 / ogain``) tempers the overconfidence of
-   treating neighbouring beams as independent.
+   (:mod:`pslam_agent.measurement_model`) at the new pose: the usual approximation of the
+   improved proposal's normaliser ``eta = int p(z | x, m) p(x | x', u) dx`` by its integrand's
+   scan term near the mode (GMapping does the same). ``likelihood_gain`` < 1 (GMapping's
+   ``1 / ogain``) tempers the overconfidence of treating neighbouring beams as independent.
 4. **Map update**: the scan is integrated into each particle's map at its new pose *before*
    resampling, so duplicated particles share the updated map instead of each copying it.
-   Following GMapping's ``linearUpdate`` / ``angularUpdate``, steps 2-4 run only once the odometry
-   has moved ``linear_update`` m or turned ``angular_update`` rad since the last processed scan;
-   in between, particles follow the odometry (noise-free increment) and the pose is still reported.
-   Both default to 0 (every scan processed).
+   Following GMapping's ``linearUpdate`` / ``angularUpdate``, steps 2-4 can be limited to scans
+   after the odometry moved ``linear_update`` m or turned ``angular_update`` rad since the last
+   processed scan; in between, particles follow the odometry (noise-free increment) and a pose is
+   still reported for every scan. Both default to 0 (every scan processed): the subsampled CARMEN
+   logs already hold one scan per ~0.7 m / 20 deg (intel), and gating costs accuracy on freiburg.
 5. **Resample** when ``Neff = 1 / sum w^2`` drops below ``resample_threshold * N`` (systematic by
-   default; weights reset to uniform).
+   default; weights reset to uniform). Copies share their parent's map tiles and trajectory.
 
 Estimates: :attr:`best_index` (largest weight), :meth:`best_pose`, :meth:`mean_pose` (weighted mean,
 circular mean of the heading), :meth:`trajectory` (a particle's full smoothed path).
@@ -209,6 +217,8 @@ class RBPF:
 
     @property
     def best_map(self) -> OccupancyGrid:
+        """The best particle's map. It belongs to the filter (released when the particle dies at a
+        resampling): ``copy()`` it to keep it across later steps."""
         return self.grids[self.best_index]
 
     def neff(self) -> float:
@@ -306,6 +316,7 @@ class RBPF:
             self.poses = apply_increment(self.poses, r1, tr, r2)
             return StepInfo(step, False, False, self.neff(), 0, float("nan"))
 
+        t_start = time.perf_counter()
         base = self.last_update_odom
         n = self.n
         # noise-free prediction (skipped steps already followed the odometry), and motion samples
@@ -316,6 +327,7 @@ class RBPF:
         sampled = _perturb(pred, noisy, np.array(rel))
 
         t0 = time.perf_counter()
+        self.timing["predict"] += t0 - t_start
         pts = scan_points(ranges, angles, max_range, cfg.measurement)
         ll = np.zeros(n)
         fractions = np.zeros(n)

@@ -137,6 +137,12 @@ def _run_world(args, cfg, tqdm) -> dict:
     g = r.slam.best_map
     maps = {f"tolerance_{k}": map_scores(g.occupied(), g.spec, r.world_occupied, r.world_spec,
                                          tolerance_cells=k).as_dict() for k in (0, 1)}
+    # the same, restricted to the part of the world the robot observed (known cells, dilated by 2)
+    region = observed_region(g, r.world_spec)
+    for k in (0, 1):
+        maps[f"observed_tolerance_{k}"] = map_scores(g.occupied(), g.spec, r.world_occupied,
+                                                     r.world_spec, tolerance_cells=k,
+                                                     region=region).as_dict()
     info = {"world": r.world_name, "route": r.extra["route"], "steps": r.n_scans,
             "particles": cfg.n_particles, "seed": args.seed, "ms_per_scan": round(r.ms_per_scan, 3),
             "real_time_factor": round(r.n_scans * r.extra["control_period"] / max(r.seconds, 1e-9), 2)}
@@ -145,10 +151,23 @@ def _run_world(args, cfg, tqdm) -> dict:
                            "ate_ratio": round(d.ate_m / max(s.ate_m, 1e-12), 2),
                            "rpe_trans_m": round(s.rpe_trans_m, 4), "rpe_rot_deg": round(s.rpe_rot_deg, 3),
                            "occupied_iou": round(maps["tolerance_0"]["iou"], 4),
-                           "occupied_iou_tol1": round(maps["tolerance_1"]["iou"], 4)}}
+                           "occupied_iou_tol1": round(maps["tolerance_1"]["iou"], 4),
+                           "observed_occupied_iou": round(maps["observed_tolerance_0"]["iou"], 4),
+                           "observed_occupied_iou_tol1": round(maps["observed_tolerance_1"]["iou"], 4)}}
     from pslam_io.tum import Trajectory
     return {"slam": r.slam, "timestamps": r.timestamps, "poses": r.poses, "online": r.online_poses,
             "odometry": r.odometry, "ref": Trajectory(t, r.truth), "colors": True, "metrics": metrics}
+
+
+def observed_region(grid, spec, dilate_cells: int = 2) -> np.ndarray:
+    """Cells of ``spec`` that ``grid`` has observed (free or occupied), dilated by a few cells."""
+    import cv2
+
+    from pslam_agent.metrics import resample_to
+
+    known = resample_to(grid.tri_state() >= 0, grid.spec, spec)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_cells + 1, 2 * dilate_cells + 1))
+    return cv2.dilate(known.astype(np.uint8), k).astype(bool)
 
 
 def _rtf(ts, seconds) -> float:
