@@ -90,3 +90,15 @@ def test_intel_excerpt_bounded_error():
     assert s.ate_m < 0.25
     assert s.rpe_trans_m < 0.03
     assert s.rpe_rot_deg < 0.6
+
+
+def test_trajectory_tree_compaction_keeps_paths():
+    _, truth, odo, angles, scans = _synthetic_run(n_steps=40)
+    slam = _run(odo, angles, scans, seed=0, n=8)
+    before = [slam.trajectory(i)[1] for i in range(8)]
+    n_nodes = slam.tree.n
+    slam.nodes = slam.tree.compact(slam.nodes)
+    assert slam.tree.n < n_nodes
+    for i in range(8):
+        assert np.array_equal(slam.trajectory(i)[1], before[i])
+    assert len(slam.trajectory()[0]) == 40
