@@ -51,6 +51,7 @@ class FeatureParams:
     pieces this close in direction / perpendicular offset are one wall. ``min_corner_angle_deg``:
     lines closer than this to parallel do not make corners. ``corner_tol``: how far (cells) the
     intersection may lie beyond a segment's end. ``min_arm``: shortest arm (cells) of a corner.
+    ``use_ends``: also use free wall ends as one-armed control points (:func:`extract_ends`).
     """
 
     hough_threshold: int = 8
@@ -62,6 +63,7 @@ class FeatureParams:
     min_corner_angle_deg: float = 30.0
     corner_tol: float = 2.5
     min_arm: float = 4.0
+    use_ends: bool = False
 
     def __post_init__(self):
         for name in ("min_length", "max_gap", "merge_offset", "corner_tol", "min_arm", "hough_theta_deg"):
@@ -325,8 +327,45 @@ def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corner
     return Corners(np.concatenate(xy), phi, np.concatenate(opening), np.concatenate(pairs))
 
 
+def extract_ends(lines: Lines, corners: Corners, params: FeatureParams | None = None) -> Corners:
+    """Free wall ends (door jambs, wall stubs) as one-armed control points.
+
+    Each segment end farther than ``corner_tol + 1`` cells from every corner is an end ``(X, φ)``
+    with its arm ``φ`` pointing from the end into the segment; it is stored like a corner with
+    ``phi = (φ, φ)`` and ``opening = 0`` and ``lines = (i, -1)``, so that ends match only ends
+    (their opening angles agree) and one end correspondence fixes a rigid transform as a corner does.
+    """
+    p = params or FeatureParams()
+    n = len(lines)
+    if n == 0:
+        return Corners.empty()
+    pts = np.concatenate([lines.p0, lines.p1])                     # (2n, 2)
+    d = lines.direction
+    arm = np.concatenate([np.arctan2(d[:, 1], d[:, 0]), np.arctan2(-d[:, 1], -d[:, 0])])
+    seg = np.concatenate([np.arange(n), np.arange(n)])
+    if len(corners):
+        dist = np.hypot(*(pts[:, None, :] - corners.xy[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+        free = dist > p.corner_tol + 1.0
+    else:
+        free = np.ones(len(pts), bool)
+    free &= lines.length[seg] >= p.min_arm
+    a = arm[free]
+    return Corners(pts[free], np.stack([a, a], -1), np.zeros(int(free.sum())),
+                   np.stack([seg[free], np.full(int(free.sum()), -1)], -1))
+
+
 def extract_features(occupied, params: FeatureParams | None = None) -> MapFeatures:
-    """:func:`extract_lines` then :func:`extract_corners` on one raster."""
+    """:func:`extract_lines`, then :func:`extract_corners` and (``params.use_ends``)
+    :func:`extract_ends`, on one raster. ``MapFeatures.corners`` holds the corners followed by the
+    ends (``opening == 0``)."""
+    p = params or FeatureParams()
     occ = _as_occupied(occupied)
-    lines = extract_lines(occ, params)
-    return MapFeatures(lines, extract_corners(lines, params), occ.shape)
+    lines = extract_lines(occ, p)
+    corners = extract_corners(lines, p)
+    if p.use_ends:
+        ends = extract_ends(lines, corners, p)
+        if len(ends):
+            corners = Corners(np.concatenate([corners.xy, ends.xy]), np.concatenate([corners.phi, ends.phi]),
+                              np.concatenate([corners.opening, ends.opening]),
+                              np.concatenate([corners.lines, ends.lines]))
+    return MapFeatures(lines, corners, occ.shape)

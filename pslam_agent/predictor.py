@@ -43,7 +43,7 @@ from .features import FeatureParams, MapFeatures, extract_features
 from .frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from .hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from .registration import RegistrationConfig, register, window_centre
-from .similarity import crop_window, sample_transformed
+from .similarity import crop_window, near_occupied, sample_transformed
 
 
 def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: tuple[int, int] = (0, 0)):
@@ -178,6 +178,7 @@ class StructurePredictor:
         self.pruned_cells = 0
         self.features: MapFeatures | None = None
         self._walls: np.ndarray | None = None
+        self._near: np.ndarray | None = None
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -323,6 +324,7 @@ class StructurePredictor:
                 pred_unknown &= self.layer.state < 0
         self.features = None
         self._walls = None
+        self._near = None
         self.attempts.extend(attempts)
         dt = time.perf_counter() - t0
         self.timing["calls"] += 1
@@ -343,7 +345,9 @@ class StructurePredictor:
         if not inwin.any():
             return TargetAttempt(fr.target, win, 0.0, False, None, "no corner in window",
                                  time.perf_counter() - t0), None
-        res = register(tri, win, corners.subset(inwin), corners, pw, self.reg_config)
+        if self._near is None:
+            self._near = near_occupied(tri)
+        res = register(tri, win, corners.subset(inwin), corners, pw, self.reg_config, self._near)
         t1 = time.perf_counter()
         self.timing["register"] += t1 - t0
         if res.transform is None:

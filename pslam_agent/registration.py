@@ -37,7 +37,8 @@ import numpy as np
 
 from pslam_env.geometry import GridSpec
 from .features import Corners
-from .similarity import (GAIN_, JC_, JS_, OVERLAP_, crop_window, psi_from_counts, score_transforms)
+from .similarity import (GAIN_, JC_, JS_, OVERLAP_, crop_window, near_occupied, psi_from_counts,
+                         psi_tolerant_from_counts, score_transforms)
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,7 @@ class RegistrationConfig:
     min_gain: int = 40
     min_shift: float = 20.0
     min_structure_frac: float = 0.6
-    refine_top: int = 4
+    refine_top: int = 6
     refine_shift: int = 1
     refine_deg: float = 1.0
     refine_step_deg: float = 0.5
@@ -123,7 +124,7 @@ class RegistrationResult:
 
     transform: RigidTransform | None
     psi: float
-    counts: np.ndarray = field(default_factory=lambda: np.zeros(6, np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros(8, np.int64))
     n_candidates: int = 0
     n_valid: int = 0
     seconds: float = 0.0
@@ -182,14 +183,17 @@ def _best(psi, valid, counts):
 
 
 def register(grid, window, target: Corners, reference: Corners, predictable=None,
-             cfg: RegistrationConfig | None = None) -> RegistrationResult:
+             cfg: RegistrationConfig | None = None, near=None) -> RegistrationResult:
     """Registration search for the target window ``(r0, c0, h, w)`` of tri-state ``grid``.
 
     ``target``: corners inside the window (cell coordinates of ``grid``); ``reference``: corners of
     the whole built map. Every compatible pair gives a Γ (:func:`candidate_transforms`); Γs are
     deduplicated (0.25° × 0.5 cell bins of θ and Γ(c)), scored with Ψ over the window
-    (:func:`~pslam_agent.similarity.score_transforms`), and the ``refine_top`` best distinct ones
-    are refined about the window centre. Returns the best transform passing the acceptance tests.
+    (:func:`~pslam_agent.similarity.score_transforms`); the ``refine_top`` distinct ones with the
+    best one-cell-tolerant Ψ (:func:`~pslam_agent.similarity.psi_tolerant_from_counts`, robust to
+    the one-cell error of a corner estimate) are refined about the window centre; the result is the
+    transform of highest exact Ψ passing the acceptance tests. ``near``: precomputed
+    :func:`~pslam_agent.similarity.near_occupied` of ``grid``.
     """
     cfg = cfg or RegistrationConfig()
     t0 = time.perf_counter()
@@ -209,14 +213,18 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
                     np.round(qx / 0.5).astype(np.int64), np.round(qy / 0.5).astype(np.int64)], -1)
     _, first = np.unique(key, axis=0, return_index=True)
     theta, tx, ty = theta[first], tx[first], ty[first]
-    counts = score_transforms(grid, window, theta, tx, ty, predictable)
+    near = near_occupied(grid) if near is None else near
+    counts = score_transforms(grid, window, theta, tx, ty, predictable, near)
     psi = psi_from_counts(counts)
+    rank = psi_tolerant_from_counts(counts)
     shift = _centre_shift(theta, tx, ty, centre)
     n_occ = int((crop_window(np.asarray(grid), window) == 1).sum())
     valid = acceptance_mask(counts, shift, cfg, n_occ)
     n_cand, n_valid = len(theta), int(valid.sum())
     if cfg.refine_top > 0 and valid.any():
-        order = np.argsort(-np.where(valid, psi, -1.0), kind="stable")
+        # rank by the one-cell-tolerant Ψ (a candidate one cell off its best placement still ranks
+        # high), refine the best distinct ones by exact Ψ
+        order = np.argsort(-np.where(valid, rank, -1.0), kind="stable")
         seeds = [k for k in order[:cfg.refine_top * 8] if valid[k]]
         # keep distinct seeds (different pose of the centre by > 2 cells or > 2 deg)
         chosen = []
@@ -245,7 +253,7 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
             tx_r.append(qx1 - (c1 * centre[0] - s1 * centre[1]))
             ty_r.append(qy1 - (s1 * centre[0] + c1 * centre[1]))
         th_r, tx_r, ty_r = np.concatenate(th_r), np.concatenate(tx_r), np.concatenate(ty_r)
-        counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable)
+        counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable, near)
         psi_r = psi_from_counts(counts_r)
         valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), cfg, n_occ)
         theta = np.concatenate([theta, th_r])
@@ -346,7 +354,7 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
         if psi.flat[k] > best[0] or (psi.flat[k] == best[0] and best[1] is not None and key.flat[k] > best[2]):
             yy, xx = divmod(k, I.shape[1])
             T = (float(Tx[xx]) + dx, float(Ty[yy]) + dy)
-            counts = np.array([I.flat[k], JS.flat[k], JC.flat[k], MM.flat[k], G.flat[k], 0], np.int64)
+            counts = np.array([I.flat[k], JS.flat[k], JC.flat[k], MM.flat[k], G.flat[k], 0, 0, 0], np.int64)
             best = (float(psi.flat[k]), (float(th), T, counts), float(key.flat[k]))
     dt = time.perf_counter() - t0
     if best[1] is None:

@@ -27,8 +27,8 @@ import numpy as np
 from numba import njit, prange
 
 #: Columns of the count matrix returned by :func:`score_transforms`.
-COUNT_FIELDS = ("I", "JS", "JC", "overlap", "gain", "gain_occ")
-I_, JS_, JC_, OVERLAP_, GAIN_, GAIN_OCC_ = range(6)
+COUNT_FIELDS = ("I", "JS", "JC", "overlap", "gain", "gain_occ", "near_S", "near_C")
+I_, JS_, JC_, OVERLAP_, GAIN_, GAIN_OCC_, NEAR_S_, NEAR_C_ = range(8)
 
 
 def _check_tristate(a, name: str) -> np.ndarray:
@@ -64,14 +64,14 @@ def dice(S, C, known=None) -> float:
 
 
 def psi_from_counts(counts: np.ndarray) -> np.ndarray:
-    """Ψ per row of a ``(K, 6)`` count matrix from :func:`score_transforms` (0 where undefined)."""
+    """Ψ per row of a ``(K, 8)`` count matrix from :func:`score_transforms` (0 where undefined)."""
     c = np.asarray(counts, np.float64)
     den = c[..., JS_] + c[..., JC_]
     return np.where(den > 0, 2.0 * c[..., I_] / np.maximum(den, 1.0), 0.0)
 
 
 @njit(cache=True, parallel=True)
-def _score_kernel(grid, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
+def _score_kernel(grid, near, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
     H, W = grid.shape
     for k in prange(cs.shape[0]):
         c = cs[k]
@@ -82,20 +82,26 @@ def _score_kernel(grid, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
         n_m = 0
         n_g = 0
         n_go = 0
+        n_ns = 0
+        n_nc = 0
         for i in range(h):
             y = r0 + i
             for j in range(w):
                 x = c0 + j
                 st = np.int8(-1)
+                nt = np.uint8(0)
                 if 0 <= y < H and 0 <= x < W:
                     st = grid[y, x]
+                    nt = near[y, x]
                 qx = c * x - s * y + tx[k]
                 qy = s * x + c * y + ty[k]
                 qc = int(math.floor(qx + 0.5))
                 qr = int(math.floor(qy + 0.5))
                 rs = np.int8(-1)
+                nr = np.uint8(0)
                 if 0 <= qr < H and 0 <= qc < W:
                     rs = grid[qr, qc]
+                    nr = near[qr, qc]
                 if rs < 0:
                     continue
                 if st >= 0:
@@ -104,8 +110,12 @@ def _score_kernel(grid, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
                         n_js += 1
                         if rs == 1:
                             n_i += 1
+                        if nr:
+                            n_ns += 1
                     if rs == 1:
                         n_jc += 1
+                        if nt:
+                            n_nc += 1
                 elif predictable[i, j]:
                     n_g += 1
                     if rs == 1:
@@ -116,17 +126,40 @@ def _score_kernel(grid, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
         out[k, 3] = n_m
         out[k, 4] = n_g
         out[k, 5] = n_go
+        out[k, 6] = n_ns
+        out[k, 7] = n_nc
 
 
-def score_transforms(grid, window, theta, tx, ty, predictable=None) -> np.ndarray:
+def near_occupied(grid, tolerance: int = 1) -> np.ndarray:
+    """uint8 raster: 1 where an occupied cell lies within ``tolerance`` cells (Chebyshev)."""
+    import cv2
+    occ = (np.asarray(grid) == 1).astype(np.uint8)
+    if tolerance <= 0:
+        return occ
+    return cv2.dilate(occ, np.ones((2 * tolerance + 1, 2 * tolerance + 1), np.uint8))
+
+
+def psi_tolerant_from_counts(counts: np.ndarray) -> np.ndarray:
+    """Ψ with a one-cell tolerance, used only to *rank* candidate transforms before refinement:
+    ``Ψ_1 = (near_S + near_C) / (Σ J(S) + Σ J(C̃))`` over M, where ``near_S`` counts target
+    occupied cells with a reference occupied cell within one cell and ``near_C`` the converse
+    (so ``Ψ_1 ∈ [0, 1]``, ``Ψ_1 ≥ Ψ``, and a wall one cell off still scores)."""
+    c = np.asarray(counts, np.float64)
+    den = c[..., JS_] + c[..., JC_]
+    return np.where(den > 0, (c[..., NEAR_S_] + c[..., NEAR_C_]) / np.maximum(den, 1.0), 0.0)
+
+
+def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None) -> np.ndarray:
     """Counts for each transform ``q = R(theta_k) p + (tx_k, ty_k)`` of the target window.
 
     ``grid``: the tri-state map (int8), used both as the target (the window) and as the reference
     (the transformed cells). ``window``: ``(r0, c0, h, w)`` cells (may extend past the map; outside
     is unknown). ``predictable``: bool ``(h, w)``, the unknown target cells a hypothesis may fill
-    (default: every unknown cell). Returns int64 ``(K, 6)`` with columns :data:`COUNT_FIELDS`:
-    ``I``, ``JS``, ``JC``, ``overlap`` (= |M|) over the cells known in both, ``gain`` = predictable
-    target cells whose reference is known, ``gain_occ`` = those whose reference is occupied.
+    (default: every unknown cell). ``near``: :func:`near_occupied` of ``grid`` (computed if None).
+    Returns int64 ``(K, 8)`` with columns :data:`COUNT_FIELDS`: ``I``, ``JS``, ``JC``, ``overlap``
+    (= |M|) over the cells known in both, ``gain`` = predictable target cells whose reference is
+    known, ``gain_occ`` = those whose reference is occupied, ``near_S`` / ``near_C`` = target /
+    reference occupied cells (in M) with an occupied cell of the other within one cell.
     """
     grid = np.ascontiguousarray(_check_tristate(grid, "grid"), np.int8)
     r0, c0, h, w = (int(v) for v in window)
@@ -140,9 +173,14 @@ def score_transforms(grid, window, theta, tx, ty, predictable=None) -> np.ndarra
     theta = np.atleast_1d(np.asarray(theta, np.float64))
     tx = np.ascontiguousarray(np.broadcast_to(np.asarray(tx, np.float64), theta.shape))
     ty = np.ascontiguousarray(np.broadcast_to(np.asarray(ty, np.float64), theta.shape))
-    out = np.zeros((len(theta), 6), np.int64)
+    if near is None:
+        near = near_occupied(grid)
+    near = np.ascontiguousarray(near, np.uint8)
+    if near.shape != grid.shape:
+        raise ValueError(f"near must have the grid's shape {grid.shape}, got {near.shape}")
+    out = np.zeros((len(theta), 8), np.int64)
     if len(theta):
-        _score_kernel(grid, r0, c0, h, w, predictable, np.cos(theta), np.sin(theta), tx, ty, out)
+        _score_kernel(grid, near, r0, c0, h, w, predictable, np.cos(theta), np.sin(theta), tx, ty, out)
     return out
 
 
