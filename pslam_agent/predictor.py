@@ -81,7 +81,10 @@ class PredictorConfig:
     """Predictor parameters.
 
     ``window_m``: side d_s of the target window (m). ``psi_threshold``: accept a hypothesis when
-    the best Ψ reaches it. ``max_targets``: targets per call. ``target_strategy``: ``size``,
+    the best Ψ reaches it; the default 0.8 is the lowest threshold whose pooled hit rates over the
+    office and generated offices 0-4 (``pslam eval threshold``) keep the 1-cell-tolerance
+    predicted-occupied precision ≥ 95 % and the hypothesis hit rate ≥ 90 %, i.e. the one that
+    predicts the most area under those two bounds. ``max_targets``: targets per call. ``target_strategy``: ``size``,
     ``nearest`` or ``size_over_distance`` (:func:`~pslam_agent.frontier.select_targets`).
     ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
     unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
