@@ -8,6 +8,8 @@ Per control step (:meth:`PSlamAgent.observe`):
 3. every ``predict_every`` steps, coarsen the best particle's map to the prediction resolution
    and run the structure predictor on it (:class:`~pslam_agent.predictor.StructurePredictor`):
    it verifies the live hypotheses and adds new ones (seed 000's H(m^(best), x^(best), ...)).
+   The hypotheses then feed the particle weights through S2
+   (:mod:`pslam_agent.hypothesis_model`; ``s2.weight = 0`` gives back plain RBPF exactly).
 
 The agent is told its start pose (the paper's star); the map frame is then the world frame, so
 its maps can be scored cell by cell against a world's ground-truth raster. With ``bounds`` the
@@ -20,6 +22,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pslam_agent.hypothesis_model import HypothesisMeasurementModel, S2Config
 from pslam_agent.motion_model import EncoderGyroOdometry, WheelParams
 from pslam_agent.predictor import PredictorConfig, StructurePredictor, downsample_tristate
 from pslam_agent.rbpf import RBPF, RBPFConfig
@@ -32,7 +35,8 @@ class AgentConfig:
     ``prediction``: run the structure predictor. ``predict_every``: steps between predictor calls.
     ``prediction_factor``: the prediction raster is the SLAM grid coarsened by this integer factor
     (0.05 m × 2 = 0.1 m by default). ``predictor``: its parameters. ``use_gyro``: yaw from the gyro
-    (seed 001) rather than from the wheel difference."""
+    (seed 001) rather than from the wheel difference. ``s2``: the hypotheses' sensor model in the
+    particle weights (``weight = 0``: plain RBPF)."""
 
     particles: int = 30
     rbpf: RBPFConfig = field(default_factory=RBPFConfig)
@@ -41,6 +45,7 @@ class AgentConfig:
     prediction_factor: int = 2
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
     use_gyro: bool = True
+    s2: S2Config = field(default_factory=S2Config)
 
 
 class PSlamAgent:
@@ -73,6 +78,9 @@ class PSlamAgent:
         self._tri_cache = None
         self.timing = {"slam": 0.0, "predict": 0.0}
         self.last_prediction = None
+        self.s2 = HypothesisMeasurementModel(c.s2)
+        if c.prediction and c.s2.weight > 0:
+            self.rbpf.weight_hook = self._s2_log_likelihood
 
     # ------------------------------------------------------------------ stream
     def observe(self, obs: dict):
@@ -94,9 +102,16 @@ class PSlamAgent:
                 self.predictor = StructurePredictor(spec, c.predictor)
                 self._pred_spec = spec
             self.last_prediction = self.predictor.step(coarse, self.pose[:2], self.steps)
+            if c.s2.weight > 0:
+                self.s2.update(self.predictor.layer.state, coarse, spec)
             self.timing["predict"] += time.perf_counter() - t1
         self.steps += 1
         return info
+
+    def _s2_log_likelihood(self, poses: np.ndarray, points_sensor: np.ndarray) -> np.ndarray:
+        """The RBPF's weight hook: ``weight · log S2`` per particle."""
+        ll, _ = self.s2.log_likelihood(poses, points_sensor)
+        return self.config.s2.weight * ll
 
     # ------------------------------------------------------------------ estimates and maps
     @property

@@ -190,6 +190,9 @@ class RBPF:
         self.n_searches = 0
         self.texture = TextureMap() if texture else None
         self.timing = {"predict": 0.0, "match": 0.0, "map_update": 0.0, "resample": 0.0}
+        #: optional ``f(poses (n, 3), points_sensor (M, 2)) -> (n,)`` extra log-likelihood added to
+        #: the weights (scaled by ``likelihood_gain``), e.g. P-SLAM's S2; None = plain RBPF
+        self.weight_hook = None
         self.peak_tiles = 0
 
     # ------------------------------------------------------------------ estimates
@@ -362,6 +365,9 @@ class RBPF:
                 if cfg.proposal != "improved":
                     fractions[i] = good / len(pts)
             self.log_w += cfg.likelihood_gain * (ll - ll.max())
+            if self.weight_hook is not None:      # P-SLAM's S2 term (pslam_agent.hypothesis_model)
+                extra = np.asarray(self.weight_hook(self.poses, pts), np.float64)
+                self.log_w += cfg.likelihood_gain * (extra - extra.max())
             self.log_w -= self.log_w.max()
         t1 = time.perf_counter()
         # map update before resampling: duplicates then share the updated map

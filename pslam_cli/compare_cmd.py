@@ -1,4 +1,6 @@
-"""``pslam compare explorers``: plain vs prediction-aware frontier exploration over worlds and seeds.
+"""``pslam compare explorers|filters``: experiments that compare agents.
+
+``explorers``: plain vs prediction-aware frontier exploration over worlds and seeds.
 
 Each episode runs in the exploration environment with the P-SLAM agent inside (30 particles by
 default) and no termination at the coverage goal, until the explorer has no frontier left or the
@@ -31,6 +33,17 @@ def register(sub) -> None:
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
     e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
     e.set_defaults(handler=run_compare_explorers)
+    f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
+                        description="Pose error (ATE) and map accuracy of P-SLAM (hypotheses in the particle "
+                                    "weights) vs plain RBPF (S2 weight 0, same seed and sensor stream) along each "
+                                    "world's 'tour' route, at several particle counts.")
+    f.add_argument("--worlds", nargs="+", default=["office", "random"],
+                   help="world names; 'random' means a generated office per seed (default: office random)")
+    f.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30])
+    f.add_argument("--max-steps", type=int, default=1500, help="steps of the route to drive (default: 1500)")
+    f.add_argument("--out", default="out/compare-filters")
+    f.set_defaults(handler=run_compare_filters)
 
 
 def _fmt(stat: dict, digits: int = 1) -> str:
@@ -86,6 +99,62 @@ def run_compare_explorers(args) -> int:
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
+    (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
+    (out / "results.json").write_text(json.dumps(results, indent=1))
+    print(header)
+    print("\n".join(md))
+    print(f"\nwrote {out / 'table.md'}, {out / 'results.json'}")
+    return 0
+
+
+def _map_iou(base) -> float:
+    """Occupied-cell IoU (1-cell tolerance) of the agent's observed map vs the true walls,
+    over the cells it observed."""
+    from pslam_agent.metrics import map_scores
+
+    observed, _, spec = base.agent.combined()
+    region = observed >= 0
+    return map_scores(observed == 1, spec, base.truth == 1, spec, tolerance_cells=1, region=region).iou
+
+
+def run_compare_filters(args) -> int:
+    import gymnasium as gym
+
+    import pslam_env  # noqa: F401
+    from pslam_agent.episodes import run_exploration
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows, results = [], []
+    for world in args.worlds:
+        env_id = "PSlam/RandomOffice-Explore-v0" if world == "random" else "PSlam/Office-Explore-v0"
+        kwargs = {} if world == "random" else {"world": world}
+        for n in args.particles:
+            stats = {}
+            for name, weight in (("rbpf", 0.0), ("pslam", 1.0)):
+                ates, ious = [], []
+                for seed in args.seeds:
+                    env = gym.make(env_id, config={"particles": n, "s2_weight": weight, "coverage_goal": 1.0},
+                                   max_episode_steps=args.max_steps, **kwargs)
+                    res = run_exploration(env, "route", seed=seed, max_steps=args.max_steps, progress=True,
+                                          route="tour")
+                    m = res.metrics()
+                    iou = _map_iou(env.unwrapped)
+                    results.append({"world": world, "particles": n, "filter": name, "seed": seed,
+                                    "ate_m": m["ate_m"], "map_iou": round(iou, 4), "steps": m["steps"],
+                                    "hypotheses": m["hypotheses"]})
+                    ates.append(m["ate_m"])
+                    ious.append(iou)
+                    env.close()
+                stats[name] = (np.mean(ates), np.std(ates), np.mean(ious), np.std(ious))
+            r, p = stats["rbpf"], stats["pslam"]
+            rows.append((world, str(n), f"{r[0]:.3f} ± {r[1]:.3f}", f"{p[0]:.3f} ± {p[1]:.3f}",
+                         f"{r[2]:.3f} ± {r[3]:.3f}", f"{p[2]:.3f} ± {p[3]:.3f}"))
+    md = ["| world | particles | ATE RBPF (m) | ATE P-SLAM (m) | map IoU RBPF | map IoU P-SLAM |",
+          "|---|---|---|---|---|---|"] + [f"| {' | '.join(r)} |" for r in rows]
+    header = (f"`pslam compare filters --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
+              f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps}` "
+              f"(mean ± std over seeds; IoU of occupied cells, 1-cell tolerance, over observed cells)")
     (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
     (out / "results.json").write_text(json.dumps(results, indent=1))
     print(header)

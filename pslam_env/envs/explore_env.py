@@ -22,6 +22,7 @@ EXPLORE_CONFIG: dict[str, Any] = {
     "predict_every": 10,          # steps between predictor calls
     "prediction_factor": 2,       # prediction/evaluation raster = SLAM grid (0.05 m) × this
     "predictor": {},              # PredictorConfig overrides
+    "s2_weight": 1.0,             # weight of the hypotheses' sensor model S2 in the particle weights (0: plain RBPF)
     "reward": "prediction",       # "prediction": combined-map accuracy; "coverage": observed cells only
     "wrong_weight": 1.0,          # reward units per m² that newly became wrong
     "collision_penalty": 1.0,     # per step with wall contact
@@ -109,6 +110,7 @@ class PSlamExploreEnv(gym.Env):
 
     # ------------------------------------------------------------------ setup
     def _build_agent(self, start_pose):
+        from pslam_agent.hypothesis_model import S2Config
         from pslam_agent.motion_model import WheelParams
         from pslam_agent.predictor import PredictorConfig
         from pslam_agent.pslam import AgentConfig, PSlamAgent
@@ -121,7 +123,8 @@ class PSlamExploreEnv(gym.Env):
             raise ValueError(f"config.predictor: {e}") from None
         agent_cfg = AgentConfig(particles=int(cfg["particles"]), prediction=bool(cfg["prediction"]),
                                 predict_every=int(cfg["predict_every"]),
-                                prediction_factor=int(cfg["prediction_factor"]), predictor=predictor)
+                                prediction_factor=int(cfg["prediction_factor"]), predictor=predictor,
+                                s2=S2Config(weight=float(cfg["s2_weight"])))
         m = float(cfg["map_margin"])
         xmin, ymin, xmax, ymax = sim.world.bounds
         self.agent = PSlamAgent(WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev),
