@@ -76,6 +76,7 @@ class PSlamAgent:
         self.predictor: StructurePredictor | None = None
         self._pred_spec: GridSpec | None = None
         self._tri_cache = None
+        self._combined_cache = None
         self.timing = {"slam": 0.0, "predict": 0.0}
         self.last_prediction = None
         self.s2 = HypothesisMeasurementModel(c.s2)
@@ -93,6 +94,7 @@ class PSlamAgent:
         info = self.rbpf.process(odom, obs["lidar_ranges"], self.angles, self.max_range,
                                  timestamp=self.steps * self.dt, colors=colors)
         self._tri_cache = None
+        self._combined_cache = None
         t1 = time.perf_counter()
         self.timing["slam"] += t1 - t0
         c = self.config
@@ -102,6 +104,7 @@ class PSlamAgent:
                 self.predictor = StructurePredictor(spec, c.predictor)
                 self._pred_spec = spec
             self.last_prediction = self.predictor.step(coarse, self.pose[:2], self.steps)
+            self._combined_cache = None
             if c.s2.weight > 0:
                 self.s2.update(self.predictor.layer.state, coarse, spec)
             self.timing["predict"] += time.perf_counter() - t1
@@ -138,11 +141,15 @@ class PSlamAgent:
 
     def combined(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
         """``(observed, predicted, spec)`` at the prediction resolution: the coarse observed map
-        (int8 1/0/-1) and the predicted states of its unknown cells (int8 1/0, -1 = no prediction)."""
+        (int8 1/0/-1) and the predicted states of its unknown cells (int8 1/0, -1 = no prediction).
+        Computed once per step; treat the arrays as read-only."""
+        if self._combined_cache is not None:
+            return self._combined_cache
         observed, spec = self.coarse_tri_state()
         predicted = np.full(observed.shape, -1, np.int8)
         if self.predictor is not None and self._pred_spec == spec:
             view = self.predictor.view(observed)
             unk = observed < 0
             predicted[unk] = view[unk]
-        return observed, predicted, spec
+        self._combined_cache = (observed, predicted, spec)
+        return self._combined_cache
