@@ -28,9 +28,17 @@ class RunResult:
 
 
 def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int | None = None,
-            progress=None) -> RunResult:
+            progress=None, drop_no_return: bool = False) -> RunResult:
     """Run SLAM over the scans of a :class:`pslam_io.carmen.CarmenLog` (laser pose = robot pose:
-    the filter estimates the laser's trajectory, which is what the reference TUM files hold)."""
+    the filter estimates the laser's trajectory, which is what the reference TUM files hold).
+
+    ``drop_no_return``: treat readings at or beyond the log's max range (the SICK's 81.83 / 81.91 m
+    "no return" codes: glass, dazzle, open space) as invalid, as GMapping does with readings above
+    its ``maxRange``, instead of letting them clear free space up to ``usable_range``. Dropping them
+    gives maps without the fans of free space seen through windows, but on freiburg-079 it costs
+    accuracy (30 particles, seeds 0-2: ATE 0.47-0.61 m instead of 0.10-0.18 m; the clearing beams
+    remove people and glass reflections from the map), so the default keeps them.
+    """
     scans = log.scans if max_scans is None else log.scans[:max_scans]
     slam = RBPF(config, seed=seed)
     angles_cache = {}
@@ -40,7 +48,10 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
         a = angles_cache.get(key)
         if a is None:
             a = angles_cache[key] = s.angles
-        slam.process(s.pose, s.ranges, a, s.max_range, s.timestamp)
+        ranges = s.ranges
+        if drop_no_return:
+            ranges = np.where(ranges >= s.max_range, 0.0, ranges)
+        slam.process(s.pose, ranges, a, s.max_range, s.timestamp)
         if progress is not None:
             progress(1)
     dt = time.perf_counter() - t0

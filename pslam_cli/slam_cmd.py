@@ -35,6 +35,9 @@ def register(sub) -> None:
                    help="process only the first K scans (log) or control steps (simulator)")
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution in m (default: 0.05)")
     p.add_argument("--route", default=None, help="simulator: route to drive (default: tour, or the first)")
+    p.add_argument("--drop-no-return", action="store_true",
+                   help="log: ignore max-range ('no return') readings instead of clearing free space "
+                        "with them (cleaner maps outside windows, less accurate on freiburg-079)")
     p.set_defaults(handler=run_slam)
 
 
@@ -91,7 +94,7 @@ def _run_log(args, cfg, tqdm) -> dict:
     log = read_carmen(args.source, max_scans=args.max_scans)
     bar = tqdm(total=len(log.scans), desc=f"slam {Path(args.source).name}", unit="scan")
     try:
-        r = run_log(log, cfg, seed=args.seed, progress=bar.update)
+        r = run_log(log, cfg, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return)
     finally:
         bar.close()
     res = {"slam": r.slam, "timestamps": r.timestamps, "poses": r.poses, "online": r.online_poses,
