@@ -36,7 +36,10 @@ class AgentConfig:
     ``prediction_factor``: the prediction raster is the SLAM grid coarsened by this integer factor
     (0.05 m × 2 = 0.1 m by default). ``predictor``: its parameters. ``use_gyro``: yaw from the gyro
     (seed 001) rather than from the wheel difference. ``s2``: the hypotheses' sensor model in the
-    particle weights (``weight = 0``: plain RBPF)."""
+    particle weights (``weight = 0``: plain RBPF). ``trust_bumper``: on a step with the bumper
+    pressed, drop the encoders' translation (they over-count while the wheels slip against the
+    wall), keep the gyro's rotation and widen the motion prior by ``slip_sd`` m, so that scan
+    matching recovers any real sliding along the wall."""
 
     particles: int = 30
     rbpf: RBPFConfig = field(default_factory=RBPFConfig)
@@ -46,6 +49,8 @@ class AgentConfig:
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
     use_gyro: bool = True
     s2: S2Config = field(default_factory=S2Config)
+    trust_bumper: bool = True
+    slip_sd: float = 0.1
 
 
 class PSlamAgent:
@@ -85,14 +90,20 @@ class PSlamAgent:
 
     # ------------------------------------------------------------------ stream
     def observe(self, obs: dict):
-        """Feed one env observation (``encoder_ticks``, ``gyro``, ``lidar_ranges``, ``lidar_colors``)."""
+        """Feed one env observation (``encoder_ticks``, ``gyro``, ``lidar_ranges``, ``lidar_colors``,
+        ``bumper``)."""
         t0 = time.perf_counter()
-        odom = self.odometry.step(obs["encoder_ticks"], obs["gyro"], self.dt) if self.steps else self.odometry.pose
+        ticks = obs["encoder_ticks"]
+        slip_sd = 0.0
+        if self.config.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
+            ticks = np.zeros(2)          # wheels slipping against a wall: encoders lie, the gyro does not
+            slip_sd = self.config.slip_sd
+        odom = self.odometry.step(ticks, obs["gyro"], self.dt) if self.steps else self.odometry.pose
         colors = obs.get("lidar_colors")
         if colors is not None:
             colors = np.asarray(colors).reshape(-1, 3)
         info = self.rbpf.process(odom, obs["lidar_ranges"], self.angles, self.max_range,
-                                 timestamp=self.steps * self.dt, colors=colors)
+                                 timestamp=self.steps * self.dt, colors=colors, extra_xy_sd=slip_sd)
         self._tri_cache = None
         self._combined_cache = None
         t1 = time.perf_counter()

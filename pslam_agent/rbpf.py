@@ -249,8 +249,12 @@ class RBPF:
 
     # ------------------------------------------------------------------ the step
     def process(self, odom_pose, ranges, angles, max_range: float, timestamp: float | None = None,
-                colors=None) -> StepInfo:
+                colors=None, extra_xy_sd: float = 0.0) -> StepInfo:
         """Run one filter step; ``odom_pose`` is the sensor's odometry pose ``(x, y, theta)``.
+
+        ``extra_xy_sd`` (m): extra position uncertainty of this step's odometry, added to the
+        motion model in quadrature (e.g. while a bumper reports wheel slip), so that the scan
+        match, not the odometry prior, decides where the robot went.
 
         The first call places every particle at ``odom_pose`` (the map frame is the odometry frame
         at the first scan, so SLAM and a reference that share the start pose need no alignment).
@@ -264,6 +268,7 @@ class RBPF:
         if self.prev_odom is None:
             info = self._first(odom, ranges, angles, max_range)
         else:
+            self._extra_xy_sd = float(extra_xy_sd)
             info = self._step(odom, ranges, angles, max_range)
         self.prev_odom = odom
         self.timestamps.append(ts)
@@ -328,6 +333,9 @@ class RBPF:
         rel = _rel(base, odom)
         noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, cfg.motion, self.rng)
         sampled = _perturb(pred, noisy, np.array(rel))
+        extra = getattr(self, "_extra_xy_sd", 0.0)
+        if extra > 0:
+            sampled[:, :2] += extra * self.rng.standard_normal((n, 2))
 
         t0 = time.perf_counter()
         self.timing["predict"] += t0 - t_start
@@ -339,6 +347,8 @@ class RBPF:
             base_poses = pred.copy()
             base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
             cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)
+            if extra > 0:
+                cov[:, :2, :2] += extra ** 2 * np.eye(2)
             info_m = np.linalg.inv(cov)
             z = self.rng.standard_normal((n, 3))
             new = sampled.copy()

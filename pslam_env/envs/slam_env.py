@@ -85,6 +85,7 @@ class PSlamEnv(gym.Env):
     | ``lidar_colors`` | (3N,) uint8 | RGB of the wall each beam hit, interleaved (``.reshape(-1, 3)`` gives (N, 3)); 0 for none |
     | ``encoder_ticks`` | (2,) int32 | [left, right] encoder ticks since the previous step (slip included) |
     | ``gyro`` | (K,) float32 | yaw-rate samples (rad/s, CCW), evenly spaced over the step (K = period × rate) |
+    | ``bumper`` | (1,) int8 | 1 when the bumper ring touched a wall during the step (the P3-DX's bumpers): the encoders may be slipping |
 
     Beam i points at ``env.unwrapped.lidar.config.angles()[i]`` radians, counter-clockwise from the
     heading (first beam at -fov/2, as in CARMEN). Wheel geometry for odometry:
@@ -156,6 +157,7 @@ class PSlamEnv(gym.Env):
             "lidar_colors": spaces.Box(0, 255, (3 * n,), np.uint8),   # flat: SB3 policies take 1-D vectors
             "encoder_ticks": spaces.Box(-tick_bound, tick_bound, (2,), np.int32),
             "gyro": spaces.Box(-GYRO_BOUND, GYRO_BOUND, (self.gyro.samples_per_step,), np.float32),
+            "bumper": spaces.MultiBinary(1),
         })
         self._trajectory: list[tuple[float, float]] = []
         self._last_scan = None
@@ -224,6 +226,7 @@ class PSlamEnv(gym.Env):
             "lidar_colors": scan.colors.reshape(-1),
             "encoder_ticks": np.zeros(2, np.int32),
             "gyro": np.zeros(self.gyro.samples_per_step, np.float32),
+            "bumper": np.zeros(1, np.int8),
         }
         return obs, self._info(pose, False, new_area, scan)
 
@@ -256,7 +259,8 @@ class PSlamEnv(gym.Env):
         self._steps += 1
         new_area = self.coverage.update(pose, scan.angles, scan.true_ranges, self.lidar_config.range_max)
         reward = new_area - (self.cfg["collision_penalty"] if collision else 0.0)
-        obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors.reshape(-1), "encoder_ticks": ticks, "gyro": gyro}
+        obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors.reshape(-1), "encoder_ticks": ticks,
+               "gyro": gyro, "bumper": np.array([collision], np.int8)}
         return obs, float(reward), False, False, self._info(pose, collision, new_area, scan)
 
     def _info(self, pose: Pose2D, collision: bool, new_area: float, scan) -> dict:
