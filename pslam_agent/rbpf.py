@@ -53,7 +53,7 @@ import numpy as np
 from pslam_env.geometry import wrap_angle
 
 from .measurement_model import LikelihoodField, MeasurementConfig, scan_points
-from .motion_model import (MotionConfig, apply_increment, motion_covariance, odometry_increment,
+from .motion_model import (MotionConfig, _relative, apply_increment, motion_covariance, odometry_increment,
                            sample_motion)
 from .occupancy_grid import GridConfig, MapStore, OccupancyGrid
 from .resampling import RESAMPLERS, effective_sample_size, normalize_log_weights
@@ -330,7 +330,7 @@ class RBPF:
         # noise-free prediction (skipped steps already followed the odometry), and motion samples
         r1, tr, r2 = odometry_increment(self.prev_odom, odom)
         pred = apply_increment(self.poses, r1, tr, r2)
-        rel = _rel(base, odom)
+        rel = _relative(base, odom)
         noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, cfg.motion, self.rng)
         sampled = _perturb(pred, noisy, np.array(rel))
         extra = getattr(self, "_extra_xy_sd", 0.0)
@@ -430,14 +430,6 @@ class RBPF:
         self.nodes = self.nodes[idx].copy()
         self.log_w = np.zeros(self.n)
         self.n_resamples += 1
-
-
-def _rel(a, b):
-    x0, y0, t0 = (float(v) for v in a)
-    x1, y1, t1 = (float(v) for v in b)
-    c, s = math.cos(t0), math.sin(t0)
-    dx, dy = x1 - x0, y1 - y0
-    return (c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(t1 - t0)))
 
 
 def _perturb(pred: np.ndarray, noisy: np.ndarray, clean: np.ndarray) -> np.ndarray:

@@ -46,6 +46,16 @@ def register(sub) -> None:
     f.set_defaults(handler=run_compare_filters)
 
 
+def _write(out: Path, header: str, md: list[str], results) -> int:
+    """Write ``table.md`` and ``results.json`` into ``out`` and print the table."""
+    (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
+    (out / "results.json").write_text(json.dumps(results, indent=1))
+    print(header)
+    print("\n".join(md))
+    print(f"\nwrote {out / 'table.md'}, {out / 'results.json'}")
+    return 0
+
+
 def _fmt(stat: dict, digits: int = 1) -> str:
     if stat["mean"] is None:
         return "n/a"
@@ -98,13 +108,9 @@ def run_compare_explorers(args) -> int:
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
+              f"--psi-trust {args.psi_trust} "
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
-    (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
-    (out / "results.json").write_text(json.dumps(results, indent=1))
-    print(header)
-    print("\n".join(md))
-    print(f"\nwrote {out / 'table.md'}, {out / 'results.json'}")
-    return 0
+    return _write(out, header, md, results)
 
 
 def _map_iou(base) -> float:
@@ -155,9 +161,4 @@ def run_compare_filters(args) -> int:
     header = (f"`pslam compare filters --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps}` "
               f"(mean ± std over seeds; IoU of occupied cells, 1-cell tolerance, over observed cells)")
-    (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
-    (out / "results.json").write_text(json.dumps(results, indent=1))
-    print(header)
-    print("\n".join(md))
-    print(f"\nwrote {out / 'table.md'}, {out / 'results.json'}")
-    return 0
+    return _write(out, header, md, results)

@@ -19,7 +19,7 @@ import numpy as np
 
 EXPERIMENTS = {
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
-               "config": {"predictor": {"include_occupied_frontiers": True}}},
+               "config": {}},
     # the whole route is driven: no termination at the coverage goal
     "l-corridor": {"env": "PSlam/LCorridor-Explore-v0", "explorer": "route", "route": "A_to_C",
                    "config": {"coverage_goal": 1.0}},
