@@ -86,3 +86,14 @@ def test_bad_explore_config():
         gym.make("PSlam/LCorridor-Explore-v0", config={"reward": "fun"})
     with pytest.raises(ValueError, match="config.crop_size"):
         gym.make("PSlam/LCorridor-Explore-v0", config={"crop_size": 16})
+
+
+def test_sb3_multi_input_policy_runs_on_the_explore_env():
+    from stable_baselines3 import PPO
+
+    env = make(particles=3)
+    model = PPO("MultiInputPolicy", env, n_steps=32, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=32)
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action.astype(np.float32))
