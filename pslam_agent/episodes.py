@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pslam_agent.exploration import ExplorerConfig, FrontierExplorer, trusted_prediction_mask
+from pslam_agent.metrics import ate
+from pslam_agent.planning import PathFollower, PlannerConfig
 
 EXPLORERS = ("frontier", "prediction-aware", "route")
 
@@ -54,7 +56,7 @@ class EpisodeResult:
                "travel_m": round(float(self.travel[-1]), 2), "finished": self.finished,
                "final_coverage": round(float(self.coverage[-1]), 4),
                "final_coverage_observed": round(float(self.coverage_observed[-1]), 4),
-               "ate_m": round(float(np.sqrt(np.mean(self.pose_error ** 2))), 4),
+               "ate_m": round(ate(self.trajectory_est, self.trajectory_true), 4),
                "total_reward": round(float(self.rewards.sum()), 2), "seconds": round(self.seconds, 1)}
         for level in (0.85, 0.90):
             for name, series in (("combined", self.coverage), ("observed", self.coverage_observed)):
@@ -77,25 +79,25 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
 
     ``stop_at``: end when the observed coverage reaches it (default: run until the env ends or
     the explorer runs out of frontiers). ``frame_every``: keep a rendered frame every k steps.
-    ``route``: the route name for ``explorer="route"`` (default: the world's first route).
+    ``route``: the route name for ``explorer="route"`` (default: ``tour``, else the first route).
     """
     if explorer not in EXPLORERS:
         raise ValueError(f"explorer must be one of {EXPLORERS}, got {explorer!r}")
     base = env.unwrapped
     limit = max_steps or (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 3000)
     obs, info = env.reset(seed=seed)
-    ex = FrontierExplorer(explorer_config)
+    rp = base.sim.robot_params
+    if explorer_config is None:             # plan and follow with the simulated robot's own limits
+        explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius))
+    ex = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
+                                                        max_accel=rp.max_accel))
     follower = None
     if explorer == "route":
+        from pslam_agent.hitrate import route_of
         from pslam_env.drivers import WaypointFollower
 
-        routes = base.sim.world.routes
-        if not routes:
-            raise ValueError(f"world '{base.sim.world.name}' has no routes")
-        name = route or next(iter(routes))
-        if name not in routes:
-            raise ValueError(f"world '{base.sim.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
-        follower = WaypointFollower(routes[name], robot=base.sim.robot_params, control_period=base.sim.control_period)
+        waypoints, _ = route_of(base.sim.world, route)
+        follower = WaypointFollower(waypoints, robot=rp, control_period=base.sim.control_period)
     travel, cov, cov_obs, err, rew = [0.0], [info["coverage"]], [info["coverage_observed"]], \
         [info["pose_error_m"]], [0.0]
     true_xy, est_xy = [info["pose"].copy()], [info["pose_estimate"].copy()]
@@ -144,7 +146,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
             break
     if bar is not None:
         bar.close()
-    return EpisodeResult(explorer, seed, step, np.array(travel), np.array(cov), np.array(cov_obs),
+    return EpisodeResult(explorer, seed, len(travel) - 1, np.array(travel), np.array(cov), np.array(cov_obs),
                          np.array(err), np.array(rew), info, time.perf_counter() - t0, finished,
                          np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames)
 

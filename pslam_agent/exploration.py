@@ -5,7 +5,7 @@ finds the frontier clusters (:mod:`pslam_agent.frontier`), computes one Dijkstra
 field from the *estimated* robot position (:class:`~pslam_agent.planning.GridPlanner`) and drives
 to the reachable frontier cell with the smallest travel distance (nearest frontier), following
 the path with pure pursuit. It re-decides every ``replan_every`` steps, when the path ends, or
-when the goal stops being a frontier.
+after ``give_up_steps`` without reaching the goal (which is then blacklisted).
 
 **Prediction-aware** variant: cells already covered by a trusted prediction (a confirmed or
 high-Ψ hypothesis, supplied as a boolean mask) no longer count as unknown when frontiers are

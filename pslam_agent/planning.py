@@ -32,8 +32,9 @@ def clearance_map(tri_state: np.ndarray, spec: GridSpec) -> np.ndarray:
 
 @njit(cache=True)
 def _dijkstra(step_cost, start_r, start_c, max_dist):
-    """Travel distance from (start_r, start_c); ``step_cost[r, c]`` is the cost (m per metre) of
-    entering a cell, ``inf`` for blocked cells. Returns a float64 field (inf = unreachable)."""
+    """Travel cost from (start_r, start_c); ``step_cost[r, c]`` is the cost of one straight step
+    into a cell (metres × comfort factor; diagonal steps √2 that), ``inf`` for blocked cells.
+    Returns a float64 field (inf = unreachable)."""
     h, w = step_cost.shape
     dist = np.full((h, w), np.inf)
     dist[start_r, start_c] = 0.0
@@ -54,7 +55,7 @@ def _dijkstra(step_cost, start_r, start_c, max_dist):
             if not np.isfinite(sc):
                 continue
             if dl[k] > 1.0 and (not np.isfinite(step_cost[r, cc]) or not np.isfinite(step_cost[rr, c])):
-                continue                      # no diagonal squeeze between two blocked cells
+                continue                      # no diagonal step past a blocked side cell
             nd = d + dl[k] * sc
             if nd < dist[rr, cc]:
                 dist[rr, cc] = nd
@@ -75,6 +76,8 @@ def _descend(dist, goal_r, goal_c, max_len):
         best, br, bc = dist[r, c], r, c
         for rr in range(max(r - 1, 0), min(r + 2, h)):
             for cc in range(max(c - 1, 0), min(c + 2, w)):
+                if rr != r and cc != c and (not np.isfinite(dist[r, cc]) or not np.isfinite(dist[rr, c])):
+                    continue                  # the same corner rule as the search
                 if dist[rr, cc] < best:
                     best, br, bc = dist[rr, cc], rr, cc
         if br == r and bc == c:

@@ -96,7 +96,8 @@ class PSlamAgent:
         ticks = obs["encoder_ticks"]
         slip_sd = 0.0
         if self.config.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
-            ticks = np.zeros(2)          # wheels slipping against a wall: encoders lie, the gyro does not
+            half = 0.5 * (float(ticks[1]) - float(ticks[0]))   # keep the turn, drop the slipping translation
+            ticks = np.array([-half, half])                       # (with the gyro on, yaw comes from it)
             slip_sd = self.config.slip_sd
         odom = self.odometry.step(ticks, obs["gyro"], self.dt) if self.steps else self.odometry.pose
         colors = obs.get("lidar_colors")
@@ -116,9 +117,12 @@ class PSlamAgent:
                 self._pred_spec = spec
             self.last_prediction = self.predictor.step(coarse, self.pose[:2], self.steps)
             self._combined_cache = None
-            if c.s2.weight > 0:
-                self.s2.update(self.predictor.layer.state, coarse, spec)
             self.timing["predict"] += time.perf_counter() - t1
+        if c.prediction and c.s2.weight > 0 and self.predictor is not None:
+            # S2 for the next scan: z^u = cells still unknown in the map m_k the next step matches against
+            coarse, spec = self.coarse_tri_state()
+            if spec == self._pred_spec:
+                self.s2.update(self.predictor.layer.state, coarse, spec)
         self.steps += 1
         return info
 

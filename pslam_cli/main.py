@@ -1,8 +1,12 @@
 """The ``pslam`` command line: one subcommand per job.
 
-    pslam drive WORLD --out DIR      drive the robot with a scripted driver, save frames/video
-    pslam slam LOG_OR_WORLD ...      RBPF SLAM on a CARMEN log or a simulated run
-    pslam worlds                     list the built-in worlds
+    pslam reproduce office|l-corridor  the P-SLAM paper's experiments, end to end
+    pslam slam LOG_OR_WORLD ...        RBPF SLAM on a CARMEN log or a simulated run
+    pslam predict WORLD_OR_LOG ...     structure prediction and its hit rates
+    pslam eval hitrate|threshold|exactness   prediction tables
+    pslam compare explorers|filters    frontier vs prediction-aware; P-SLAM vs RBPF
+    pslam drive WORLD --out DIR        drive the robot with a scripted driver, save frames/video
+    pslam worlds                       list the built-in worlds
 
 Bad input (a malformed world or log, a bad option) ends with one ``pslam: error: ...`` line and
 exit status 2, never a traceback.
@@ -41,12 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from gymnasium.error import Error as GymError
+
     from pslam_env.world.world import WorldFileError
     from pslam_io.rosmap import MapFileError
 
     try:
         return int(args.handler(args) or 0)
-    except (CommandError, WorldFileError, MapFileError, FileNotFoundError, ValueError) as e:
+    except (CommandError, WorldFileError, MapFileError, OSError, ValueError, GymError) as e:
         print(f"pslam: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -45,6 +45,7 @@ def run_reproduce(args) -> int:
 
     import pslam_env  # noqa: F401
     from pslam_agent.episodes import run_exploration
+    from pslam_agent.metrics import ate
     from pslam_agent.visualize import PRED_FREE, PRED_OCC, legend, map_image
     from pslam_cli.main import CommandError
     from pslam_io.rosmap import write_ros_map
@@ -53,6 +54,10 @@ def run_reproduce(args) -> int:
     exp = EXPERIMENTS[args.experiment]
     if args.particles < 1:
         raise CommandError(f"--particles must be >= 1, got {args.particles}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise CommandError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.video_every < 0:
+        raise CommandError(f"--video-every must be >= 0, got {args.video_every}")
     out = Path(args.out or f"out/reproduce-{args.experiment}")
     out.mkdir(parents=True, exist_ok=True)
     render = "rgb_array" if args.video_every else None
@@ -86,14 +91,13 @@ def run_reproduce(args) -> int:
     if res.frames:
         h, w = res.frames[0].shape[:2]
         video = cv2.VideoWriter(str(out / "run.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                                base.metadata["render_fps"], (w, h))
+                                base.metadata["render_fps"] / args.video_every, (w, h))   # real time
         for f in res.frames:
             video.write(np.ascontiguousarray(f[:, :, ::-1]))
         video.release()
 
     m = res.metrics()
-    dr = np.hypot(*(res.trajectory_odom[:, :2] - res.trajectory_true[:, :2]).T)
-    m["dead_reckoning_ate_m"] = round(float(np.sqrt(np.mean(dr ** 2))), 4)
+    m["dead_reckoning_ate_m"] = round(ate(res.trajectory_odom, res.trajectory_true), 4)
     m["particles"] = args.particles
     m["experiment"] = args.experiment
     m["world"] = base.sim.world.name

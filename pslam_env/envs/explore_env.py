@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pslam_env.envs.slam_env import PSlamEnv, merge_config
-from pslam_env.geometry import GridSpec
+from pslam_env.geometry import GridSpec, Pose2D
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
 EXPLORE_CONFIG: dict[str, Any] = {
@@ -98,6 +98,8 @@ class PSlamExploreEnv(gym.Env):
             raise ValueError(f"config.coverage_goal: must be in (0, 1], got {cfg['coverage_goal']!r}")
         if int(cfg["crop_size"]) < 36:
             raise ValueError("config.crop_size: must be >= 36 pixels (SB3's CNN needs 36x36)")
+        if cfg["sim"].get("action_mode", "velocity") != "velocity":
+            raise ValueError("config.sim.action_mode: the exploration envs take normalised (v, ω) only")
         self.render_mode = render_mode
         self.sim = PSlamEnv(world, config=cfg["sim"], render_mode=render_mode)
         s = int(cfg["crop_size"])
@@ -132,7 +134,7 @@ class PSlamExploreEnv(gym.Env):
                                 start_pose, bounds=(xmin - m, ymin - m, xmax + m, ymax + m),
                                 config=agent_cfg, rng=self.np_random)
 
-    def _build_truth(self, spec: GridSpec) -> None:
+    def _build_truth(self, spec: GridSpec, start_pose) -> None:
         """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1)."""
         world = self.sim.world
         occ, _ = world.occupancy_raster(spec=spec)
@@ -144,7 +146,7 @@ class PSlamExploreEnv(gym.Env):
             truth = np.where(occ, 1, 0).astype(np.int8)
         self.truth = truth
         self.evaluated = truth >= 0
-        self.reachable, _ = world.free_raster(spec=spec)
+        self.reachable, _ = world.free_raster(spec=spec, start=Pose2D.from_array(start_pose))
         self.eval_spec = spec
         self.cell_area = spec.cell_area
 
@@ -156,7 +158,7 @@ class PSlamExploreEnv(gym.Env):
         self._build_agent(info["pose"])
         self.agent.observe(obs)
         observed, predicted, spec = self.agent.combined()
-        self._build_truth(spec)
+        self._build_truth(spec, info["pose"])
         shape = spec.shape
         self._correct = np.zeros(shape, bool)
         self._wrong = np.zeros(shape, bool)

@@ -92,8 +92,9 @@ class PSlamEnv(gym.Env):
     ``env.unwrapped.robot.params`` (``wheel_radius``, ``track_width``, ``ticks_per_rev``).
 
     ## Rewards
-    Base term: floor area (m²) newly swept by the *true* lidar footprint this step, minus
-    ``collision_penalty`` when the robot touched a wall. The prediction issue extends this.
+    Floor area (m²) newly swept by the *true* lidar footprint this step, minus
+    ``collision_penalty`` when the robot touched a wall. (The ``-Explore`` environments reward the
+    accuracy of the agent's own map instead: :class:`~pslam_env.envs.explore_env.PSlamExploreEnv`.)
 
     ## Starting State
     The world's ``start`` pose (or ``config["start"]``: another named pose, ``[x, y, heading_deg]``,
@@ -124,6 +125,8 @@ class PSlamEnv(gym.Env):
         cfg = merge_config(DEFAULT_CONFIG, config)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
+        if float(cfg["lidar"].get("mount_x", 0.0)) != 0.0:
+            raise ValueError("config.lidar.mount_x: only 0 (lidar at the robot's centre) is supported so far")
         if cfg["action_mode"] not in ("velocity", "wheels"):
             raise ValueError(f"config.action_mode: expected 'velocity' or 'wheels', got {cfg['action_mode']!r}")
         if not (cfg["control_period"] > 0 and int(cfg["substeps"]) >= 1):

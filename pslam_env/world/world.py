@@ -153,18 +153,19 @@ class World:
         return img.astype(bool), spec
 
     def free_raster(self, resolution: float = 0.05, spec: GridSpec | None = None,
-                    clearance: float = 0.0) -> tuple[np.ndarray, GridSpec]:
-        """Floor reachable from the ``start`` pose: ``(bool array, GridSpec)``.
+                    clearance: float = 0.0, start: Pose2D | None = None) -> tuple[np.ndarray, GridSpec]:
+        """Floor reachable from ``start`` (default: the ``start`` pose): ``(bool array, GridSpec)``.
 
         Flood fill over non-wall cells from the start cell. With ``clearance`` > 0 (metres) only
         positions the robot's centre can reach are kept (walls dilated by ``clearance``).
         """
+        start = start or self.start
         occ, spec = self.occupancy_raster(spec=spec, resolution=resolution)
         blocked = occ
         if clearance > 0:
             dist = cv2.distanceTransform((~occ).astype(np.uint8), cv2.DIST_L2, 5) * spec.resolution
             blocked = dist <= clearance
-        r, c = spec.world_to_cell([self.start.x, self.start.y])
+        r, c = spec.world_to_cell([start.x, start.y])
         if not spec.contains(np.array([r, c])) or blocked[r, c]:
             return np.zeros(spec.shape, bool), spec
         n, labels = cv2.connectedComponents((~blocked).astype(np.uint8), connectivity=4)
