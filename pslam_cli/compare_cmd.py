@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from pslam_cli.main import write_outputs
+
 import numpy as np
 
 
@@ -48,11 +50,9 @@ def register(sub) -> None:
 
 def _write(out: Path, header: str, md: list[str], results) -> int:
     """Write ``table.md`` and ``results.json`` into ``out`` and print the table."""
-    (out / "table.md").write_text(header + "\n\n" + "\n".join(md) + "\n")
-    (out / "results.json").write_text(json.dumps(results, indent=1))
-    print(header)
-    print("\n".join(md))
-    print(f"\nwrote {out / 'table.md'}, {out / 'results.json'}")
+    table = header + "\n\n" + "\n".join(md) + "\n"
+    print(table, end="")
+    write_outputs(out, "table", table, "results", results)
     return 0
 
 

@@ -26,6 +26,18 @@ class CommandError(Exception):
     """Raised by a subcommand for a user error; printed as one line."""
 
 
+def write_outputs(out, md_stem: str, table: str, json_stem: str, data) -> None:
+    """Write ``table`` as ``out/<md_stem>.md`` beside ``out/<json_stem>.json`` (``data``)."""
+    import json
+    from pathlib import Path
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{md_stem}.md").write_text(table)
+    (out / f"{json_stem}.json").write_text(json.dumps(data, indent=1))
+    print(f"wrote {out / (md_stem + '.md')}, {out / (json_stem + '.json')}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pslam", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pslam_cli.main import write_outputs
+
 LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
 
 
@@ -228,11 +230,7 @@ def run_eval_hitrate(args) -> int:
     table = table_header() + "\n" + "\n".join(rows) + "\n"
     print(table, end="")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table)
-        (out / "metrics.json").write_text(json.dumps(_clean(allm), indent=1))
-        print(f"wrote {out / 'table.md'}, {out / 'metrics.json'}")
+        write_outputs(Path(args.out), "table", table, "metrics", _clean(allm))
     return 0
 
 
@@ -257,11 +255,7 @@ def run_eval_threshold(args) -> int:
     table = (f"pooled over {', '.join(sources)}\n\n" + table_header() + "\n" + "\n".join(rows) + "\n")
     print(table, end="")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "threshold.md").write_text(table)
-        (out / "threshold.json").write_text(json.dumps(_clean(allm), indent=1))
-        print(f"wrote {out / 'threshold.md'}, {out / 'threshold.json'}")
+        write_outputs(Path(args.out), "threshold", table, "threshold", _clean(allm))
     return 0
 
 
@@ -308,9 +302,5 @@ def run_eval_exactness(args) -> int:
     table = (f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n")
     print(table, end="")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "exactness.md").write_text(table)
-        (out / "exactness.json").write_text(json.dumps(_clean(allr), indent=1))
-        print(f"wrote {out / 'exactness.md'}, {out / 'exactness.json'}")
+        write_outputs(Path(args.out), "exactness", table, "exactness", _clean(allr))
     return 0
