@@ -33,6 +33,8 @@ def register(sub) -> None:
     e.add_argument("--max-steps", type=int, default=4000)
     e.add_argument("--psi-trust", type=float, default=0.8,
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
+    e.add_argument("--predict-every", type=int, default=None,
+                   help="steps between predictor calls (default: the env's, 10)")
     e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
     e.set_defaults(handler=run_compare_explorers)
     f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
@@ -82,8 +84,10 @@ def run_compare_explorers(args) -> int:
             eps = []
             for seed in args.seeds:
                 try:
-                    env = gym.make(env_id, config={"particles": args.particles, "coverage_goal": 1.0},
-                                   max_episode_steps=args.max_steps, **kwargs)
+                    config = {"particles": args.particles, "coverage_goal": 1.0}
+                    if args.predict_every:
+                        config["predict_every"] = args.predict_every
+                    env = gym.make(env_id, config=config, max_episode_steps=args.max_steps, **kwargs)
                 except FileNotFoundError as e:
                     raise CommandError(str(e)) from None
                 eps.append(run_exploration(env, explorer, seed=seed, psi_trust=args.psi_trust, progress=True))
@@ -108,7 +112,7 @@ def run_compare_explorers(args) -> int:
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
-              f"--psi-trust {args.psi_trust} "
+              f"--psi-trust {args.psi_trust} " + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(out, header, md, results)
 

@@ -74,7 +74,10 @@ class PSlamExploreEnv(gym.Env):
 
     ## Info
     ``reward_terms``; ``coverage`` (combined), ``coverage_observed``; ``explored_area_m2`` and
-    ``predicted_area_m2``; ``cell_hit_rate`` (predicted cells later observed: share that agreed;
+    ``predicted_area_m2``; ``cell_hit_rate`` (of the cells predicted before they were first
+    observed, the share whose *first* predicted state matched the state first observed — a
+    prediction counts even if its hypothesis was retired before the robot got there; ``pslam eval
+    hitrate`` instead scores the prediction standing at first observation against the final map;
     None before any) and ``cells_scored``; ``hypotheses`` (active / confirmed / retired counts) and
     ``hypothesis_hit_rate`` (confirmed / (confirmed + retired), None before any); privileged:
     ``pose`` (true), ``pose_estimate``, ``pose_error_m``, ``collision``.
