@@ -97,6 +97,89 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     from pslam_env.envs.slam_env import PSlamEnv
 
     from .motion_model import EncoderGyroOdometry, WheelParams
+    from .pslam import AgentConfig, PSlamAgent
+
+    env = PSlamEnv(world, config=sim_config or {})
+    obs, info = env.reset(seed=seed)
+    routes = env.world.routes
+    if not routes:
+        raise ValueError(f"world '{env.world.name}' has no scripted routes")
+    name = route or ("tour" if "tour" in routes else next(iter(routes)))
+    if name not in routes:
+        raise ValueError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
+    driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+    rp = env.robot_params
+    wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
+    cfg = config or RBPFConfig()
+    # the same agent as the exploration envs (bumper-aware odometry → RBPF), without prediction
+    agent = PSlamAgent(wheel, env.lidar.config.angles(), env.lidar.config.range_max, env.control_period,
+                       info["pose"], config=AgentConfig(particles=cfg.n_particles, rbpf=cfg, prediction=False),
+                       rng=np.random.default_rng(seed), texture=texture)
+    slam = agent.rbpf
+    dead_reckoning = EncoderGyroOdometry(wheel, pose=tuple(info["pose"]))   # plain encoders + gyro
+    truth, odom = [], []
+    steps = max_steps or 20000
+    t_slam = 0.0
+    n = 0
+    for k in range(steps):
+        if k > 0:
+            obs, _, terminated, truncated, info = env.step(driver(obs, info))
+            pose_odo = dead_reckoning.step(obs["encoder_ticks"], obs["gyro"], env.control_period)
+        else:
+            pose_odo = dead_reckoning.pose.copy()
+        t0 = time.perf_counter()
+        agent.observe(obs)
+        t_slam += time.perf_counter() - t0
+        n += 1
+        truth.append(np.asarray(info["pose"], np.float64).copy())
+        odom.append(pose_odo.copy())
+        if progress is not None:
+            progress(1)
+        if driver.done:
+            break
+    ts, poses = slam.trajectory()
+    _, online = slam.online_trajectory()
+    odo = np.array([s.pose for s in scans]).reshape(-1, 3)
+    return RunResult(slam, ts, poses, online, odo, dt, len(scans))
+
+
+@dataclass
+class SimRunResult:
+    """A finished simulated run: SLAM estimate, true and dead-reckoned poses, the world raster."""
+
+    slam: RBPF
+    timestamps: np.ndarray
+    poses: np.ndarray
+    online_poses: np.ndarray
+    truth: np.ndarray
+    odometry: np.ndarray
+    world_occupied: np.ndarray
+    world_spec: object
+    seconds: float
+    n_scans: int
+    world_name: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ms_per_scan(self) -> float:
+        return 1000.0 * self.seconds / max(self.n_scans, 1)
+
+
+def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
+            max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
+            texture: bool = True, progress=None) -> SimRunResult:
+    """Drive the simulator along one of the world's scripted routes (the driver steers with the
+    privileged true pose), run SLAM on the encoder + gyro odometry and the lidar, and return the
+    estimate with the truth and the dead reckoning of the same encoders + gyro.
+
+    The map frame is the true start pose (both SLAM and dead reckoning start there), so no
+    alignment is needed for the metrics.
+    """
+    from pslam_env.drivers import WaypointFollower
+    from pslam_env.envs.slam_env import PSlamEnv
+
+    from .motion_model import EncoderGyroOdometry, WheelParams
+    from .pslam import AgentConfig, PSlamAgent
 
     env = PSlamEnv(world, config=sim_config or {})
     obs, info = env.reset(seed=seed)
