@@ -79,11 +79,9 @@ class HypothesisMeasurementModel:
         c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
         x = poses[:, :1] + c * p[None, :, 0] - s * p[None, :, 1]
         y = poses[:, 1:2] + s * p[None, :, 0] + c * p[None, :, 1]
-        sp = self.spec
-        col = np.floor((x - sp.origin_x) / sp.resolution).astype(np.int64)
-        row = np.floor((y - sp.origin_y) / sp.resolution).astype(np.int64)
-        inside = (row >= 0) & (row < sp.height) & (col >= 0) & (col < sp.width)
-        vals = np.full(row.shape, np.nan)
-        vals[inside] = self._log_p[row[inside], col[inside]]
+        rc = self.spec.world_to_cell(np.stack([x, y], axis=-1))
+        inside = self.spec.contains(rc)
+        vals = np.full(x.shape, np.nan)
+        vals[inside] = self._log_p[rc[..., 0][inside], rc[..., 1][inside]]
         used = np.isfinite(vals)
         return np.where(used, vals, 0.0).sum(axis=1), used.sum(axis=1)

@@ -238,8 +238,9 @@ class PSlamExploreEnv(gym.Env):
         # x_r = (cv - v)·res_c, y_r = (cu - u)·res_c ; X = x + c·x_r - sn·y_r ; Y = y + sn·x_r + c·y_r
         a_u, a_v = sn * k, -c * k            # d col / du, d col / dv
         b_u, b_v = -c * k, -sn * k           # d row / du, d row / dv
-        col0 = (x - spec.origin_x) / res_m - 0.5 - a_u * cu - a_v * cv
-        row0 = (y - spec.origin_y) / res_m - 0.5 - b_u * cu - b_v * cv
+        col_r, row_r = spec.world_to_pixel(np.array([x, y]))   # the robot's pixel in the map image
+        col0 = col_r - a_u * cu - a_v * cv
+        row0 = row_r - b_u * cu - b_v * cv
         M = np.array([[a_u, a_v, col0], [b_u, b_v, row0]], np.float64)
         crop = cv2.warpAffine(img, M, (s, s), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 255, 0, 0))
