@@ -7,6 +7,14 @@ to the reachable frontier cell with the smallest travel distance (nearest fronti
 the path with pure pursuit. It re-decides every ``replan_every`` steps, when the path ends, or
 after ``give_up_steps`` without reaching the goal (which is then blacklisted).
 
+**Viewpoints**: a frontier cell the robot cannot reach (seen through an opening narrower than the
+robot, e.g. between the posts that bar the office's wing, and not merely in the band along a wall
+where the robot's centre cannot stand) is explored by *looking*: its goal is
+the nearest reachable cell within ``view_range`` metres that has a line of sight to it (no
+occupied cell on the segment), at the cost of the travel there plus the straight distance. A
+viewpoint is used once: on arrival it is blacklisted (looking again from the same spot shows
+nothing new).
+
 **Prediction-aware** variant: cells already covered by a trusted prediction (a confirmed or
 high-Ψ hypothesis, supplied as a boolean mask) no longer count as unknown when frontiers are
 found, so frontiers whose unknown side is predicted are skipped: the robot only travels where
@@ -16,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from pslam_agent.frontier import find_frontiers
@@ -28,13 +37,15 @@ class ExplorerConfig:
     """``replan_every``: steps between re-decisions. ``min_frontier``: smallest frontier cluster
     (cells). ``min_goal_distance``: frontier cells nearer than this (m) to the robot are skipped
     (it is standing on them). ``blacklist_radius``: goals the robot failed to reach within
-    ``give_up_steps`` are excluded within this radius (m)."""
+    ``give_up_steps`` are excluded within this radius (m). ``view_range``: unreachable frontier
+    cells up to this far (m) from a reachable cell get a viewpoint (module docstring); 0 = off."""
 
     replan_every: int = 10
     min_frontier: int = 6
     min_goal_distance: float = 0.4
     give_up_steps: int = 150
     blacklist_radius: float = 0.5
+    view_range: float = 2.5
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
@@ -53,6 +64,8 @@ class FrontierExplorer:
         self._since_plan = 10 ** 9
         self._goal_steps = 0
         self._blacklist: list[np.ndarray] = []
+        self._looked: list[np.ndarray] = []     # viewpoints already used
+        self._looking = False                   # the current goal is a viewpoint
         self.follower.set_path(None)
 
     def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
@@ -77,12 +90,55 @@ class FrontierExplorer:
         ok = np.isfinite(d) & (np.hypot(*(xy - here).T) >= c.min_goal_distance)
         for b in self._blacklist:
             ok &= np.hypot(*(xy - b).T) > c.blacklist_radius
+        goal = cells.copy()                       # the cell to drive to (a viewpoint for look targets)
+        look = np.zeros(len(cells), bool)
+        # viewpoints only for cells in open space the robot cannot get to (not for cells in the
+        # band along walls where its centre cannot stand, which the lidar covers in passing)
+        far = ~np.isfinite(d) & ~planner.blocked()[cells[:, 0], cells[:, 1]]
+        if c.view_range > 0 and far.any():
+            vp, vcost = self._viewpoints(tri, spec, dist, cells[far], here)
+            idx = np.flatnonzero(far)
+            good = np.isfinite(vcost)
+            for b in self._blacklist:
+                good &= np.hypot(*(xy[idx] - b).T) > c.blacklist_radius
+            goal[idx[good]], d[idx[good]], look[idx[good]], ok[idx[good]] = vp[good], vcost[good], True, True
         if not ok.any():
             return None
         i = np.flatnonzero(ok)[np.argmin(d[ok])]
-        path = planner.path_to_cell(cells[i])
+        path = planner.path_to_cell(goal[i])
         self.follower.set_path(simplify_path(path))
-        return xy[i]
+        self._looking = bool(look[i])
+        return spec.cell_to_world(goal[i][None])[0] if look[i] else xy[i]
+
+    def _viewpoints(self, tri, spec: GridSpec, dist, targets, here) -> tuple[np.ndarray, np.ndarray]:
+        """For unreachable frontier cells ``targets`` (K, 2): the nearest reachable cell (row, col)
+        and its cost (travel + straight distance, m; inf where none qualifies: beyond
+        ``view_range``, no line of sight, already used, or where the robot stands)."""
+        c = self.config
+        reach = np.isfinite(dist)
+        cost = np.full(len(targets), np.inf)
+        if not reach.any():
+            return targets, cost
+        dt, lab = cv2.distanceTransformWithLabels((~reach).astype(np.uint8), cv2.DIST_L2, 5,
+                                                  labelType=cv2.DIST_LABEL_PIXEL)
+        zeros = np.argwhere(reach)                 # label k = the k-th reachable cell in row-major order
+        vp = zeros[lab[targets[:, 0], targets[:, 1]] - 1]
+        gap = np.hypot(*(vp - targets).T.astype(float)) * spec.resolution
+        cand = gap <= c.view_range
+        vxy = spec.cell_to_world(vp)
+        near_robot = np.hypot(*(vxy - here).T) < c.min_goal_distance
+        for v in np.unique(vp[cand & near_robot], axis=0):   # standing there: it has been used
+            self._looked.append(spec.cell_to_world(v[None])[0])
+        for v in self._looked:
+            cand &= np.hypot(*(vxy - v).T) > c.blacklist_radius
+        if cand.any():                             # line of sight: no occupied cell strictly between
+            t = np.linspace(0.0, 1.0, 2 + int(np.ceil(c.view_range / spec.resolution)))[1:-1]
+            k = np.flatnonzero(cand)
+            pts = np.rint(vp[k, None, :] + t[None, :, None] * (targets[k] - vp[k])[:, None, :]).astype(int)
+            blocked = (np.asarray(tri)[pts[..., 0], pts[..., 1]] == 1).any(axis=1)
+            cand[k[blocked]] = False
+        cost[cand] = dist[vp[cand, 0], vp[cand, 1]] + gap[cand]
+        return vp, cost
 
     def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:
         """One action from the current map and the *estimated* pose ``(x, y, θ)``."""
@@ -90,8 +146,10 @@ class FrontierExplorer:
         self._since_plan += 1
         self._goal_steps += 1
         if self.goal_xy is not None and self._goal_steps > c.give_up_steps:
-            self._blacklist.append(self.goal_xy)     # could not get there: stop trying it
+            (self._looked if self._looking else self._blacklist).append(self.goal_xy)  # stop trying it
             self.goal_xy = None
+        if self.goal_xy is not None and self._looking and self.follower.done:
+            self._looked.append(self.goal_xy)        # arrived at a viewpoint: it has been used
         if self.goal_xy is None or self.follower.done or self._since_plan >= c.replan_every:
             previous = self.goal_xy
             self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted)

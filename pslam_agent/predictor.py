@@ -97,7 +97,10 @@ class PredictorConfig:
     clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
     (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
     up to this wide separate spaces). ``include_occupied_frontiers``: also
-    target walls next to unknown space. ``retry_known_frac``: retry a failed target once this share
+    target walls next to unknown space. ``chain``: frontiers, local structure and references are
+    taken from the combined map (observed ∪ live predictions), so hypotheses extend hypotheses —
+    how a space the robot can never enter (the office's barred wing) gets filled beyond the part
+    it glimpsed; new cells are still only ever written into cells unknown in the observed map. ``retry_known_frac``: retry a failed target once this share
     of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
     (``registration.min_gain`` and ``min_shift`` are overridden from the metric values here).
     """
@@ -117,6 +120,7 @@ class PredictorConfig:
     walls_only: bool = False
     prune_disconnected: bool = True
     include_occupied_frontiers: bool = False
+    chain: bool = False
     retry_known_frac: float = 0.03
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
@@ -294,6 +298,9 @@ class StructurePredictor:
             self.pruned_cells += self.layer.prune_disconnected(tri, cfg.wall_cells)
         tb = time.perf_counter()
         self.timing["verify"] += tb - ta
+        obs = tri
+        if cfg.chain:                     # predict on the combined map: hypotheses extend hypotheses
+            tri = self.layer.view(obs)
         pred_unknown = predictable_unknown(tri, self.min_unknown) & (self.layer.state < 0)
         fronts = find_frontiers(tri, self.min_frontier, pred_unknown, cfg.include_occupied_frontiers)
         robot_rc = None
@@ -319,7 +326,7 @@ class StructurePredictor:
                 tf0 = time.perf_counter()
                 self.features = extract_features(tri == 1, cfg.features)
                 self.timing["features"] += time.perf_counter() - tf0
-            att, h = self._predict_target(tri, fr, win, pred_unknown, step)
+            att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
             att.step = int(step)
             attempts.append(att)
             if h is None:
@@ -337,7 +344,8 @@ class StructurePredictor:
         self.timing["total"] += dt
         return StepResult(new, confirmed, retired, attempts, dt)
 
-    def _predict_target(self, tri, fr: Frontier, win, pred_unknown, step) -> tuple[TargetAttempt, Hypothesis | None]:
+    def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown, step) -> tuple[TargetAttempt, Hypothesis | None]:
+        """One target on map ``tri`` (the observed map ``obs``, or with ``chain`` the combined one)."""
         cfg = self.config
         t0 = time.perf_counter()
         r0, c0, h, w = win
@@ -380,7 +388,7 @@ class StructurePredictor:
         hyp = None
         if len(ii) >= self.reg_config.min_gain:
             src = tf.apply(window_centre(win))
-            hyp = self.layer.add(tri, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
+            hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
                                  meta={"target": fr.target, "frontier_cells": fr.size,
                                        "counts": res.counts.tolist()})
         t2 = time.perf_counter()

@@ -35,6 +35,8 @@ def register(sub) -> None:
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
     e.add_argument("--predict-every", type=int, default=None,
                    help="steps between predictor calls (default: the env's, 10)")
+    e.add_argument("--chain", choices=("on", "off"), default=None,
+                   help="predictions extend predictions (PredictorConfig.chain; default: the env's)")
     e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
     e.set_defaults(handler=run_compare_explorers)
     f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
@@ -87,6 +89,8 @@ def run_compare_explorers(args) -> int:
                     config = {"particles": args.particles, "coverage_goal": 1.0}
                     if args.predict_every:
                         config["predict_every"] = args.predict_every
+                    if args.chain:
+                        config["predictor"] = {"chain": args.chain == "on"}
                     env = gym.make(env_id, config=config, max_episode_steps=args.max_steps, **kwargs)
                 except FileNotFoundError as e:
                     raise CommandError(str(e)) from None
@@ -113,6 +117,7 @@ def run_compare_explorers(args) -> int:
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--psi-trust {args.psi_trust} " + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
+              (f"--chain {args.chain} " if args.chain else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(out, header, md, results)
 

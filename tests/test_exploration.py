@@ -25,7 +25,7 @@ def explore(world, max_steps, predicted_fn=None):
         collisions += info["collision"]
         travel += float(np.hypot(*(info["pose"][:2] - last)))
         last = info["pose"][:2].copy()
-    free, spec = env.world.free_raster(0.1)
+    free, spec = env.world.reachable_floor(0.1)   # the wing behind the posts does not count
     return explorer, step, collisions, travel, info["seen_area"] / (free.sum() * spec.cell_area)
 
 

@@ -1,4 +1,4 @@
-# pslam world 'office': 39 walls, 201 segments, bounds 33.05 m x 22.05 m.
+# pslam world 'office': 44 walls, 215 segments, bounds 33.05 m x 22.05 m.
 # Routes: tour (52 waypoints, 127.0 m).
 # Units: metres, headings in degrees CCW from +x (world frame: x east, y north).
 # Walls are drawn by their faces (5 cm apart); each room's faces carry the room's colour.
@@ -8,8 +8,9 @@
 name: office
 description: 'Simulated office after the P-SLAM paper: a 24 m corridor (2 m wide) with six 4 x 5 m rooms on each side (some
   mirrored, one double room, one with a closet, one with a partition) and, at its east end, a wing of seven rooms of the same
-  module along a north-south corridor that is closed off from the main corridor by a wall without a door: it cannot be reached,
-  only predicted. Start at the west end of the corridor.'
+  module along a north-south corridor, barred from the main corridor by three posts 0.4 m apart (narrower than the robot):
+  the lidar sees through, the robot cannot pass, so the wing can only be glimpsed and predicted. Start at the west end of
+  the corridor.'
 bounds: [-1.025, -1.025, 32.025, 21.025]
 poses:
   start: [1.0, 10.0, 0.0]
@@ -47,8 +48,10 @@ walls:
 - points:
   - [21.325, 9.0]
   - [21.325, 9.025]
-  - [23.975, 9.025]
-  - [23.975, 10.975]
+  - [24.0, 9.025]
+  color: [128, 128, 128]
+- points:
+  - [24.0, 10.975]
   - [21.325, 10.975]
   - [21.325, 11.0]
   color: [128, 128, 128]
@@ -119,6 +122,12 @@ walls:
 - points:
   - [24.0, 16.425]
   - [24.025, 16.425]
+  - [24.025, 10.975]
+  - [24.0, 10.975]
+  color: [128, 128, 128]
+- points:
+  - [24.0, 9.025]
+  - [24.025, 9.025]
   - [24.025, 1.325]
   - [24.0, 1.325]
   color: [128, 128, 128]
@@ -310,6 +319,27 @@ walls:
   - [23.975, 16.425]
   - [24.0, 16.425]
   color: [59, 130, 191]
+- points:
+  - [23.95, 9.45]
+  - [24.05, 9.45]
+  - [24.05, 9.55]
+  - [23.95, 9.55]
+  color: [90, 90, 90]
+  closed: true
+- points:
+  - [23.95, 9.95]
+  - [24.05, 9.95]
+  - [24.05, 10.05]
+  - [23.95, 10.05]
+  color: [90, 90, 90]
+  closed: true
+- points:
+  - [23.95, 10.45]
+  - [24.05, 10.45]
+  - [24.05, 10.55]
+  - [23.95, 10.55]
+  color: [90, 90, 90]
+  closed: true
 - points:
   - [15.975, 5.525]
   - [14.575, 5.525]

@@ -149,7 +149,8 @@ class PSlamExploreEnv(gym.Env):
             truth = np.where(occ, 1, 0).astype(np.int8)
         self.truth = truth
         self.evaluated = truth >= 0
-        self.reachable, _ = world.free_raster(spec=spec, start=Pose2D.from_array(start_pose))
+        self.reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
+                                                  start=Pose2D.from_array(start_pose))
         self.eval_spec = spec
         self.cell_area = spec.cell_area
 

@@ -715,8 +715,9 @@ def generate_office(rng: np.random.Generator | int, *, params: OfficeParams | No
 OFFICE_DESCRIPTION = (
     "Simulated office after the P-SLAM paper: a 24 m corridor (2 m wide) with six 4 x 5 m rooms on each side "
     "(some mirrored, one double room, one with a closet, one with a partition) and, at its east end, a wing of "
-    "seven rooms of the same module along a north-south corridor that is closed off from the main corridor by "
-    "a wall without a door: it cannot be reached, only predicted. Start at the west end of the corridor.")
+    "seven rooms of the same module along a north-south corridor, barred from the main corridor by three posts "
+    "0.4 m apart (narrower than the robot): the lidar sees through, the robot cannot pass, so the wing can only "
+    "be glimpsed and predicted. Start at the west end of the corridor.")
 
 
 def office_layout() -> OfficeLayout:
@@ -724,7 +725,8 @@ def office_layout() -> OfficeLayout:
 
     Building about 31 m × 20 m: main corridor x ∈ [0, 24], y ∈ [9, 11] with rooms of the 4 m × 5 m
     module south (y ∈ [4, 9]) and north (y ∈ [11, 16]); an unreachable wing: corridor
-    x ∈ [24, 26], y ∈ [0, 20] behind a doorless wall at x = 24, five rooms east of it and two west
+    x ∈ [24, 26], y ∈ [0, 20] behind three 0.1 m posts across the corridor's east end (x = 24,
+    gaps 0.4 m: the lidar sees through, the 0.53 m robot cannot pass), five rooms east of it and two west
     of it (beyond the main rows), all of the same module. ``start`` = (1, 10), heading east.
     """
     w, d, cw, dw, off = 4.0, 5.0, 2.0, 0.9, 0.4
@@ -732,6 +734,12 @@ def office_layout() -> OfficeLayout:
     colors = iter(_palette(19, 0.07))
     plan.space("corridor", (0, 9, 24, 11), CORRIDOR_COLOR, "corridor")
     plan.space("wing_corridor", (24, 0, 26, 20), CORRIDOR_COLOR, "corridor", reachable=False)
+    # the corridor's east end is open onto the wing, barred by three 0.1 m posts (gaps 0.4 m, narrower
+    # than the robot): the lidar sees through, the robot cannot pass
+    plan.opening((24.0, 9.025), (24.0, 10.975))
+    for yc in (9.5, 10.0, 10.5):
+        plan.wall([(23.95, yc - 0.05), (24.05, yc - 0.05), (24.05, yc + 0.05), (23.95, yc + 0.05)],
+                  EXTERIOR_COLOR, closed=True)
     south = {2: "mirror", 3: "closet", 4: "mirror"}
     for j in range(6):
         v = south.get(j, "room")

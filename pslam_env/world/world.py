@@ -171,6 +171,23 @@ class World:
         n, labels = cv2.connectedComponents((~blocked).astype(np.uint8), connectivity=4)
         return labels == labels[r, c], spec
 
+    def reachable_floor(self, resolution: float = 0.05, spec: GridSpec | None = None,
+                        radius: float = 0.267, start: Pose2D | None = None) -> tuple[np.ndarray, GridSpec]:
+        """Floor a robot of ``radius`` metres starting at ``start`` can reach or see up close:
+        ``(bool array, GridSpec)``.
+
+        The cells its centre can reach (:meth:`free_raster` with ``clearance=radius``), grown by
+        ``radius·√2`` plus a cell (the robot's footprint and the room corners beside it), within
+        the start's floor. Unlike ``free_raster(clearance=0)`` it does not leak through an opening
+        narrower than the robot (the office's barred doorway into its wing).
+        """
+        centre, spec = self.free_raster(resolution, spec, clearance=radius, start=start)
+        floor, _ = self.free_raster(spec=spec, start=start)
+        if not centre.any():
+            return floor, spec
+        dist = cv2.distanceTransform((~centre).astype(np.uint8), cv2.DIST_L2, 5) * spec.resolution
+        return floor & (dist <= radius * math.sqrt(2.0) + spec.resolution), spec
+
     # ------------------------------------------------------------------ validation
     def validate(self, clearance: float = DEFAULT_CLEARANCE) -> "World":
         """Check the world's consistency; raise :class:`WorldFileError` naming the field.
