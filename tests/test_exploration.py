@@ -46,3 +46,27 @@ def test_predicted_cells_are_skipped():
     # everything predicted: no frontier is worth visiting, the explorer stops at once
     explorer, steps, *_ = explore("office", 50, predicted_fn=lambda tri, spec: np.ones(tri.shape, bool))
     assert explorer.finished and steps == 0
+
+
+def test_unreachable_open_frontier_gets_a_viewpoint():
+    # a room (x 0-4 m) whose east wall has a 0.4 m slot onto unexplored open space: the frontier
+    # beyond the slot cannot be reached, so the explorer drives up to the slot to look through it,
+    # and uses that viewpoint only once
+    from pslam_env.geometry import GridSpec
+
+    spec = GridSpec(0.1, 0.0, 0.0, 80, 40)
+    tri = np.full((40, 80), -1, np.int8)
+    tri[0:40, 0:41] = 0
+    tri[[0, 39], 0:41] = 1
+    tri[:, [0, 40]] = 1
+    tri[18:22, 40] = 0                       # the slot, rows 18-21 (0.4 m)
+    tri[14:26, 41:46] = 0                    # the glimpse through it
+    explorer = FrontierExplorer()
+    goal = explorer.choose_goal(tri, spec, (1.0, 2.0))
+    assert explorer._looking
+    assert 3.0 < goal[0] < 4.0 and abs(goal[1] - 2.0) < 0.5, goal
+    explorer._looked.append(goal)             # as after arriving there
+    assert explorer.choose_goal(tri, spec, (1.0, 2.0)) is None or not explorer._looking
+    # with viewpoints off the slot's frontier is simply unreachable
+    from pslam_agent.exploration import ExplorerConfig
+    assert FrontierExplorer(ExplorerConfig(view_range=0.0)).choose_goal(tri, spec, (1.0, 2.0)) is None

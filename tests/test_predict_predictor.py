@@ -171,3 +171,29 @@ def test_predictor_input_errors():
         p.step(np.zeros((10, 20), float))
     with pytest.raises(ValueError, match="psi_threshold"):
         PredictorConfig(psi_threshold=1.5)
+
+
+def test_chained_predictions_extend_beyond_the_first():
+    # a row of seven equal rooms; the robot saw the first two and 6 m of corridor: without chaining
+    # only the space next to the observed frontier is predicted, with chaining hypotheses extend
+    # hypotheses further east, and stay right
+    widths = [4.0] * 7
+    walls, _ = _room_row(widths)
+    occ = _raster(walls, (110, 320))
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    xs = np.cumsum([1.0] + widths)
+    vps = [(x, 8.0) for x in np.arange(1.6, 9.0, 0.5)]
+    for k in range(2):
+        vps += [(xs[k] + 0.85, 6.2), (xs[k] + 2.0, 4.5), (xs[k] + 3.2, 3.0)]
+    tri = np.where(_visible(occ, vps, max_range=6.0), truth, -1).astype(np.int8)
+    x_seen = np.nonzero(tri >= 0)[1].max()
+    out = {}
+    for chain in (False, True):
+        p = _run(tri, PredictorConfig(max_targets=6, chain=chain), calls=8)
+        pred = p.layer.predicted_mask(tri)
+        st = p.layer.state
+        assert pred.any() and (st[pred] == truth[pred]).mean() > 0.95
+        assert (p.view(tri)[tri >= 0] == tri[tri >= 0]).all()      # observed cells untouched
+        out[chain] = (pred.sum(), np.nonzero(pred)[1].max())
+    assert out[True][0] > 2 * out[False][0], out
+    assert out[True][1] > x_seen + 20 > out[False][1], (out, x_seen)

@@ -57,6 +57,24 @@ def test_office_size_and_unreachable_wing():
     assert not wing_free[_cell(spec, world.start.x, world.start.y)]
 
 
+def test_office_wing_is_seen_through_the_posts_but_not_reachable():
+    from pslam_env.sim.lidar import RayCaster
+
+    world = load_world("office")
+    occ, spec = world.occupancy_raster(0.05)
+    # a ray along the corridor's centre line between posts reaches the wing corridor's far wall (x = 26)
+    caster = RayCaster(world.segments())
+    ranges, _ = caster.cast(np.array([22.0, 9.75]), np.array([0.0]))
+    assert 3.9 < ranges[0] < 4.05, ranges
+    # ... but the floor the robot can reach stops at the posts
+    reach, _ = world.reachable_floor(spec=spec)
+    leaky, _ = world.free_raster(spec=spec)          # without clearance the flood leaks through the gaps
+    wing_corridor = _cell(spec, 25.0, 3.0)
+    assert leaky[wing_corridor] and not reach[wing_corridor]
+    assert reach[_cell(spec, 23.6, 10.0)] and reach[_cell(spec, 0.1, 4.1)]   # up to the posts, room corners
+    assert not reach[_cell(spec, 24.2, 10.0)]
+
+
 def test_office_rooms_have_distinct_colours():
     lay = office_layout()
     colours = [s.color for s in lay.rooms]
