@@ -10,8 +10,8 @@ after ``give_up_steps`` without reaching the goal (which is then blacklisted).
 **Viewpoints**: a frontier cell the robot cannot reach (seen through an opening narrower than the
 robot, e.g. between the posts that bar the office's wing, and not merely in the band along a wall
 where the robot's centre cannot stand) is explored by *looking*: its goal is
-the nearest reachable cell within ``view_range`` metres that has a line of sight to it (no
-occupied cell on the segment), at the cost of the travel there plus the straight distance. A
+the observed-free reachable cell within ``view_range`` metres with a line of sight to it (no
+occupied cell between) that minimises the travel there plus the straight distance. A
 viewpoint is used once: on arrival it is blacklisted (looking again from the same spot shows
 nothing new).
 
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
 from pslam_agent.frontier import find_frontiers
@@ -45,8 +44,12 @@ class ExplorerConfig:
     min_goal_distance: float = 0.4
     give_up_steps: int = 150
     blacklist_radius: float = 0.5
-    view_range: float = 2.5
+    view_range: float = 4.0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+#: directions marched from an unreachable frontier cell to find its viewpoints
+VIEW_DIRECTIONS = 48
 
 
 class FrontierExplorer:
@@ -111,33 +114,49 @@ class FrontierExplorer:
         return spec.cell_to_world(goal[i][None])[0] if look[i] else xy[i]
 
     def _viewpoints(self, tri, spec: GridSpec, dist, targets, here) -> tuple[np.ndarray, np.ndarray]:
-        """For unreachable frontier cells ``targets`` (K, 2): the nearest reachable cell (row, col)
-        and its cost (travel + straight distance, m; inf where none qualifies: beyond
-        ``view_range``, no line of sight, already used, or where the robot stands)."""
+        """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
+        cost (travel + straight distance, m; inf where none qualifies).
+
+        Rays are marched from each target in ``VIEW_DIRECTIONS`` directions up to ``view_range``;
+        the first reachable, observed-free cell on a ray before any occupied cell is a viewpoint
+        with a line of sight; the cheapest one over the rays is kept. Viewpoints already used, or
+        where the robot stands (then marked used), do not qualify.
+        """
         c = self.config
-        reach = np.isfinite(dist)
-        cost = np.full(len(targets), np.inf)
-        if not reach.any():
-            return targets, cost
-        dt, lab = cv2.distanceTransformWithLabels((~reach).astype(np.uint8), cv2.DIST_L2, 5,
-                                                  labelType=cv2.DIST_LABEL_PIXEL)
-        zeros = np.argwhere(reach)                 # label k = the k-th reachable cell in row-major order
-        vp = zeros[lab[targets[:, 0], targets[:, 1]] - 1]
-        gap = np.hypot(*(vp - targets).T.astype(float)) * spec.resolution
-        cand = gap <= c.view_range
-        vxy = spec.cell_to_world(vp)
-        near_robot = np.hypot(*(vxy - here).T) < c.min_goal_distance
-        for v in np.unique(vp[cand & near_robot], axis=0):   # standing there: it has been used
-            self._looked.append(spec.cell_to_world(v[None])[0])
+        reach = np.isfinite(dist) & (np.asarray(tri) == 0)
+        K = len(targets)
+        vp = np.zeros((K, 2), np.int64)
+        cost = np.full(K, np.inf)
+        if not reach.any() or K == 0:
+            return vp, cost
+        n = int(np.ceil(c.view_range / spec.resolution))
+        ang = np.linspace(0.0, 2.0 * np.pi, VIEW_DIRECTIONS, endpoint=False)
+        k = np.arange(1, n + 1, dtype=np.float64)
+        rr = np.rint(targets[:, 0, None, None] + np.sin(ang)[None, :, None] * k).astype(np.int64)
+        cc = np.rint(targets[:, 1, None, None] + np.cos(ang)[None, :, None] * k).astype(np.int64)
+        H, W = reach.shape
+        inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+        rr, cc = np.clip(rr, 0, H - 1), np.clip(cc, 0, W - 1)
+        wall = (np.asarray(tri)[rr, cc] == 1) | ~inside          # (K, D, n)
+        good = reach[rr, cc] & inside
+        first_wall = np.where(wall.any(2), wall.argmax(2), n)
+        first_good = np.where(good.any(2), good.argmax(2), n)
+        ok = first_good < first_wall                               # (K, D)
+        j = np.minimum(first_good, n - 1)
+        vr = np.take_along_axis(rr, j[..., None], 2)[..., 0]
+        vc = np.take_along_axis(cc, j[..., None], 2)[..., 0]
+        vxy = spec.cell_to_world(np.stack([vr, vc], -1).reshape(-1, 2)).reshape(K, -1, 2)
+        near_robot = ok & (np.hypot(*np.moveaxis(vxy - here, -1, 0)) < c.min_goal_distance)
+        for v in vxy[near_robot]:                                  # standing there: it has been used
+            self._looked.append(v)
+        ok &= ~near_robot
         for v in self._looked:
-            cand &= np.hypot(*(vxy - v).T) > c.blacklist_radius
-        if cand.any():                             # line of sight: no occupied cell strictly between
-            t = np.linspace(0.0, 1.0, 2 + int(np.ceil(c.view_range / spec.resolution)))[1:-1]
-            k = np.flatnonzero(cand)
-            pts = np.rint(vp[k, None, :] + t[None, :, None] * (targets[k] - vp[k])[:, None, :]).astype(int)
-            blocked = (np.asarray(tri)[pts[..., 0], pts[..., 1]] == 1).any(axis=1)
-            cand[k[blocked]] = False
-        cost[cand] = dist[vp[cand, 0], vp[cand, 1]] + gap[cand]
+            ok &= np.hypot(*np.moveaxis(vxy - v, -1, 0)) > c.blacklist_radius
+        ray_cost = np.where(ok, dist[vr, vc] + (j + 1) * spec.resolution, np.inf)
+        best = ray_cost.argmin(1)
+        idx = np.arange(K)
+        cost = ray_cost[idx, best]
+        vp = np.stack([vr[idx, best], vc[idx, best]], -1)
         return vp, cost
 
     def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:

@@ -65,8 +65,16 @@ def test_unreachable_open_frontier_gets_a_viewpoint():
     goal = explorer.choose_goal(tri, spec, (1.0, 2.0))
     assert explorer._looking
     assert 3.0 < goal[0] < 4.0 and abs(goal[1] - 2.0) < 0.5, goal
-    explorer._looked.append(goal)             # as after arriving there
-    assert explorer.choose_goal(tri, spec, (1.0, 2.0)) is None or not explorer._looking
+    # each viewpoint is used once (as after arriving there): they run out after a few looks
+    looks = [goal]
+    for _ in range(30):
+        explorer._looked.append(looks[-1])
+        goal = explorer.choose_goal(tri, spec, (1.0, 2.0))
+        if goal is None or not explorer._looking:
+            break
+        looks.append(goal)
+    assert goal is None and 1 <= len(looks) < 30, looks
+    assert all(2.0 < x < 4.0 for x, _ in looks)
     # with viewpoints off the slot's frontier is simply unreachable
     from pslam_agent.exploration import ExplorerConfig
     assert FrontierExplorer(ExplorerConfig(view_range=0.0)).choose_goal(tri, spec, (1.0, 2.0)) is None
