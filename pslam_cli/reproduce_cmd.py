@@ -1,7 +1,9 @@
 """``pslam reproduce office|l-corridor``: the P-SLAM paper's two experiments, end to end.
 
 * ``office``: the P-SLAM agent (RBPF + structure prediction) explores the office from the marked
-  start with the prediction-aware frontier explorer; the closed wing can only be predicted.
+  start with the prediction-aware frontier explorer until no frontier is left; the wing behind the
+  posts can only be glimpsed (the explorer looks through from viewpoints) and predicted, with
+  chained prediction (``PredictorConfig.chain``: hypotheses extend hypotheses).
 * ``l-corridor``: the Pioneer 3-DX experiment: the robot is driven along the corridor from A via
   B to C (the world's ``A_to_C`` route) while P-SLAM maps and predicts ahead.
 
@@ -18,8 +20,10 @@ from pathlib import Path
 import numpy as np
 
 EXPERIMENTS = {
+    # explored until no frontier is left (the explorer then also looks through the posts into the
+    # wing), with chained prediction so that the wing is filled beyond the part glimpsed
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
-               "config": {}},
+               "config": {"coverage_goal": 1.0, "predictor": {"chain": True}}},
     # the whole route is driven: no termination at the coverage goal
     "l-corridor": {"env": "PSlam/LCorridor-Explore-v0", "explorer": "route", "route": "A_to_C",
                    "config": {"coverage_goal": 1.0}},
@@ -118,7 +122,9 @@ def run_reproduce(args) -> int:
          " / ".join(str(m["hypotheses"].get(k, 0)) for k in ("active", "confirmed", "retired"))),
         ("hypothesis hit rate", "n/a" if m["hypothesis_hit_rate"] is None else f"{m['hypothesis_hit_rate']:.3f}"),
         ("explored / predicted area (m²)", f"{m['explored_area_m2']:.1f} / {m['predicted_area_m2']:.1f}"),
-        ("unreachable floor predicted (m² of m²)", f"{m['unreachable_floor_predicted_m2']} of {m['unreachable_floor_m2']}"),
+        ("unreachable floor predicted (m² of m²), share right", f"{m['unreachable_floor_predicted_m2']} of "
+         f"{m['unreachable_floor_m2']}, " + ("n/a" if m["unreachable_prediction_accuracy"] is None
+                                             else f"{m['unreachable_prediction_accuracy']:.3f}")),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
     md = [f"# pslam reproduce {args.experiment}", "",

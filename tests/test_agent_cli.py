@@ -69,3 +69,17 @@ def test_slam_cli_sim_writes_texture(tmp_path):
     assert (out / "texture.png").is_file()
     m = json.loads((out / "metrics.json").read_text())
     assert {"ate_m", "dead_reckoning_ate_m", "occupied_iou"} <= set(m["summary"])
+
+
+def test_reproduce_office_writes_its_outputs(tmp_path):
+    out = tmp_path / "rep"
+    rc = _main(["reproduce", "office", "--particles", "3", "--max-steps", "40", "--video-every", "10",
+                "--out", str(out)])
+    assert rc == 0
+    for f in ("map.png", "trajectory.png", "trajectory_est.tum", "trajectory_true.tum", "map.yaml", "map.pgm",
+              "run.mp4", "metrics.md", "metrics.json"):
+        assert (out / f).is_file(), f
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["steps"] == 40 and m["world"] == "office" and m["particles"] == 3
+    assert m["unreachable_floor_m2"] > 150          # the wing behind the posts (7 rooms + corridor)
+    assert "unreachable floor predicted" in (out / "metrics.md").read_text()
