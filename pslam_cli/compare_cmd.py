@@ -35,8 +35,8 @@ def register(sub) -> None:
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
     e.add_argument("--predict-every", type=int, default=None,
                    help="steps between predictor calls (default: the env's, 10)")
-    e.add_argument("--chain", choices=("on", "off"), default=None,
-                   help="predictions extend predictions (PredictorConfig.chain; default: the env's)")
+    e.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="PredictorConfig overrides, e.g. chain=true max_targets=6 (default: the env's)")
     e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
     e.set_defaults(handler=run_compare_explorers)
     f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
@@ -67,6 +67,40 @@ def _fmt(stat: dict, digits: int = 1) -> str:
     return s + (f" ({stat['missing']} never)" if stat["missing"] else "")
 
 
+def _predictor_overrides(items: list[str]) -> dict:
+    """``["chain=true", "max_targets=6"]`` → ``{"chain": True, "max_targets": 6}``, checked
+    against :class:`~pslam_agent.predictor.PredictorConfig`."""
+    from dataclasses import fields
+
+    from pslam_agent.predictor import PredictorConfig
+    from pslam_cli.main import CommandError
+
+    known = {f.name: f for f in fields(PredictorConfig)}
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in known:
+            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of "
+                               f"{', '.join(sorted(k for k, f in known.items() if f.type in ('bool', 'int', 'float', 'str')))}")
+        kind = known[key].type
+        try:
+            if kind == "bool":
+                if text.lower() not in ("true", "false", "on", "off", "1", "0"):
+                    raise ValueError(text)
+                out[key] = text.lower() in ("true", "on", "1")
+            elif kind in ("int", "float", "str"):
+                out[key] = {"int": int, "float": float, "str": str}[kind](text)
+            else:
+                raise CommandError(f"--predictor {key}: only scalar fields can be set here")
+        except ValueError:
+            raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
+    try:
+        PredictorConfig(**out)
+    except (TypeError, ValueError) as e:
+        raise CommandError(f"--predictor: {e}") from None
+    return out
+
+
 def run_compare_explorers(args) -> int:
     import gymnasium as gym
 
@@ -74,6 +108,7 @@ def run_compare_explorers(args) -> int:
     from pslam_agent.episodes import run_exploration, summarize
     from pslam_cli.main import CommandError
 
+    overrides = _predictor_overrides(args.predictor)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
@@ -89,8 +124,8 @@ def run_compare_explorers(args) -> int:
                     config = {"particles": args.particles, "coverage_goal": 1.0}
                     if args.predict_every:
                         config["predict_every"] = args.predict_every
-                    if args.chain:
-                        config["predictor"] = {"chain": args.chain == "on"}
+                    if overrides:
+                        config["predictor"] = overrides
                     env = gym.make(env_id, config=config, max_episode_steps=args.max_steps, **kwargs)
                 except FileNotFoundError as e:
                     raise CommandError(str(e)) from None
@@ -117,7 +152,7 @@ def run_compare_explorers(args) -> int:
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--psi-trust {args.psi_trust} " + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
-              (f"--chain {args.chain} " if args.chain else "") +
+              (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(out, header, md, results)
 
