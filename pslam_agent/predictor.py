@@ -100,7 +100,8 @@ class PredictorConfig:
     target walls next to unknown space. ``chain``: frontiers, local structure and references are
     taken from the combined map (observed ∪ live predictions), so hypotheses extend hypotheses —
     how a space the robot can never enter (the office's barred wing) gets filled beyond the part
-    it glimpsed; new cells are still only ever written into cells unknown in the observed map. ``retry_known_frac``: retry a failed target once this share
+    it glimpsed; new cells are still only ever written into cells unknown in the observed map. A
+    hypothesis whose window or copied reference used predicted cells has ``meta["chained"]`` True. ``retry_known_frac``: retry a failed target once this share
     of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
     (``registration.min_gain`` and ``min_shift`` are overridden from the metric values here).
     """
@@ -388,9 +389,13 @@ class StructurePredictor:
         hyp = None
         if len(ii) >= self.reg_config.min_gain:
             src = tf.apply(window_centre(win))
+            chained = False
+            if tri is not obs:         # chain: did the window or the copied reference use predicted cells?
+                pm = (tri != obs).astype(np.int8)
+                chained = bool(crop_window(pm, win, 0).any() or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
             hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
                                  meta={"target": fr.target, "frontier_cells": fr.size,
-                                       "counts": res.counts.tolist()})
+                                       "counts": res.counts.tolist(), "chained": chained})
         t2 = time.perf_counter()
         self.timing["hypothesis"] += t2 - t1
         reason = "accepted" if hyp is not None else "too few cells after confinement"
