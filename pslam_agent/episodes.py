@@ -74,13 +74,13 @@ class EpisodeResult:
 def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: int | None = None,
                     psi_trust: float = 0.8, stop_at: float | None = None, progress: bool = False,
                     frame_every: int = 0, explorer_config: ExplorerConfig | None = None,
-                    route: str | None = None, trust_chained: bool = True) -> EpisodeResult:
+                    route: str | None = None, psi_trust_chained: float | None = None) -> EpisodeResult:
     """Run one episode of ``env`` (a ``PSlamExploreEnv``, possibly wrapped) with ``explorer``.
 
     ``stop_at``: end when the observed coverage reaches it (default: run until the env ends or
     the explorer runs out of frontiers). ``frame_every``: keep a rendered frame every k steps.
     ``route``: the route name for ``explorer="route"`` (default: ``tour``, else the first route).
-    ``psi_trust`` / ``trust_chained``: which hypotheses the prediction-aware explorer trusts
+    ``psi_trust`` / ``psi_trust_chained``: which hypotheses the prediction-aware explorer trusts
     (:func:`~pslam_agent.exploration.trusted_prediction_mask`).
     """
     if explorer not in EXPLORERS:
@@ -123,7 +123,8 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
             observed, predicted, spec = base.agent.combined()
             mask = None
             if explorer == "prediction-aware" and base.agent.predictor is not None:
-                mask = trusted_prediction_mask(base.agent.predictor.layer, observed, psi_trust, trust_chained)
+                mask = trusted_prediction_mask(base.agent.predictor.layer, observed, psi_trust,
+                                              psi_trust_chained)
             action = ex(observed, spec, info["pose_estimate"], mask)
             if ex.finished:
                 finished = True

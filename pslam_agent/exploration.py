@@ -182,18 +182,21 @@ class FrontierExplorer:
         return self.follower(pose_xyt)
 
 
-def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8, trust_chained: bool = True) -> np.ndarray:
+def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8,
+                            psi_trust_chained: float | None = None) -> np.ndarray:
     """Unknown cells of ``tri`` predicted by a *trusted* hypothesis of ``layer`` (a
     :class:`~pslam_agent.hypothesis.HypothesisLayer`): one that verification confirmed, or an
-    active one whose Ψ ≥ ``psi_trust`` (and, with ``trust_chained`` False, that was not made from
-    predicted cells, ``meta["chained"]``). Retired hypotheses never count."""
+    active one whose Ψ ≥ ``psi_trust`` — or ≥ ``psi_trust_chained`` (default: ``psi_trust``;
+    ``inf``: never) for one made from predicted cells (``meta["chained"]``). Retired hypotheses
+    never count."""
     from pslam_agent.hypothesis import CONFIRMED, RETIRED
 
     hyps = layer.hypotheses
     if not hyps:
         return np.zeros(np.shape(tri), bool)
-    trusted = np.array([h.status == CONFIRMED or (h.status != RETIRED and h.psi >= psi_trust and not
-                                                  (trust_chained is False and h.meta.get("chained")))
+    chained = psi_trust if psi_trust_chained is None else psi_trust_chained
+    trusted = np.array([h.status == CONFIRMED or
+                        (h.status != RETIRED and h.psi >= (chained if h.meta.get("chained") else psi_trust))
                         for h in hyps])
     owner = layer.owner
     return (np.asarray(tri) < 0) & (owner >= 0) & trusted[np.maximum(owner, 0)]

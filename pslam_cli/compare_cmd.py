@@ -33,8 +33,9 @@ def register(sub) -> None:
     e.add_argument("--max-steps", type=int, default=4000)
     e.add_argument("--psi-trust", type=float, default=0.8,
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
-    e.add_argument("--trust-chained", choices=("on", "off"), default="on",
-                   help="whether the prediction-aware explorer trusts chained hypotheses before they are confirmed")
+    e.add_argument("--psi-trust-chained", type=float, default=None,
+                   help="Ψ a chained hypothesis needs to be trusted before it is confirmed (default: --psi-trust; "
+                        "inf: never)")
     e.add_argument("--predict-every", type=int, default=None,
                    help="steps between predictor calls (default: the env's, 10)")
     e.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
@@ -132,7 +133,7 @@ def run_compare_explorers(args) -> int:
                 except FileNotFoundError as e:
                     raise CommandError(str(e)) from None
                 eps.append(run_exploration(env, explorer, seed=seed, psi_trust=args.psi_trust, progress=True,
-                                           trust_chained=args.trust_chained == "on"))
+                                           psi_trust_chained=args.psi_trust_chained))
                 env.close()
             per[explorer] = eps
         results[world] = {k: [r.metrics() for r in v] for k, v in per.items()}
@@ -154,7 +155,7 @@ def run_compare_explorers(args) -> int:
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
-              f"--psi-trust {args.psi_trust} " + (f"--trust-chained off " if args.trust_chained == "off" else "") + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
+              f"--psi-trust {args.psi_trust} " + (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(out, header, md, results)
