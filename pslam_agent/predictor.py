@@ -392,7 +392,8 @@ class StructurePredictor:
             chained = False
             if tri is not obs:         # chain: did the window or the copied reference use predicted cells?
                 pm = (tri != obs).astype(np.int8)
-                chained = bool(crop_window(pm, win, 0).any() or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
+                chained = bool(crop_window(pm, win, 0).any()
+                               or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
             hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
                                  meta={"target": fr.target, "frontier_cells": fr.size,
                                        "counts": res.counts.tolist(), "chained": chained})

@@ -78,3 +78,27 @@ def test_unreachable_open_frontier_gets_a_viewpoint():
     # with viewpoints off the slot's frontier is simply unreachable
     from pslam_agent.exploration import ExplorerConfig
     assert FrontierExplorer(ExplorerConfig(view_range=0.0)).choose_goal(tri, spec, (1.0, 2.0)) is None
+
+
+def test_trusted_prediction_mask_rules():
+    from pslam_agent.exploration import trusted_prediction_mask
+    from pslam_agent.hypothesis import HypothesisLayer
+    from pslam_agent.registration import RigidTransform
+
+    tf = RigidTransform(0.0, 0.0, 0.0)
+    tri = np.full((20, 30), -1, np.int8)
+    layer = HypothesisLayer(tri.shape)
+
+    def add(c0, psi, chained):
+        rr, cc = np.mgrid[0:10, c0:c0 + 10]
+        return layer.add(tri, rr.ravel(), cc.ravel(), np.zeros(100, np.int8), psi, tf, (0, c0, 10, 10),
+                         (5, c0 + 5), meta={"chained": chained})
+
+    add(0, 0.85, False)
+    add(10, 0.85, True)
+    add(20, 0.7, False)
+    cols = lambda m: sorted({int(c) // 10 for c in np.nonzero(m)[1]})
+    assert cols(trusted_prediction_mask(layer, tri, 0.8)) == [0, 1]          # Ψ below 0.8 is not trusted
+    assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=0.9)) == [0]
+    assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=float("inf"))) == [0]
+    assert cols(trusted_prediction_mask(layer, tri, 0.6)) == [0, 1, 2]

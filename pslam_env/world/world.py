@@ -179,7 +179,7 @@ class World:
         The cells its centre can reach (:meth:`free_raster` with ``clearance=radius``), grown by
         ``radius·√2`` plus a cell (the robot's footprint and the room corners beside it), within
         the start's floor. Unlike ``free_raster(clearance=0)`` it does not leak through an opening
-        narrower than the robot (the office's barred doorway into its wing).
+        narrower than the robot (the gaps between the posts that bar the office's wing).
         """
         centre, spec = self.free_raster(resolution, spec, clearance=radius, start=start)
         floor, _ = self.free_raster(spec=spec, start=start)
