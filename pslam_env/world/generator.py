@@ -762,7 +762,8 @@ def office_layout() -> OfficeLayout:
                   {"start": Pose2D(1.0, 10.0, 0.0)}, OFFICE_DESCRIPTION)
     world.validate()
     layout = OfficeLayout(world, spaces)
-    world.routes = {"tour": tour_route(layout)}
+    # "corridor": straight from start to the posts, never entering a room (a baseline for explorers)
+    world.routes = {"tour": tour_route(layout), "corridor": np.array([[1.0, 10.0], [23.4, 10.0]])}
     _route_world_check(world)
     return layout
 
