@@ -97,7 +97,10 @@ class PredictorConfig:
     clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
     (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
     up to this wide separate spaces). ``include_occupied_frontiers``: also
-    target walls next to unknown space. ``chain``: frontiers, local structure and references are
+    target walls next to unknown space. ``ends_fallback``: a window with no corner registers on its
+    free wall ends instead (door jambs: :func:`~pslam_agent.features.extract_ends`; a window with
+    corners still uses corners only) — so a row of doors seen along a corridor ahead, with no
+    corner in view, can still be matched to rooms already mapped. ``chain``: frontiers, local structure and references are
     taken from the combined map (observed ∪ live predictions), so hypotheses extend hypotheses —
     how a space the robot can never enter (the office's barred wing) gets filled beyond the part
     it glimpsed; new cells are still only ever written into cells unknown in the observed map. A
@@ -122,6 +125,7 @@ class PredictorConfig:
     prune_disconnected: bool = True
     include_occupied_frontiers: bool = False
     chain: bool = False
+    ends_fallback: bool = False
     retry_known_frac: float = 0.03
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
@@ -183,6 +187,7 @@ class StructurePredictor:
         self.min_frontier = max(1, int(round(cfg.min_frontier_m / res)))
         self.door_cells = int(round(cfg.door_m / res)) | 1
         self.min_unknown = max(1, int(round(cfg.min_unknown_m2 / res ** 2)))
+        self._feature_params = replace(cfg.features, use_ends=True) if cfg.ends_fallback else cfg.features
         self.layer = HypothesisLayer(spec.shape, cfg.verification)
         self.attempted = np.zeros(spec.shape, bool)   # predictable cells inside a processed window
         self._memo: dict[tuple[int, int], int] = {}
@@ -325,7 +330,7 @@ class StructurePredictor:
             n_tried += 1
             if self.features is None:
                 tf0 = time.perf_counter()
-                self.features = extract_features(tri == 1, cfg.features)
+                self.features = extract_features(tri == 1, self._feature_params)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
             att.step = int(step)
@@ -353,6 +358,9 @@ class StructurePredictor:
         corners = self.features.corners
         xy = corners.xy
         inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
+        if cfg.ends_fallback and not cfg.features.use_ends:
+            is_end = corners.opening == 0
+            inwin &= is_end if not (inwin & ~is_end).any() else ~is_end   # wall ends only without corners
         pw = crop_window(pred_unknown.astype(np.int8), win, 0).astype(bool)
         # record the cells this window could have predicted (for recall)
         rr, cc = np.nonzero(pw)

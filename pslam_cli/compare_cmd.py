@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from pslam_cli.main import write_outputs
+from pslam_cli.main import predictor_overrides, write_outputs
 
 import numpy as np
 
@@ -70,40 +70,6 @@ def _fmt(stat: dict, digits: int = 1) -> str:
     return s + (f" ({stat['missing']} never)" if stat["missing"] else "")
 
 
-def _predictor_overrides(items: list[str]) -> dict:
-    """``["chain=true", "max_targets=6"]`` → ``{"chain": True, "max_targets": 6}``, checked
-    against :class:`~pslam_agent.predictor.PredictorConfig`."""
-    from dataclasses import fields
-
-    from pslam_agent.predictor import PredictorConfig
-    from pslam_cli.main import CommandError
-
-    known = {f.name: f for f in fields(PredictorConfig)}
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in known:
-            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of "
-                               f"{', '.join(sorted(k for k, f in known.items() if f.type in ('bool', 'int', 'float', 'str')))}")
-        kind = known[key].type
-        try:
-            if kind == "bool":
-                if text.lower() not in ("true", "false", "on", "off", "1", "0"):
-                    raise ValueError(text)
-                out[key] = text.lower() in ("true", "on", "1")
-            elif kind in ("int", "float", "str"):
-                out[key] = {"int": int, "float": float, "str": str}[kind](text)
-            else:
-                raise CommandError(f"--predictor {key}: only scalar fields can be set here")
-        except ValueError:
-            raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
-    try:
-        PredictorConfig(**out)
-    except (TypeError, ValueError) as e:
-        raise CommandError(f"--predictor: {e}") from None
-    return out
-
-
 def run_compare_explorers(args) -> int:
     import gymnasium as gym
 
@@ -111,7 +77,7 @@ def run_compare_explorers(args) -> int:
     from pslam_agent.episodes import run_exploration, summarize
     from pslam_cli.main import CommandError
 
-    overrides = _predictor_overrides(args.predictor)
+    overrides = predictor_overrides(args.predictor)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}

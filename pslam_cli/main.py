@@ -38,6 +38,39 @@ def write_outputs(out, md_stem: str, table: str, json_stem: str, data) -> None:
     print(f"wrote {out / (md_stem + '.md')}, {out / (json_stem + '.json')}")
 
 
+def predictor_overrides(items: list[str]) -> dict:
+    """``["chain=true", "max_targets=6"]`` → ``{"chain": True, "max_targets": 6}``, checked
+    against :class:`~pslam_agent.predictor.PredictorConfig`."""
+    from dataclasses import fields
+
+    from pslam_agent.predictor import PredictorConfig
+
+    known = {f.name: f for f in fields(PredictorConfig)}
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in known:
+            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of "
+                               f"{', '.join(sorted(k for k, f in known.items() if f.type in ('bool', 'int', 'float', 'str')))}")
+        kind = known[key].type
+        try:
+            if kind == "bool":
+                if text.lower() not in ("true", "false", "on", "off", "1", "0"):
+                    raise ValueError(text)
+                out[key] = text.lower() in ("true", "on", "1")
+            elif kind in ("int", "float", "str"):
+                out[key] = {"int": int, "float": float, "str": str}[kind](text)
+            else:
+                raise CommandError(f"--predictor {key}: only scalar fields can be set here")
+        except ValueError:
+            raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
+    try:
+        PredictorConfig(**out)
+    except (TypeError, ValueError) as e:
+        raise CommandError(f"--predictor: {e}") from None
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pslam", description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -85,7 +85,7 @@ def load_source(source: str, args, progress=None):
 def _eval_config(args, log: bool, psi: float | None = None):
     from pslam_agent.hitrate import EvalConfig
     from pslam_agent.predictor import PredictorConfig
-    from pslam_cli.main import CommandError
+    from pslam_cli.main import CommandError, predictor_overrides
 
     pc = PredictorConfig()
     over = {}
@@ -97,6 +97,7 @@ def _eval_config(args, log: bool, psi: float | None = None):
         over["window_m"] = args.window
     if args.include_walls:
         over["include_occupied_frontiers"] = True
+    over.update(predictor_overrides(args.predictor))
     try:
         pc = replace(pc, **over)
     except ValueError as e:
@@ -121,6 +122,8 @@ def _common(p) -> None:
                    help="coarse-grid phase in map cells (default: 1 for simulated worlds, 0 for logs)")
     p.add_argument("--include-walls", action="store_true",
                    help="also target walls next to unknown space (predict beyond walls)")
+    p.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="further PredictorConfig overrides, e.g. chain=true ends_fallback=true")
 
 
 def register(sub) -> None:

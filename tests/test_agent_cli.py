@@ -83,3 +83,14 @@ def test_reproduce_office_writes_its_outputs(tmp_path):
     assert m["steps"] == 40 and m["world"] == "office" and m["particles"] == 3
     assert m["unreachable_floor_m2"] > 150          # the wing behind the posts (7 rooms + corridor)
     assert "unreachable floor predicted" in (out / "metrics.md").read_text()
+
+
+def test_predictor_overrides_parse_and_reject():
+    from pslam_cli.main import CommandError, predictor_overrides
+
+    assert predictor_overrides(["chain=true", "max_targets=6", "psi_threshold=0.7", "target_strategy=nearest"]) == {
+        "chain": True, "max_targets": 6, "psi_threshold": 0.7, "target_strategy": "nearest"}
+    for bad, words in ((["chain=maybe"], "not a valid bool"), (["nope=1"], "KEY one of"), (["chain"], "KEY=VALUE"),
+                       (["features=1"], "only scalar"), (["window_m=-1"], "window_m"), (["max_targets=2.5"], "int")):
+        with pytest.raises(CommandError, match=words):
+            predictor_overrides(bad)
