@@ -197,3 +197,29 @@ def test_chained_predictions_extend_beyond_the_first():
         out[chain] = (pred.sum(), np.nonzero(pred)[1].max())
     assert out[True][0] > 2 * out[False][0], out
     assert out[True][1] > x_seen + 20 > out[False][1], (out, x_seen)
+
+
+def test_wall_ends_fallback_predicts_rooms_seen_only_through_their_doors():
+    # six equal rooms; the robot mapped the first two and looked along the corridor: the rooms
+    # ahead show only door gaps in a straight wall (no corner in their windows), so only wall-end
+    # (door jamb) control points can register them
+    widths = [4.0] * 6
+    walls, _ = _room_row(widths)
+    occ = _raster(walls, (110, 280))
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    xs = np.cumsum([1.0] + widths)
+    vps = [(x, 8.0) for x in np.arange(1.6, 8.5, 0.5)] + [(x, 8.7) for x in np.arange(8.5, 12.0, 0.5)]
+    for k in range(2):
+        vps += [(xs[k] + 0.85, 6.2), (xs[k] + 2.0, 4.5), (xs[k] + 3.2, 3.0)]
+    tri = np.where(_visible(occ, vps, max_range=30.0), truth, -1).astype(np.int8)
+    ahead = np.zeros(tri.shape, bool)
+    ahead[21:70, int(xs[3] / RES):int(xs[-1] / RES)] = True
+    assert ((tri < 0) & ahead).sum() > 5000
+    got = {}
+    for fallback in (False, True):
+        p = _run(tri, PredictorConfig(max_targets=6, ends_fallback=fallback), calls=6)
+        pred = p.layer.predicted_mask(tri) & ahead
+        got[fallback] = pred.sum()
+        if pred.any():
+            assert (p.layer.state[pred] == truth[pred]).mean() > 0.95
+    assert got[False] < 100 and got[True] > 1000, got
