@@ -21,7 +21,7 @@ EXPLORE_CONFIG: dict[str, Any] = {
     "prediction": True,           # run the structure predictor
     "predict_every": 10,          # steps between predictor calls
     "prediction_factor": 2,       # prediction/evaluation raster = SLAM grid (0.05 m) × this
-    "predictor": {},              # PredictorConfig overrides
+    "predictor": {},              # PredictorConfig overrides, on top of EXPLORE_PREDICTOR
     "s2_weight": 1.0,             # weight of the hypotheses' sensor model S2 in the particle weights (0: plain RBPF)
     "reward": "prediction",       # "prediction": combined-map accuracy; "coverage": observed cells only
     "wrong_weight": 1.0,          # reward units per m² that newly became wrong
@@ -33,6 +33,15 @@ EXPLORE_CONFIG: dict[str, Any] = {
     "map_margin": 1.0,            # m added around the world's bounds for the agent's fixed map extent
 }
 
+#: PredictorConfig settings of the exploration envs that differ from the predictor's own defaults:
+#: a window with no corner registers on its wall ends (door jambs), so that rooms seen only
+#: through their doors along a corridor ahead are predicted. Measured: prediction-aware exploration
+#: saves 18.4 % of the travel to 85 % combined coverage on the office (seeds 0-2) and 16.7 % on
+#: generated offices (seeds 0-5) with it, 9.1 % and 23.2 % without (`pslam compare explorers`);
+#: known-pose predicted-occupied precision drops from 99.2 % / 87.6 % (office / generated) to
+#: 85.4 % / 81.3 % (`pslam eval hitrate --worlds office,gen:0-4 --predictor ends_fallback=true`).
+EXPLORE_PREDICTOR = {"ends_fallback": True}
+
 MAP_CHANNELS = ("occupied", "unknown", "predicted_occupied", "predicted_free")
 STATE_FIELDS = ("speed_mps", "yaw_rate_rps", "gyro_rps", "explored_share", "predicted_share")
 
@@ -43,8 +52,9 @@ class PSlamExploreEnv(gym.Env):
     ## Description
     Wraps :class:`~pslam_env.envs.slam_env.PSlamEnv`. Every step the simulated sensors feed the
     P-SLAM agent (:class:`~pslam_agent.pslam.PSlamAgent`: RBPF SLAM on encoders + gyro + lidar,
-    and every ``predict_every`` steps the structure predictor on the best particle's map). The
-    agent knows its start pose, so its map frame is the world frame.
+    and every ``predict_every`` steps the structure predictor on the best particle's map, with
+    :data:`EXPLORE_PREDICTOR` under ``config["predictor"]``). The agent knows its start pose, so
+    its map frame is the world frame.
 
     ## Action Space
     As :class:`PSlamEnv`: ``Box(-1, 1, (2,), float32)``, normalised (v, ω).
@@ -123,7 +133,7 @@ class PSlamExploreEnv(gym.Env):
         cfg, sim = self.cfg, self.sim
         rp = sim.robot_params
         try:
-            predictor = PredictorConfig(**cfg["predictor"])
+            predictor = PredictorConfig(**{**EXPLORE_PREDICTOR, **cfg["predictor"]})
         except TypeError as e:
             raise ValueError(f"config.predictor: {e}") from None
         agent_cfg = AgentConfig(particles=int(cfg["particles"]), prediction=bool(cfg["prediction"]),
