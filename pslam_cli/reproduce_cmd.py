@@ -25,8 +25,11 @@ EXPERIMENTS = {
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
                "config": {"coverage_goal": 1.0, "predictor": {"chain": True}}},
     # the whole route is driven: no termination at the coverage goal
+    # the predictor's own defaults: with the exploration envs' wall-end fallback it continues the
+    # corridor through the unseen wall behind the start and beyond the outer wall (cell hit rate
+    # 0.81, the one resolved hypothesis retired), without it it predicts nothing on this route
     "l-corridor": {"env": "PSlam/LCorridor-Explore-v0", "explorer": "route", "route": "A_to_C",
-                   "config": {"coverage_goal": 1.0}},
+                   "config": {"coverage_goal": 1.0, "predictor": {"ends_fallback": False}}},
 }
 
 
