@@ -100,12 +100,13 @@ class PredictorConfig:
     target walls next to unknown space. ``ends_fallback``: a window with no corner registers on its
     free wall ends instead (door jambs: :func:`~pslam_agent.features.extract_ends`; a window with
     corners still uses corners only) — so a row of doors seen along a corridor ahead, with no
-    corner in view, can still be matched to rooms already mapped. ``chain``: frontiers, local structure and references are
-    taken from the combined map (observed ∪ live predictions), so hypotheses extend hypotheses —
-    how a space the robot can never enter (the office's barred wing) gets filled beyond the part
-    it glimpsed; new cells are still only ever written into cells unknown in the observed map. A
-    hypothesis whose window or copied reference used predicted cells has ``meta["chained"]`` True. ``retry_known_frac``: retry a failed target once this share
-    of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
+    corner in view, can still be matched to rooms already mapped. ``chain``: frontiers, local
+    structure and references are taken from the combined map (observed ∪ live predictions), so
+    hypotheses extend hypotheses — how a space the robot can never enter (the office's barred
+    wing) gets filled beyond the part it glimpsed; new cells are still only ever written into
+    cells unknown in the observed map. A hypothesis whose window or copied reference used
+    predicted cells has ``meta["chained"]`` True. ``retry_known_frac``: retry a failed target once
+    this share of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
     (``registration.min_gain`` and ``min_shift`` are overridden from the metric values here).
     """
 

@@ -121,7 +121,9 @@ def run_compare_explorers(args) -> int:
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
     md += [f"| {' | '.join(r)} |" for r in rows]
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
-              f"--psi-trust {args.psi_trust} " + (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") + (f"--predict-every {args.predict_every} " if args.predict_every else "") +
+              f"--psi-trust {args.psi_trust} " +
+              (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") +
+              (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(out, header, md, results)

@@ -50,8 +50,8 @@ def predictor_overrides(items: list[str]) -> dict:
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or key not in known:
-            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of "
-                               f"{', '.join(sorted(k for k, f in known.items() if f.type in ('bool', 'int', 'float', 'str')))}")
+            scalar = sorted(k for k, f in known.items() if f.type in ("bool", "int", "float", "str"))
+            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of {', '.join(scalar)}")
         kind = known[key].type
         try:
             if kind == "bool":

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 EXPERIMENTS = {
-    # explored until no frontier is left (the explorer then also looks through the posts into the
-    # wing), with chained prediction so that the wing is filled beyond the part glimpsed
+    # explored until no frontier is left (an unpredicted wing frontier makes the explorer look
+    # through the posts), with chained prediction so that the wing is filled beyond the part glimpsed
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
                "config": {"coverage_goal": 1.0, "predictor": {"chain": True}}},
     # the whole route is driven: no termination at the coverage goal
