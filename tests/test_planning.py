@@ -22,7 +22,7 @@ def test_path_keeps_clear_of_walls_and_unreachable_is_none():
     assert (pl.clearance[rc[:, 0], rc[:, 1]] >= 0.267 + 0.05 - 1e-6).all()
     steps = np.hypot(*np.diff(path, axis=0).T)
     assert steps.max() < 0.1 * 1.5                   # 8-connected, no jumps
-    assert pl.plan((1.0, 10.0), (27.0, 10.0)) is None   # the closed wing
+    assert pl.plan((1.0, 10.0), (27.0, 10.0)) is None   # the wing behind the posts
 
 
 def test_distance_field_is_geodesic():
