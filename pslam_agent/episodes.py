@@ -32,6 +32,7 @@ class EpisodeResult:
     travel: np.ndarray            # cumulative true travel (m)
     coverage: np.ndarray          # combined map (observed ∪ predicted) share of the reachable floor
     coverage_observed: np.ndarray # observed share of the reachable floor
+    coverage_correct: np.ndarray  # share of the reachable floor the combined map has right (privileged)
     pose_error: np.ndarray        # |estimate − truth| (m)
     rewards: np.ndarray
     final_info: dict
@@ -56,10 +57,12 @@ class EpisodeResult:
                "travel_m": round(float(self.travel[-1]), 2), "finished": self.finished,
                "final_coverage": round(float(self.coverage[-1]), 4),
                "final_coverage_observed": round(float(self.coverage_observed[-1]), 4),
+               "final_coverage_correct": round(float(self.coverage_correct[-1]), 4),
                "ate_m": round(ate(self.trajectory_est, self.trajectory_true), 4),
                "total_reward": round(float(self.rewards.sum()), 2), "seconds": round(self.seconds, 1)}
         for level in (0.85, 0.90):
-            for name, series in (("combined", self.coverage), ("observed", self.coverage_observed)):
+            for name, series in (("combined", self.coverage), ("observed", self.coverage_observed),
+                                 ("correct", self.coverage_correct)):
                 step, travel = self.first_reaching(series, level)
                 out[f"steps_to_{int(level * 100)}_{name}"] = step
                 out[f"travel_to_{int(level * 100)}_{name}_m"] = None if travel is None else round(travel, 2)
@@ -100,6 +103,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
 
         waypoints, _ = route_of(base.sim.world, route)
         follower = WaypointFollower(waypoints, robot=rp, control_period=base.sim.control_period)
+    cov_ok = [info["coverage_correct"]]
     travel, cov, cov_obs, err, rew = [0.0], [info["coverage"]], [info["coverage_observed"]], \
         [info["pose_error_m"]], [0.0]
     true_xy, est_xy = [info["pose"].copy()], [info["pose_estimate"].copy()]
@@ -133,6 +137,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         travel.append(travel[-1] + float(np.hypot(*(info["pose"][:2] - true_xy[-1][:2]))))
         cov.append(info["coverage"])
         cov_obs.append(info["coverage_observed"])
+        cov_ok.append(info["coverage_correct"])
         err.append(info["pose_error_m"])
         rew.append(r)
         true_xy.append(info["pose"].copy())
@@ -150,6 +155,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     if bar is not None:
         bar.close()
     return EpisodeResult(explorer, seed, len(travel) - 1, np.array(travel), np.array(cov), np.array(cov_obs),
+                         np.array(cov_ok),
                          np.array(err), np.array(rew), info, time.perf_counter() - t0, finished,
                          np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames)
 

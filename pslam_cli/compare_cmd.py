@@ -6,7 +6,9 @@ Each episode runs in the exploration environment with the P-SLAM agent inside (3
 default) and no termination at the coverage goal, until the explorer has no frontier left or the
 step limit. Metrics per episode (:meth:`pslam_agent.episodes.EpisodeResult.metrics`): travel (true
 path length, m) and steps to 85 % / 90 % of the reachable floor covered by the combined map
-(observed ∪ predicted) and by the observed map alone, final coverage, ATE, hit rates. The table
+(observed ∪ predicted), *correctly* covered by it (its state agrees with the ground truth, so a
+wrong prediction does not count), and covered by the observed map alone; final coverage, ATE,
+hit rates. The table
 gives mean ± std over episodes and the travel saving of the prediction-aware explorer.
 """
 from __future__ import annotations
@@ -103,11 +105,13 @@ def run_compare_explorers(args) -> int:
                 env.close()
             per[explorer] = eps
         results[world] = {k: [r.metrics() for r in v] for k, v in per.items()}
-        travel_keys = [f"travel_to_{lv}_{kind}_m" for lv in ("85", "90") for kind in ("combined", "observed")]
-        keys = travel_keys + ["final_coverage", "ate_m", "cell_hit_rate", "hypothesis_hit_rate"]
+        kinds = ("combined", "correct", "observed")
+        travel_keys = [f"travel_to_{lv}_{kind}_m" for lv in ("85", "90") for kind in kinds]
+        keys = travel_keys + ["final_coverage", "final_coverage_correct", "ate_m", "cell_hit_rate",
+                              "hypothesis_hit_rate"]
         s = {k: summarize(v, keys) for k, v in per.items()}
         for level in ("85", "90"):
-            for kind in ("combined", "observed"):
+            for kind in kinds:
                 key = f"travel_to_{level}_{kind}_m"
                 f, p = s["frontier"][key], s["prediction-aware"][key]
                 saving = None
@@ -115,7 +119,8 @@ def run_compare_explorers(args) -> int:
                     saving = 1.0 - p["mean"] / f["mean"]
                 rows.append((world, f"travel to {level} % ({kind})", _fmt(f), _fmt(p),
                              "n/a" if saving is None else f"{saving:+.1%}"))
-        for key, label, d in (("final_coverage", "final coverage (combined)", 3), ("ate_m", "ATE (m)", 3),
+        for key, label, d in (("final_coverage", "final coverage (combined)", 3),
+                              ("final_coverage_correct", "final coverage (correct)", 3), ("ate_m", "ATE (m)", 3),
                               ("cell_hit_rate", "cell hit rate", 3), ("hypothesis_hit_rate", "hypothesis hit rate", 3)):
             rows.append((world, label, _fmt(s["frontier"][key], d), _fmt(s["prediction-aware"][key], d), ""))
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]

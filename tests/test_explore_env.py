@@ -64,13 +64,15 @@ def test_reward_formula_on_a_hand_made_case():
     assert terms["wrong"] == pytest.approx(-2.0 * 1 * a)     # a wrong prediction costs (weight 2)
     assert terms["time"] == -0.01 and terms["collision"] == 0.0
     assert cov[0] == pytest.approx(3 / 4) and cov[1] == 0.0
+    assert cov[2] == pytest.approx(2 / 4)                      # the wrong floor cell covers, but not correctly
     # the same map again: nothing new, only the time penalty
     terms, _ = e._score(unknown, predicted, collision=True)
     assert terms["correct"] == 0 and terms["wrong"] == 0 and terms["collision"] == -1.0
     # observation corrects the wrong cell: it becomes correct (reward), no new wrong
     observed = np.array([[-1, -1, -1, 0, -1, -1]], np.int8)
-    terms, _ = e._score(observed, predicted, collision=False)
+    terms, cov = e._score(observed, predicted, collision=False)
     assert terms["correct"] == pytest.approx(a) and terms["wrong"] == 0
+    assert cov[2] == pytest.approx(3 / 4)
     assert e._scored_n == 1 and e._hits == 0                   # the prediction was wrong: a miss
 
 

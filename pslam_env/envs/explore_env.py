@@ -83,7 +83,8 @@ class PSlamExploreEnv(gym.Env):
     truncated by ``max_episode_steps``.
 
     ## Info
-    ``reward_terms``; ``coverage`` (combined), ``coverage_observed``; ``explored_area_m2`` and
+    ``reward_terms``; ``coverage`` (combined), ``coverage_observed``, ``coverage_correct``
+    (privileged: share of the reachable floor whose combined-map state is right); ``explored_area_m2`` and
     ``predicted_area_m2``; ``cell_hit_rate`` (of the cells predicted before they were first
     observed, the share whose *first* predicted state matched the state first observed — a
     prediction counts even if its hypothesis was retired before the robot got there; ``pslam eval
@@ -222,9 +223,11 @@ class PSlamExploreEnv(gym.Env):
             self._hits += int(np.count_nonzero(observed[now] == self._first_pred[now]))
             self._scored_n += int(np.count_nonzero(now))
             self._scored |= now
-        known = np.where(observed >= 0, observed, predicted) >= 0
-        cov = (float(np.count_nonzero(known & self.reachable)) / max(1, int(self.reachable.sum())),
-               float(np.count_nonzero((observed >= 0) & self.reachable)) / max(1, int(self.reachable.sum())))
+        state = np.where(observed >= 0, observed, predicted)
+        n_reach = max(1, int(self.reachable.sum()))
+        cov = (float(np.count_nonzero((state >= 0) & self.reachable)) / n_reach,
+               float(np.count_nonzero((observed >= 0) & self.reachable)) / n_reach,
+               float(np.count_nonzero((state == self.truth) & self.reachable)) / n_reach)
         terms = {
             "correct": self.cell_area * new_correct,
             "wrong": -cfg["wrong_weight"] * self.cell_area * new_wrong,
@@ -274,7 +277,7 @@ class PSlamExploreEnv(gym.Env):
         a = self.cell_area
         return {
             "reward_terms": terms,
-            "coverage": cov[0], "coverage_observed": cov[1],
+            "coverage": cov[0], "coverage_observed": cov[1], "coverage_correct": cov[2],
             "explored_area_m2": a * float(np.count_nonzero(observed >= 0)),
             "predicted_area_m2": a * float(np.count_nonzero((observed < 0) & (predicted >= 0))),
             "cell_hit_rate": self._hits / self._scored_n if self._scored_n else None,
