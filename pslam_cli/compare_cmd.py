@@ -9,7 +9,8 @@ path length, m) and steps to 85 % / 90 % of the reachable floor covered by the c
 (observed ∪ predicted), *correctly* covered by it (its state agrees with the ground truth, so a
 wrong prediction does not count), and covered by the observed map alone; final coverage, ATE,
 hit rates. The table
-gives mean ± std over episodes and the travel saving of the prediction-aware explorer.
+gives mean ± std over episodes and the travel saving of the prediction-aware explorer (only where
+every episode of both explorers reached the level).
 """
 from __future__ import annotations
 
@@ -114,11 +115,12 @@ def run_compare_explorers(args) -> int:
             for kind in kinds:
                 key = f"travel_to_{level}_{kind}_m"
                 f, p = s["frontier"][key], s["prediction-aware"][key]
-                saving = None
-                if f["mean"] and p["mean"] is not None:
+                saving = None           # only over the same episodes: a level never reached has no travel
+                if f["mean"] and p["mean"] is not None and not (f["missing"] or p["missing"]):
                     saving = 1.0 - p["mean"] / f["mean"]
                 rows.append((world, f"travel to {level} % ({kind})", _fmt(f), _fmt(p),
-                             "n/a" if saving is None else f"{saving:+.1%}"))
+                             f"{saving:+.1%}" if saving is not None else
+                             "n/a (not every episode got there)" if f["missing"] or p["missing"] else "n/a"))
         for key, label, d in (("final_coverage", "final coverage (combined)", 3),
                               ("final_coverage_correct", "final coverage (correct)", 3), ("ate_m", "ATE (m)", 3),
                               ("cell_hit_rate", "cell hit rate", 3), ("hypothesis_hit_rate", "hypothesis hit rate", 3)):
