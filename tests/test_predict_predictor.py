@@ -173,19 +173,25 @@ def test_predictor_input_errors():
         PredictorConfig(psi_threshold=1.5)
 
 
-def test_chained_predictions_extend_beyond_the_first():
-    # a row of seven equal rooms; the robot saw the first two and 6 m of corridor: without chaining
-    # only the space next to the observed frontier is predicted, with chaining hypotheses extend
-    # hypotheses further east, and stay right
-    widths = [4.0] * 7
+def _first_two_rooms_mapped(n_rooms, corridor_vps, max_range, cols):
+    """A row of ``n_rooms`` equal 4 m rooms: the corridor seen from ``corridor_vps`` and the first
+    two rooms visited. Returns (tri, truth, room edges x in metres)."""
+    widths = [4.0] * n_rooms
     walls, _ = _room_row(widths)
-    occ = _raster(walls, (110, 320))
+    occ = _raster(walls, (110, cols))
     truth = np.where(occ, 1, 0).astype(np.int8)
     xs = np.cumsum([1.0] + widths)
-    vps = [(x, 8.0) for x in np.arange(1.6, 9.0, 0.5)]
+    vps = list(corridor_vps)
     for k in range(2):
         vps += [(xs[k] + 0.85, 6.2), (xs[k] + 2.0, 4.5), (xs[k] + 3.2, 3.0)]
-    tri = np.where(_visible(occ, vps, max_range=6.0), truth, -1).astype(np.int8)
+    return np.where(_visible(occ, vps, max_range=max_range), truth, -1).astype(np.int8), truth, xs
+
+
+def test_chained_predictions_extend_beyond_the_first():
+    # seven equal rooms; the robot saw the first two and 6 m of corridor: without chaining only the
+    # space next to the observed frontier is predicted, with chaining hypotheses extend hypotheses
+    # further east, and stay right
+    tri, truth, _ = _first_two_rooms_mapped(7, [(x, 8.0) for x in np.arange(1.6, 9.0, 0.5)], 6.0, 320)
     x_seen = np.nonzero(tri >= 0)[1].max()
     out = {}
     for chain in (False, True):
@@ -203,15 +209,8 @@ def test_wall_ends_fallback_predicts_rooms_seen_only_through_their_doors():
     # six equal rooms; the robot mapped the first two and looked along the corridor: the rooms
     # ahead show only door gaps in a straight wall (no corner in their windows), so only wall-end
     # (door jamb) control points can register them
-    widths = [4.0] * 6
-    walls, _ = _room_row(widths)
-    occ = _raster(walls, (110, 280))
-    truth = np.where(occ, 1, 0).astype(np.int8)
-    xs = np.cumsum([1.0] + widths)
-    vps = [(x, 8.0) for x in np.arange(1.6, 8.5, 0.5)] + [(x, 8.7) for x in np.arange(8.5, 12.0, 0.5)]
-    for k in range(2):
-        vps += [(xs[k] + 0.85, 6.2), (xs[k] + 2.0, 4.5), (xs[k] + 3.2, 3.0)]
-    tri = np.where(_visible(occ, vps, max_range=30.0), truth, -1).astype(np.int8)
+    corridor = [(x, 8.0) for x in np.arange(1.6, 8.5, 0.5)] + [(x, 8.7) for x in np.arange(8.5, 12.0, 0.5)]
+    tri, truth, xs = _first_two_rooms_mapped(6, corridor, 30.0, 280)
     ahead = np.zeros(tri.shape, bool)
     ahead[21:70, int(xs[3] / RES):int(xs[-1] / RES)] = True
     assert ((tri < 0) & ahead).sum() > 5000
