@@ -204,12 +204,11 @@ class PSlamExploreEnv(gym.Env):
     def _score(self, observed, predicted, collision: bool):
         cfg = self.cfg
         ev = self.evaluated
+        state = np.where(observed >= 0, observed, predicted)      # the combined map
         if cfg["reward"] == "prediction":
-            combined = np.where(observed >= 0, observed, predicted)
-            correct = ev & (combined == self.truth)
-            wrong = ev & (combined >= 0) & (combined != self.truth)
+            correct = ev & (state == self.truth)
+            wrong = ev & (state >= 0) & (state != self.truth)
         else:
-            combined = observed
             correct = ev & (observed >= 0)
             wrong = np.zeros_like(correct)
         new_correct = int(np.count_nonzero(correct & ~self._correct))
@@ -223,7 +222,6 @@ class PSlamExploreEnv(gym.Env):
             self._hits += int(np.count_nonzero(observed[now] == self._first_pred[now]))
             self._scored_n += int(np.count_nonzero(now))
             self._scored |= now
-        state = np.where(observed >= 0, observed, predicted)
         n_reach = max(1, int(self.reachable.sum()))
         cov = (float(np.count_nonzero((state >= 0) & self.reachable)) / n_reach,
                float(np.count_nonzero((observed >= 0) & self.reachable)) / n_reach,
