@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "datasets" / "carmen"
 sys.path.insert(0, str(ROOT))
 
+from pslam_agent.measurement_model import MeasurementConfig, scan_points  # noqa: E402
 from pslam_agent.metrics import associate, relative_motion, rpe, rpe_pairs  # noqa: E402
 from pslam_io.carmen import read_carmen  # noqa: E402
 from pslam_io.tum import read_tum  # noqa: E402
@@ -52,11 +53,11 @@ STILL_XY = 0.002           # m: raw odometry increment below which the wheels di
 STILL_THETA = math.radians(0.1)
 
 
-def scan_points(scan, beam_step: int, max_range: float = 20.0) -> np.ndarray:
-    """Endpoints ``(M, 2)`` in the laser frame of the returns between 0.1 m and ``max_range``."""
-    r, a = scan.ranges[::beam_step], scan.angles[::beam_step]
-    ok = (r > 0.1) & (r < min(max_range, scan.max_range))
-    return np.stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])], axis=1)
+def endpoints(scan, beam_step: int) -> np.ndarray:
+    """Laser-frame endpoints ``(M, 2)``, in beam order, of every ``beam_step``-th return between
+    0.1 and 20 m."""
+    return scan_points(scan.ranges, scan.angles, scan.max_range,
+                       MeasurementConfig(min_range=0.1, max_match_range=20.0, beam_step=beam_step))
 
 
 def _normals(points: np.ndarray, max_gap: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
@@ -178,7 +179,7 @@ def analyse(name: str, estimate: Path | None, particles: int, seed: int, beam_st
     if len(k) >= 10:
         d_ref = relative_motion(R, k, k + 1)
         d_est = relative_motion(E, k, k + 1)
-        d_icp = np.array([icp(scan_points(scans[i], 1), scan_points(scans[i + 1], 1), np.zeros(3))
+        d_icp = np.array([icp(endpoints(scans[i], 1), endpoints(scans[i + 1], 1), np.zeros(3))
                           for i in tqdm(k, desc=f"ICP {name} stationary", unit="pair", leave=False)])
         pair = still[:-1] & still[1:]
         kk = np.nonzero(pair)[0]
@@ -198,7 +199,7 @@ def analyse(name: str, estimate: Path | None, particles: int, seed: int, beam_st
     # 2. three-cornered hat over the RPE pairs
     i, j = rpe_pairs(R)
     d_ref, d_est = relative_motion(R, i, j), relative_motion(E, i, j)
-    pts = [scan_points(s, beam_step) for s in scans]
+    pts = [endpoints(s, beam_step) for s in scans]
     d_icp = np.array([icp(pts[a], pts[b], d_est[n]) for n, (a, b) in
                       enumerate(tqdm(list(zip(i, j)), desc=f"ICP {name} 1 m pairs", unit="pair", leave=False))])
     diffs = {"ref-est": _wrap_rel(d_ref - d_est), "ref-icp": _wrap_rel(d_ref - d_icp),
