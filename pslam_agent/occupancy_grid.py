@@ -34,7 +34,8 @@ Ray integration (:meth:`OccupancyGrid.integrate_scan`) is the inverse sensor mod
 Robotics (table 9.2) with a Bresenham ray (seed 001's ``bresenham2D``) per beam, in one numba
 kernel: cells the beam passes get ``l_free`` (except the last ``hit_margin_cells`` before a hit),
 the endpoint cell gets ``l_occ``; beams at or beyond the max range ("no return") and beams longer
-than ``usable_range`` only clear free space up to ``usable_range``; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
+than ``usable_range`` only clear free space, up to ``usable_range`` or the max range, whichever is
+shorter; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
 several beams of one scan is updated once per beam (the usual per-beam formulation).
 
 Extent: with ``bounds`` known up front the grid is fixed (scans beyond it are clipped); otherwise it
@@ -216,7 +217,8 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
             continue
         hit = True
         if rng >= max_range or rng > usable_range:
-            rng = usable_range
+            # no return: free up to the lidar's range; a hit beyond usable_range: free up to it
+            rng = min(usable_range, max_range)
             hit = False
         a = pth + angles[b]
         ex = fx + rng * math.cos(a) * inv

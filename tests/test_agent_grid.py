@@ -42,7 +42,7 @@ def test_synthetic_scan_free_occupied_unknown():
 
 
 def test_max_range_and_invalid_beams():
-    """A no-return beam clears free space only (up to usable_range); 0 / NaN / short beams do nothing."""
+    """A no-return beam clears free space only (up to usable_range or the max range); 0 / NaN / short beams do nothing."""
     g = _grid(usable_range=5.0)
     angles = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
     ranges = np.array([30.0, 0.0, np.nan, 0.02])       # no return, dropout, NaN, below min_range
@@ -50,6 +50,14 @@ def test_max_range_and_invalid_beams():
     assert np.all(_state_at(g, [[1.0, 0.0], [4.5, 0.0]]) == 0)
     assert not np.any(g.tri_state() == 1)
     assert np.all(_state_at(g, [[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [5.6, 0.0]]) == -1)
+
+
+def test_no_return_of_a_short_range_lidar_clears_only_up_to_its_range():
+    """A 4 m lidar's "no return" says nothing about space beyond 4 m, even below usable_range."""
+    g = _grid(usable_range=15.0, bounds=(-16.0, -16.0, 16.0, 16.0))
+    g.integrate_scan((0.0, 0.0, 0.0), np.array([4.0]), np.array([0.0]), max_range=4.0)
+    assert np.all(_state_at(g, [[1.0, 0.0], [3.8, 0.0]]) == 0)
+    assert np.all(_state_at(g, [[4.3, 0.0], [8.0, 0.0], [14.0, 0.0]]) == -1)
 
 
 def test_likelihood_field_subcell_wall():
