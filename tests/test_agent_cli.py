@@ -33,6 +33,16 @@ def test_slam_cli_on_log(tmp_path):
     assert len(read_tum(out / "trajectory.tum")) == 40
 
 
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
+def test_slam_cli_refuses_the_reference_of_another_log(tmp_path, capsys):
+    rc = _main(["slam", str(SHARED / "intel-noisy.log.gz"), "--out", str(tmp_path / "o"), "--max-scans", "20",
+                "--ref", str(SHARED / "freiburg-079-ref.tum")])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "reference of another log" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
 def test_slam_cli_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.log"
     bad.write_text("ODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1 2\n")
