@@ -2,6 +2,7 @@
 
     pslam reproduce office|l-corridor  the P-SLAM paper's experiments, end to end
     pslam slam LOG_OR_WORLD ...        RBPF SLAM on a CARMEN log or a simulated run
+    pslam score EST REF.tum            ATE / RPE of a trajectory or a log's odometry
     pslam predict WORLD_OR_LOG ...     structure prediction and its hit rates
     pslam eval hitrate|threshold|exactness   prediction tables
     pslam compare explorers|filters    frontier vs prediction-aware; P-SLAM vs RBPF
@@ -19,7 +20,7 @@ import sys
 
 #: Modules that contribute subcommands through ``register(subparsers)``.
 SUBCOMMAND_MODULES = ("pslam_cli.drive_cmd", "pslam_cli.slam_cmd", "pslam_cli.predict_cmd", "pslam_cli.reproduce_cmd",
-                      "pslam_cli.compare_cmd")
+                      "pslam_cli.compare_cmd", "pslam_cli.score_cmd")
 
 
 class CommandError(Exception):

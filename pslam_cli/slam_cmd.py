@@ -93,12 +93,8 @@ def _run_log(args, cfg, tqdm) -> dict:
     ref = read_tum(args.ref) if args.ref else None       # fail early on a bad reference
     log = read_carmen(args.source, max_scans=args.max_scans)
     if ref is not None:
-        from pslam_agent.metrics import associate
-        from pslam_cli.main import CommandError
-        n_ok = len(associate(log.scan_timestamps(), ref.timestamps)[0])
-        if n_ok < 0.5 * len(log.scans):
-            raise CommandError(f"--ref {args.ref}: only {n_ok} of the {len(log.scans)} scans of {args.source} "
-                               f"have a reference pose within 0.02 s; is it the reference of another log?")
+        from pslam_cli.score_cmd import require_matching_timestamps
+        require_matching_timestamps(log.scan_timestamps(), ref.timestamps, args.source, f"--ref {args.ref}")
     bar = tqdm(total=len(log.scans), desc=f"slam {Path(args.source).name}", unit="scan")
     try:
         r = run_log(log, cfg, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return)

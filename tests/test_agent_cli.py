@@ -43,6 +43,18 @@ def test_slam_cli_refuses_the_reference_of_another_log(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
+def test_score_reproduces_the_data_sets_dead_reckoning_row(capsys):
+    """``pslam score LOG REF`` scores the log's odometry: the data sets' README gives intel-noisy
+    dead reckoning ATE 9.24 m, RPE 0.047 m / 2.28 deg."""
+    assert _main(["score", str(SHARED / "intel-noisy.log.gz"), str(SHARED / "intel-ref.tum")]) == 0
+    m = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert m["kind"] == "log odometry" and m["pairs"] == 902
+    assert (round(m["ate_m"], 2), round(m["rpe_trans_m"], 3), round(m["rpe_rot_deg"], 2)) == (9.24, 0.047, 2.28)
+    assert _main(["score", str(SHARED / "intel-noisy.log.gz"), str(SHARED / "freiburg-079-ref.tum")]) == 2
+    assert "reference of another log" in capsys.readouterr().err
+
+
 def test_slam_cli_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.log"
     bad.write_text("ODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1 2\n")
