@@ -41,6 +41,11 @@ def register(sub) -> None:
     p.add_argument("--particles", type=int, default=30, help="RBPF particles (default: 30)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit (default: the env's)")
+    p.add_argument("--lidar-range", type=float, default=None, metavar="M",
+                   help="lidar max range in m (default: the simulator's 80 m; e.g. 4 for a Hokuyo URG-04LX, "
+                        "so that the corridor ahead is unseen and predicted)")
+    p.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="PredictorConfig overrides on top of the experiment's, e.g. ends_fallback=true")
     p.add_argument("--video-every", type=int, default=3, metavar="K",
                    help="keep every K-th frame for run.mp4; 0 for no video (default: 3)")
     p.set_defaults(handler=run_reproduce)
@@ -54,7 +59,7 @@ def run_reproduce(args) -> int:
     from pslam_agent.episodes import run_exploration
     from pslam_agent.metrics import ate
     from pslam_agent.visualize import PRED_FREE, PRED_OCC, legend, map_image
-    from pslam_cli.main import CommandError
+    from pslam_cli.main import CommandError, predictor_overrides
     from pslam_io.rosmap import write_ros_map
     from pslam_io.tum import write_tum
 
@@ -68,8 +73,11 @@ def run_reproduce(args) -> int:
     out = Path(args.out or f"out/reproduce-{args.experiment}")
     out.mkdir(parents=True, exist_ok=True)
     render = "rgb_array" if args.video_every else None
-    env = gym.make(exp["env"], render_mode=render,
-                   config={"particles": args.particles, **exp["config"]})
+    config = {"particles": args.particles, **exp["config"]}
+    config["predictor"] = {**config.get("predictor", {}), **predictor_overrides(args.predictor)}
+    if args.lidar_range is not None:
+        config["sim"] = {"lidar": {"range_max": args.lidar_range}}
+    env = gym.make(exp["env"], render_mode=render, config=config)
     res = run_exploration(env, exp["explorer"], seed=args.seed, max_steps=args.max_steps, progress=True,
                           frame_every=args.video_every, route=exp["route"])
     base = env.unwrapped
@@ -108,6 +116,7 @@ def run_reproduce(args) -> int:
     m["particles"] = args.particles
     m["experiment"] = args.experiment
     m["world"] = base.sim.world.name
+    m["lidar_range_m"] = float(base.sim.lidar_config.range_max)
     unreachable = (base.truth == 0) & ~base.reachable
     wing_pred = unreachable & (observed < 0) & (predicted >= 0)
     m["unreachable_floor_m2"] = round(float(unreachable.sum() * spec.cell_area), 2)
@@ -130,8 +139,10 @@ def run_reproduce(args) -> int:
                                              else f"{m['unreachable_prediction_accuracy']:.3f}")),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
+    lidar = ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
+        ("" if not args.predictor else " --predictor " + " ".join(args.predictor))
     md = [f"# pslam reproduce {args.experiment}", "",
-          f"`pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}`; "
+          f"`pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}{lidar}`; "
           f"explorer: {exp['explorer']}, {res.seconds:.0f} s wall time.", "",
           "| metric | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     (out / "metrics.md").write_text("\n".join(md) + "\n")

@@ -107,6 +107,17 @@ def test_reproduce_office_writes_its_outputs(tmp_path):
     assert "unreachable floor predicted" in (out / "metrics.md").read_text()
 
 
+def test_reproduce_takes_a_short_range_lidar_and_predictor_overrides(tmp_path):
+    out = tmp_path / "lc"
+    rc = _main(["reproduce", "l-corridor", "--particles", "2", "--max-steps", "30", "--video-every", "0",
+                "--lidar-range", "4", "--predictor", "ends_fallback=true", "--out", str(out)])
+    assert rc == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["lidar_range_m"] == 4.0 and m["steps"] == 30
+    assert "--lidar-range 4 --predictor ends_fallback=true" in (out / "metrics.md").read_text()
+    assert _main(["reproduce", "l-corridor", "--lidar-range", "0.05", "--out", str(out)]) == 2
+
+
 def test_predictor_overrides_parse_and_reject():
     from pslam_cli.main import CommandError, predictor_overrides
 
