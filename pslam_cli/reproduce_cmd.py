@@ -139,10 +139,10 @@ def run_reproduce(args) -> int:
                                              else f"{m['unreachable_prediction_accuracy']:.3f}")),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
-    lidar = ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
+    options = ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
         ("" if not args.predictor else " --predictor " + " ".join(args.predictor))
     md = [f"# pslam reproduce {args.experiment}", "",
-          f"`pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}{lidar}`; "
+          f"`pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}{options}`; "
           f"explorer: {exp['explorer']}, {res.seconds:.0f} s wall time.", "",
           "| metric | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
     (out / "metrics.md").write_text("\n".join(md) + "\n")
