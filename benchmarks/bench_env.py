@@ -16,8 +16,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import pslam_env  # noqa: F401
-from pslam_env.sim.lidar import Lidar, LidarScan, pymunk_reference_scan, pymunk_space_from_segments
+import pslam  # noqa: F401  (registers the environments)
+from pslam.sim.lidar import Lidar, LidarScan, pymunk_reference_scan, pymunk_space_from_segments
 
 
 class PymunkLidar(Lidar):

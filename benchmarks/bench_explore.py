@@ -15,8 +15,8 @@ import time
 import gymnasium as gym
 import numpy as np
 
-import pslam_env  # noqa: F401
-from pslam_agent.exploration import FrontierExplorer
+import pslam  # noqa: F401  (registers the environments)
+from pslam.agent.navigation.exploration import FrontierExplorer
 
 
 def timed(obj, name, bucket, key):

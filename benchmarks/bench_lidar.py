@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pslam_env.geometry import Pose2D, point_segment_distance  # noqa: E402
-from pslam_env.sim.lidar import (Lidar, LidarConfig, RayCaster, pymunk_reference_scan,  # noqa: E402
+from pslam.core.geometry import Pose2D, point_segment_distance  # noqa: E402
+from pslam.sim.lidar import (Lidar, LidarConfig, RayCaster, pymunk_reference_scan,  # noqa: E402
                                  pymunk_space_from_segments)
 
 W, H = 30.0, 20.0
@@ -62,7 +62,7 @@ def synthetic_office(rng):
 
 def office_map(rng):
     try:
-        from pslam_env.world.world import WORLDS_DIR, load_world
+        from pslam.sim.world.loading import WORLDS_DIR, load_world
         if (WORLDS_DIR / "office.yaml").is_file():
             w = load_world("office")
             return "office (worlds/office.yaml)", w.segments(), w.segment_colors(), w.bounds

@@ -43,12 +43,12 @@ def _rss_mb() -> float:
 def run_one(log_name: str, particles: int, seed: int, grow: bool, side: float = 60.0) -> dict:
     import numpy as np
 
-    from pslam_agent.metrics import trajectory_scores
-    from pslam_agent.occupancy_grid import GridConfig
-    from pslam_agent.rbpf import RBPF, RBPFConfig
-    from pslam_agent.runner import run_log
-    from pslam_io.carmen import read_carmen
-    from pslam_io.tum import read_tum
+    from pslam.eval.metrics import trajectory_scores
+    from pslam.agent.slam.occupancy_grid import GridConfig
+    from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+    from pslam.eval.runs import run_log
+    from pslam.io.carmen import read_carmen
+    from pslam.io.tum import read_tum
 
     log = read_carmen(DATA / f"{log_name}-noisy.log.gz")
     ref = read_tum(DATA / f"{log_name}-ref.tum")

@@ -44,10 +44,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "datasets" / "carmen"
 sys.path.insert(0, str(ROOT))
 
-from pslam_agent.measurement_model import MeasurementConfig, scan_points  # noqa: E402
-from pslam_agent.metrics import associate, relative_motion, rpe, rpe_pairs  # noqa: E402
-from pslam_io.carmen import read_carmen  # noqa: E402
-from pslam_io.tum import read_tum  # noqa: E402
+from pslam.agent.slam.measurement_model import MeasurementConfig, scan_points  # noqa: E402
+from pslam.eval.metrics import associate, relative_motion, rpe, rpe_pairs  # noqa: E402
+from pslam.io.carmen import read_carmen  # noqa: E402
+from pslam.io.tum import read_tum  # noqa: E402
 
 STILL_XY = 0.002           # m: raw odometry increment below which the wheels did not turn
 STILL_THETA = math.radians(0.1)
@@ -150,8 +150,8 @@ def analyse(name: str, estimate: Path | None, particles: int, seed: int, beam_st
     noisy = read_carmen(DATA / f"{name}-noisy.log.gz")
     ref = read_tum(DATA / f"{name}-ref.tum")
     if estimate is None:
-        from pslam_agent.rbpf import RBPFConfig
-        from pslam_agent.runner import run_log
+        from pslam.agent.slam.rbpf import RBPFConfig
+        from pslam.eval.runs import run_log
         with tqdm(total=len(noisy.scans), desc=f"SLAM {name}", unit="scan") as bar:
             run = run_log(noisy, RBPFConfig(n_particles=particles), seed=seed, progress=bar.update)
         t_est, est = run.timestamps, run.poses

@@ -5,7 +5,7 @@
 
 The policy sees only the agent's own map crop and state vector (MultiInputPolicy: a CNN on the
 (4, 64, 64) map, an MLP on the state); the reward is the map-accuracy reward of
-:class:`pslam_env.envs.explore_env.PSlamExploreEnv`, so a policy learns to go where prediction
+:class:`pslam.tasks.explore_env.PSlamExploreEnv`, so a policy learns to go where prediction
 cannot help. The script saves the model and prints the return and coverage of one greedy episode.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import pslam_env  # noqa: F401
+import pslam  # noqa: F401  (registers the environments)
 
 
 def main():

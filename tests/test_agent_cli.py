@@ -9,7 +9,7 @@ SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "c
 
 
 def _main(argv):
-    from pslam_cli.main import main
+    from pslam.cli.main import main
     return main(argv)
 
 
@@ -26,8 +26,8 @@ def test_slam_cli_on_log(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert m["run"]["scans"] == 40 and m["slam"]["pairs"] == 40
     assert m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]
-    from pslam_io.rosmap import read_ros_map
-    from pslam_io.tum import read_tum
+    from pslam.io.rosmap import read_ros_map
+    from pslam.io.tum import read_tum
     rm = read_ros_map(out / "map.yaml")
     assert (rm.state == 1).sum() > 100 and (rm.state == 0).sum() > 1000
     assert len(read_tum(out / "trajectory.tum")) == 40
@@ -68,10 +68,10 @@ def test_slam_cli_bad_input(tmp_path, capsys):
 def test_sim_slam_beats_dead_reckoning():
     """Simulated office route (1000 steps = 100 s, a stronger gyro bias and wheel-scale error than
     the defaults so that the drift is clear in a short run). Measured: ATE 0.04 m vs 0.45 m."""
-    pytest.importorskip("pslam_env.envs.slam_env")
-    from pslam_agent.metrics import map_scores, trajectory_scores
-    from pslam_agent.rbpf import RBPFConfig
-    from pslam_agent.runner import run_sim
+    pytest.importorskip("pslam.sim.slam_env")
+    from pslam.eval.metrics import map_scores, trajectory_scores
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.runs import run_sim
     sim = {"gyro": {"initial_bias_std": 0.003}, "encoder": {"scale_error_std": 0.01}}
     r = run_sim("office", RBPFConfig(n_particles=10), seed=0, max_steps=1000, sim_config=sim)
     t = np.arange(r.n_scans) * r.extra["control_period"]
@@ -85,7 +85,7 @@ def test_sim_slam_beats_dead_reckoning():
 
 
 def test_slam_cli_sim_writes_texture(tmp_path):
-    pytest.importorskip("pslam_env.envs.slam_env")
+    pytest.importorskip("pslam.sim.slam_env")
     out = tmp_path / "s"
     assert _main(["slam", "office", "--particles", "3", "--out", str(out), "--max-scans", "150"]) == 0
     assert (out / "texture.png").is_file()
@@ -119,7 +119,7 @@ def test_reproduce_takes_a_short_range_lidar_and_predictor_overrides(tmp_path):
 
 
 def test_predictor_overrides_parse_and_reject():
-    from pslam_cli.main import CommandError, predictor_overrides
+    from pslam.cli.main import CommandError, predictor_overrides
 
     assert predictor_overrides(["chain=true", "max_targets=6", "psi_threshold=0.7", "target_strategy=nearest"]) == {
         "chain": True, "max_targets": 6, "psi_threshold": 0.7, "target_strategy": "nearest"}

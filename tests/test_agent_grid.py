@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pslam_agent.occupancy_grid import GridConfig, MapStore, OccupancyGrid
+from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
 
 
 def _grid(**kw) -> OccupancyGrid:

@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pslam_agent.metrics import associate, ate, map_scores, rpe, trajectory_scores
-from pslam_env.geometry import GridSpec
+from pslam.eval.metrics import associate, ate, map_scores, rpe, trajectory_scores
+from pslam.core.geometry import GridSpec
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
 
@@ -53,8 +53,8 @@ def test_map_scores():
 @pytest.mark.parametrize("name,expect", [("intel", (9.24, 0.047, 2.28)),
                                          ("freiburg-079", (21.98, 0.044, 3.38))])
 def test_dead_reckoning_matches_readme(name, expect):
-    from pslam_io.carmen import read_carmen
-    from pslam_io.tum import read_tum
+    from pslam.io.carmen import read_carmen
+    from pslam.io.tum import read_tum
     log = read_carmen(SHARED / f"{name}-noisy.log.gz")
     ref = read_tum(SHARED / f"{name}-ref.tum")
     s = trajectory_scores(log.scan_timestamps(), log.scan_odometry(), ref.timestamps, ref.poses)

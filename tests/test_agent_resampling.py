@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pslam_agent.resampling import (effective_sample_size, normalize_log_weights,
+from pslam.agent.slam.resampling import (effective_sample_size, normalize_log_weights,
                                     stratified_resample, systematic_resample)
 
 

@@ -4,10 +4,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pslam_agent.metrics import map_scores, trajectory_scores
-from pslam_agent.rbpf import RBPF, RBPFConfig
-from pslam_agent.synthetic import SegmentWorld, loop_route
-from pslam_env.geometry import Pose2D
+from pslam.eval.metrics import map_scores, trajectory_scores
+from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+from synthetic import SegmentWorld, loop_route
+from pslam.core.geometry import Pose2D
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
 
@@ -79,9 +79,9 @@ def test_resampling_shares_maps():
 def test_intel_excerpt_bounded_error():
     """First 250 scans of intel-noisy, 30 particles (measured with seed 0: ATE 0.095 m, RPE 0.020 m /
     0.36 deg; dead reckoning: ATE ~6 m, RPE 0.04 m / 2.2 deg)."""
-    from pslam_agent.runner import run_log
-    from pslam_io.carmen import read_carmen
-    from pslam_io.tum import read_tum
+    from pslam.eval.runs import run_log
+    from pslam.io.carmen import read_carmen
+    from pslam.io.tum import read_tum
     log = read_carmen(SHARED / "intel-noisy.log.gz", max_scans=250)
     ref = read_tum(SHARED / "intel-ref.tum")
     r = run_log(log, RBPFConfig(n_particles=30), seed=0)

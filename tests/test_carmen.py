@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pslam_io.carmen import CarmenFormatError, CarmenLogWarning, read_carmen
-from pslam_io.tum import TumFormatError, read_tum, write_tum
+from pslam.io.carmen import CarmenFormatError, CarmenLogWarning, read_carmen
+from pslam.io.tum import TumFormatError, read_tum, write_tum
 
 
 def _flaser(n, r, pose, ts):

@@ -6,9 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import pslam_env  # noqa: F401  (registers the environments)
-from pslam_env.envs.slam_env import PSlamEnv
-from pslam_env.world.world import world_from_dict
+import pslam  # noqa: F401  (registers the environments)
+from pslam.sim.slam_env import PSlamEnv
+from pslam.sim.world.world import world_from_dict
 
 BIG_BOX = {
     "name": "big_box", "bounds": [-1, -1, 41, 41],
@@ -196,8 +196,8 @@ def test_no_tunnelling_through_a_thin_wall_at_top_speed(heading_deg):
 
 
 def test_ros_map_world_runs_in_the_env(tmp_path):
-    from pslam_env.geometry import GridSpec
-    from pslam_io.rosmap import write_ros_map
+    from pslam.core.geometry import GridSpec
+    from pslam.io.rosmap import write_ros_map
 
     occ = np.zeros((80, 120), np.int8)
     occ[5:75, 5:115] = 0

@@ -3,9 +3,9 @@ exploration environment)."""
 import numpy as np
 import pytest
 
-from pslam_agent.exploration import FrontierExplorer
-from pslam_agent.occupancy_grid import GridConfig, MapStore
-from pslam_env.envs.slam_env import PSlamEnv
+from pslam.agent.navigation.exploration import FrontierExplorer
+from pslam.agent.slam.occupancy_grid import GridConfig, MapStore
+from pslam.sim.slam_env import PSlamEnv
 
 
 def explore(world, max_steps, predicted_fn=None):
@@ -52,7 +52,7 @@ def test_unreachable_open_frontier_gets_a_viewpoint():
     # a room (x 0-4 m) whose east wall has a 0.4 m slot onto unexplored open space: the frontier
     # beyond the slot cannot be reached, so the explorer drives up to the slot to look through it,
     # and uses that viewpoint only once
-    from pslam_env.geometry import GridSpec
+    from pslam.core.geometry import GridSpec
 
     spec = GridSpec(0.1, 0.0, 0.0, 80, 40)
     tri = np.full((40, 80), -1, np.int8)
@@ -76,14 +76,14 @@ def test_unreachable_open_frontier_gets_a_viewpoint():
     assert goal is None and 1 <= len(looks) < 30, looks
     assert all(2.0 < x < 4.0 for x, _ in looks)
     # with viewpoints off the slot's frontier is simply unreachable
-    from pslam_agent.exploration import ExplorerConfig
+    from pslam.agent.navigation.exploration import ExplorerConfig
     assert FrontierExplorer(ExplorerConfig(view_range=0.0)).choose_goal(tri, spec, (1.0, 2.0)) is None
 
 
 def test_trusted_prediction_mask_rules():
-    from pslam_agent.exploration import trusted_prediction_mask
-    from pslam_agent.hypothesis import HypothesisLayer
-    from pslam_agent.registration import RigidTransform
+    from pslam.agent.navigation.exploration import trusted_prediction_mask
+    from pslam.agent.prediction.hypothesis import HypothesisLayer
+    from pslam.agent.prediction.registration import RigidTransform
 
     tf = RigidTransform(0.0, 0.0, 0.0)
     tri = np.full((20, 30), -1, np.int8)

@@ -5,7 +5,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import pslam_env  # noqa: F401
+import pslam  # noqa: F401  (registers the environments)
 
 
 def make(env_id="PSlam/LCorridor-Explore-v0", **config):

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from pslam_env.world.generator import (CORRIDOR_COLOR, OfficeParams, generate_office, generate_office_layout,
+from pslam.sim.world.generator import (CORRIDOR_COLOR, OfficeParams, generate_office, generate_office_layout,
                                        main)
-from pslam_env.world.world import load_world
+from pslam.sim.world.loading import load_world
 
 CLEARANCE = 0.27
 

@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from pslam_env.geometry import Pose2D
-from pslam_env.sim.lidar import (U_EPS, Lidar, LidarConfig, LidarScan, RayCaster, pymunk_reference_scan,
+from pslam.core.geometry import Pose2D
+from pslam.sim.lidar import (U_EPS, Lidar, LidarConfig, LidarScan, RayCaster, pymunk_reference_scan,
                                  pymunk_space_from_segments)
-from pslam_env.world.world import world_from_dict
+from pslam.sim.world.world import world_from_dict
 
 ROOM_W, ROOM_H = 10.0, 6.0
 WALL_COLORS = {"south": (255, 0, 0), "east": (0, 255, 0), "north": (0, 0, 255), "west": (200, 200, 0)}

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from pslam_agent.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
-from pslam_env.envs.slam_env import PSlamEnv
-from pslam_env.geometry import GridSpec
-from pslam_env.world.world import load_world
+from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam.sim.slam_env import PSlamEnv
+from pslam.core.geometry import GridSpec
+from pslam.sim.world.loading import load_world
 
 
 def office_tri(res=0.1):

@@ -5,8 +5,8 @@ import cv2
 import numpy as np
 import pytest
 
-from pslam_agent.features import FeatureParams, cells_to_world, extract_corners, extract_features, extract_lines
-from pslam_env.geometry import GridSpec
+from pslam.agent.prediction.features import FeatureParams, cells_to_world, extract_corners, extract_features, extract_lines
+from pslam.core.geometry import GridSpec
 
 
 def _draw(segments, shape, pose=(0.0, 0.0, 0.0)):

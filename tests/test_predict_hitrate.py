@@ -4,10 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from pslam_agent.hitrate import HitRecorder, pooled, score, table_row
-from pslam_agent.hypothesis import HypothesisLayer
-from pslam_agent.registration import RigidTransform
-from pslam_env.geometry import GridSpec
+from pslam.eval.hitrate import HitRecorder, pooled, score, table_row
+from pslam.agent.prediction.hypothesis import HypothesisLayer
+from pslam.agent.prediction.registration import RigidTransform
+from pslam.core.geometry import GridSpec
 
 SPEC = GridSpec(0.1, 0.0, 0.0, 10, 10)
 
@@ -76,7 +76,7 @@ def test_prune_drops_predictions_behind_an_observed_wall():
 
 
 def test_cli_predict_short_office_run(tmp_path):
-    from pslam_cli.main import main
+    from pslam.cli.main import main
 
     rc = main(["predict", "office", "--max-steps", "700", "--out", str(tmp_path), "--scale", "1"])
     assert rc == 0
@@ -88,7 +88,7 @@ def test_cli_predict_short_office_run(tmp_path):
 
 
 def test_cli_bad_input(capsys):
-    from pslam_cli.main import main
+    from pslam.cli.main import main
 
     assert main(["predict", "no_such_world", "--out", "/tmp/x"]) == 2
     assert "error" in capsys.readouterr().err

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from pslam_agent.hypothesis import CONFIRMED, RETIRED, HypothesisLayer, VerificationConfig
-from pslam_agent.registration import RigidTransform
+from pslam.agent.prediction.hypothesis import CONFIRMED, RETIRED, HypothesisLayer, VerificationConfig
+from pslam.agent.prediction.registration import RigidTransform
 
 TF = RigidTransform(0.0, 0.0, 0.0)
 

@@ -5,9 +5,9 @@ import cv2
 import numpy as np
 import pytest
 
-from pslam_agent.frontier import find_frontiers, frontier_mask, predictable_unknown, select_targets
-from pslam_agent.predictor import PredictorConfig, StructurePredictor, downsample_tristate
-from pslam_env.geometry import GridSpec
+from pslam.agent.prediction.frontier import find_frontiers, frontier_mask, predictable_unknown, select_targets
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam.core.geometry import GridSpec
 
 RES = 0.1
 

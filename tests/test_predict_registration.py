@@ -5,12 +5,12 @@ import cv2
 import numpy as np
 import pytest
 
-from pslam_agent.features import extract_features
-from pslam_agent.registration import (RegistrationConfig, RigidTransform, brute_force_search,
+from pslam.agent.prediction.features import extract_features
+from pslam.agent.prediction.registration import (RegistrationConfig, RigidTransform, brute_force_search,
                                       candidate_transforms, register, window_centre)
-from pslam_agent.similarity import (crop_window, dice, dice_counts, psi_from_counts, sample_transformed,
+from pslam.agent.prediction.similarity import (crop_window, dice, dice_counts, psi_from_counts, sample_transformed,
                                     score_transforms)
-from pslam_env.geometry import GridSpec
+from pslam.core.geometry import GridSpec
 
 # a room with a door and an inner partition (cell coordinates)
 ROOM = [((0, 0), (40, 0)), ((40, 0), (40, 50)), ((40, 50), (0, 50)), ((0, 50), (0, 30)), ((0, 20), (0, 0)),
@@ -122,7 +122,7 @@ def test_brute_force_equals_direct_evaluation():
 
 
 def test_candidate_transform_maps_control_points():
-    from pslam_agent.features import Corners
+    from pslam.agent.prediction.features import Corners
     t = Corners(np.array([[10.0, 5.0]]), np.array([[0.0, math.pi / 2]]), np.array([math.pi / 2]))
     r = Corners(np.array([[50.0, 40.0]]), np.array([[math.pi / 2, math.pi]]), np.array([math.pi / 2]))
     th, tx, ty, _, _ = candidate_transforms(t, r)

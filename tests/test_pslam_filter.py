@@ -2,9 +2,9 @@
 import gymnasium as gym
 import numpy as np
 
-import pslam_env  # noqa: F401
-from pslam_agent.hypothesis_model import HypothesisMeasurementModel, S2Config
-from pslam_env.geometry import GridSpec
+import pslam  # noqa: F401  (registers the environments)
+from pslam.agent.prediction.structure_likelihood import HypothesisMeasurementModel, S2Config
+from pslam.core.geometry import GridSpec
 
 
 def test_s2_prefers_poses_that_put_endpoints_on_predicted_walls():
@@ -30,7 +30,7 @@ def _estimates(**config):
     env = gym.make("PSlam/Office-Explore-v0", config={"particles": 8, "predict_every": 5, **config})
     obs, info = env.reset(seed=3)
     route = env.unwrapped.sim.world.routes["tour"]
-    from pslam_env.drivers import WaypointFollower
+    from pslam.sim.drivers import WaypointFollower
 
     drv = WaypointFollower(route, robot=env.unwrapped.sim.robot_params)
     est, hyps = [], 0

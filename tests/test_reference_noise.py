@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pslam_agent.synthetic import SegmentWorld
+from synthetic import SegmentWorld
 
 _path = Path(__file__).resolve().parents[1] / "benchmarks" / "reference_noise.py"
 _spec = importlib.util.spec_from_file_location("reference_noise", _path)

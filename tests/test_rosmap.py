@@ -3,11 +3,12 @@ import cv2
 import numpy as np
 import pytest
 
-from pslam_env.geometry import GridSpec, Pose2D
-from pslam_env.world.generator import generate_office
-from pslam_env.world.rosmap_import import world_from_occupancy, world_from_ros_map
-from pslam_env.world.world import World, WorldFileError, load_world
-from pslam_io.rosmap import MapFileError, read_ros_map, write_ros_map
+from pslam.core.geometry import GridSpec, Pose2D
+from pslam.sim.world.generator import generate_office
+from pslam.sim.world.rosmap_import import world_from_occupancy, world_from_ros_map
+from pslam.sim.world.world import World, WorldFileError
+from pslam.sim.world.loading import load_world
+from pslam.io.rosmap import MapFileError, read_ros_map, write_ros_map
 
 
 def _drawn_map():

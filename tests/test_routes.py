@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 import yaml
 
-from pslam_env.drivers import WaypointFollower
-from pslam_env.envs.slam_env import PSlamEnv
-from pslam_env.world.generator import (ROUTE_CLEARANCE, generate_office_layout, l_corridor_layout,
+from pslam.sim.drivers import WaypointFollower
+from pslam.sim.slam_env import PSlamEnv
+from pslam.sim.world.generator import (ROUTE_CLEARANCE, generate_office_layout, l_corridor_layout,
                                        office_layout)
-from pslam_env.world.world import WorldFileError, load_world, segment_segment_distance, world_from_dict
+from pslam.sim.world.world import WorldFileError, segment_segment_distance, world_from_dict
+from pslam.sim.world.loading import load_world
 
 # a 10 m x 6 m box with a wall x = 5 from the floor up to y = 4 (pass above it)
 BOX = {
@@ -181,7 +182,7 @@ def test_drive_generated_office_tour(seed):
 
 def test_generated_tour_covers_branches():
     # an L and a T branch: their rooms are in the tour (waypoints inside every room's rectangle)
-    from pslam_env.world.generator import OfficeParams
+    from pslam.sim.world.generator import OfficeParams
     for kind in ("L", "T"):
         lay = generate_office_layout(5, params=OfficeParams(p_branch=1.0, branch_kind=kind))
         tour = lay.world.routes["tour"]

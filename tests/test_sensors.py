@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from pslam_env.sim.robot import RobotParams
-from pslam_env.sim.sensors import EncoderParams, Gyro, GyroParams, WheelEncoders
+from pslam.sim.robot import RobotParams
+from pslam.sim.sensors import EncoderParams, Gyro, GyroParams, WheelEncoders
 
 
 def test_encoder_ticks_are_exact_integers_when_noiseless():

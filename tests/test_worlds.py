@@ -4,9 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from pslam_env.geometry import Pose2D
-from pslam_env.world.generator import l_corridor_layout, office_layout
-from pslam_env.world.world import Wall, World, WorldFileError, load_world, world_from_dict
+from pslam.core.geometry import Pose2D
+from pslam.sim.world.generator import l_corridor_layout, office_layout
+from pslam.sim.world.world import Wall, World, WorldFileError, world_from_dict
+from pslam.sim.world.loading import load_world
 
 CLEARANCE = 0.27
 
@@ -58,7 +59,7 @@ def test_office_size_and_unreachable_wing():
 
 
 def test_office_wing_is_seen_through_the_posts_but_not_reachable():
-    from pslam_env.sim.lidar import RayCaster
+    from pslam.sim.lidar import RayCaster
 
     world = load_world("office")
     occ, spec = world.occupancy_raster(0.05)

@@ -1,0 +1,202 @@
+"""Frontier exploration (Yamauchi 1997) on the agent's own map, optionally prediction-aware.
+
+At each decision the explorer takes the tri-state map (int8: 1 occupied, 0 free, -1 unknown),
+finds the frontier clusters (:mod:`pslam.agent.prediction.frontier`), computes one Dijkstra travel-distance
+field from the *estimated* robot position (:class:`~pslam.agent.navigation.planning.GridPlanner`) and drives
+to the reachable frontier cell with the smallest travel distance (nearest frontier), following
+the path with pure pursuit. It re-decides every ``replan_every`` steps, when the path ends, or
+after ``give_up_steps`` without reaching the goal (which is then blacklisted).
+
+**Viewpoints**: a frontier cell the robot cannot reach (seen through an opening narrower than the
+robot, e.g. between the posts that bar the office's wing, and not merely in the band along a wall
+where the robot's centre cannot stand) is explored by *looking*: its goal is
+the observed-free reachable cell within ``view_range`` metres with a line of sight to it (no
+occupied cell between) that minimises the travel there plus the straight distance. A
+viewpoint is used once: on arrival it is blacklisted (looking again from the same spot shows
+nothing new).
+
+**Prediction-aware** variant: cells already covered by a trusted prediction (a confirmed or
+high-Ψ hypothesis, supplied as a boolean mask) no longer count as unknown when frontiers are
+found, so frontiers whose unknown side is predicted are skipped: the robot only travels where
+prediction cannot help.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pslam.agent.prediction.frontier import find_frontiers
+from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam.core.geometry import GridSpec
+
+
+@dataclass
+class ExplorerConfig:
+    """``replan_every``: steps between re-decisions. ``min_frontier``: smallest frontier cluster
+    (cells). ``min_goal_distance``: frontier cells nearer than this (m) to the robot are skipped
+    (it is standing on them). ``blacklist_radius``: goals the robot failed to reach within
+    ``give_up_steps`` are excluded within this radius (m). ``view_range``: unreachable frontier
+    cells up to this far (m) from a reachable cell get a viewpoint (module docstring); 0 = off."""
+
+    replan_every: int = 10
+    min_frontier: int = 6
+    min_goal_distance: float = 0.4
+    give_up_steps: int = 150
+    blacklist_radius: float = 0.5
+    view_range: float = 4.0
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+
+#: directions marched from an unreachable frontier cell to find its viewpoints
+VIEW_DIRECTIONS = 48
+
+
+class FrontierExplorer:
+    """Nearest-frontier explorer producing normalised (v, ω) actions; see the module docstring."""
+
+    def __init__(self, config: ExplorerConfig | None = None, follower: PathFollower | None = None):
+        self.config = config or ExplorerConfig()
+        self.follower = follower or PathFollower()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the current goal, path and blacklist."""
+        self.goal_xy: np.ndarray | None = None
+        self.finished = False
+        self._since_plan = 10 ** 9
+        self._goal_steps = 0
+        self._blacklist: list[np.ndarray] = []
+        self._looked: list[np.ndarray] = []     # viewpoints already used
+        self._looking = False                   # the current goal is a viewpoint
+        self.follower.set_path(None)
+
+    def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
+                    predicted: np.ndarray | None = None) -> np.ndarray | None:
+        """The nearest reachable frontier cell (world metres) and its path, or None.
+
+        ``predicted``: boolean mask of cells covered by trusted predictions (same shape as ``tri``).
+        """
+        c = self.config
+        unknown = np.asarray(tri) < 0
+        if predicted is not None:
+            unknown = unknown & ~np.asarray(predicted, bool)
+        frontiers = find_frontiers(tri, min_size=c.min_frontier, predictable=unknown)
+        if not frontiers:
+            return None
+        planner = GridPlanner(tri, spec, c.planner)
+        dist = planner.distance_from(position_xy)
+        cells = np.concatenate([f.cells for f in frontiers])
+        d = dist[cells[:, 0], cells[:, 1]]
+        xy = spec.cell_to_world(cells)
+        here = np.asarray(position_xy, float)
+        ok = np.isfinite(d) & (np.hypot(*(xy - here).T) >= c.min_goal_distance)
+        for b in self._blacklist:
+            ok &= np.hypot(*(xy - b).T) > c.blacklist_radius
+        goal = cells.copy()                       # the cell to drive to (a viewpoint for look targets)
+        look = np.zeros(len(cells), bool)
+        # viewpoints only for cells in open space the robot cannot get to (not for cells in the
+        # band along walls where its centre cannot stand, which the lidar covers in passing)
+        far = ~np.isfinite(d) & ~planner.blocked()[cells[:, 0], cells[:, 1]]
+        if c.view_range > 0 and far.any():
+            vp, vcost = self._viewpoints(tri, spec, dist, cells[far], here)
+            idx = np.flatnonzero(far)
+            good = np.isfinite(vcost)
+            for b in self._blacklist:
+                good &= np.hypot(*(xy[idx] - b).T) > c.blacklist_radius
+            goal[idx[good]], d[idx[good]], look[idx[good]], ok[idx[good]] = vp[good], vcost[good], True, True
+        if not ok.any():
+            return None
+        i = np.flatnonzero(ok)[np.argmin(d[ok])]
+        path = planner.path_to_cell(goal[i])
+        self.follower.set_path(simplify_path(path))
+        self._looking = bool(look[i])
+        return spec.cell_to_world(goal[i][None])[0] if look[i] else xy[i]
+
+    def _viewpoints(self, tri, spec: GridSpec, dist, targets, here) -> tuple[np.ndarray, np.ndarray]:
+        """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
+        cost (travel + straight distance, m; inf where none qualifies).
+
+        Rays are marched from each target in ``VIEW_DIRECTIONS`` directions up to ``view_range``;
+        the first reachable, observed-free cell on a ray before any occupied cell is a viewpoint
+        with a line of sight; the cheapest one over the rays is kept. Viewpoints already used, or
+        where the robot stands (then marked used), do not qualify.
+        """
+        c = self.config
+        reach = np.isfinite(dist) & (np.asarray(tri) == 0)
+        K = len(targets)
+        vp = np.zeros((K, 2), np.int64)
+        cost = np.full(K, np.inf)
+        if not reach.any() or K == 0:
+            return vp, cost
+        n = int(np.ceil(c.view_range / spec.resolution))
+        ang = np.linspace(0.0, 2.0 * np.pi, VIEW_DIRECTIONS, endpoint=False)
+        k = np.arange(1, n + 1, dtype=np.float64)
+        rr = np.rint(targets[:, 0, None, None] + np.sin(ang)[None, :, None] * k).astype(np.int64)
+        cc = np.rint(targets[:, 1, None, None] + np.cos(ang)[None, :, None] * k).astype(np.int64)
+        H, W = reach.shape
+        inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+        rr, cc = np.clip(rr, 0, H - 1), np.clip(cc, 0, W - 1)
+        wall = (np.asarray(tri)[rr, cc] == 1) | ~inside          # (K, D, n)
+        good = reach[rr, cc] & inside
+        first_wall = np.where(wall.any(2), wall.argmax(2), n)
+        first_good = np.where(good.any(2), good.argmax(2), n)
+        ok = first_good < first_wall                               # (K, D)
+        j = np.minimum(first_good, n - 1)
+        vr = np.take_along_axis(rr, j[..., None], 2)[..., 0]
+        vc = np.take_along_axis(cc, j[..., None], 2)[..., 0]
+        vxy = spec.cell_to_world(np.stack([vr, vc], -1).reshape(-1, 2)).reshape(K, -1, 2)
+        near_robot = ok & (np.hypot(*np.moveaxis(vxy - here, -1, 0)) < c.min_goal_distance)
+        for v in vxy[near_robot]:                                  # standing there: it has been used
+            self._looked.append(v)
+        ok &= ~near_robot
+        for v in self._looked:
+            ok &= np.hypot(*np.moveaxis(vxy - v, -1, 0)) > c.blacklist_radius
+        ray_cost = np.where(ok, dist[vr, vc] + (j + 1) * spec.resolution, np.inf)
+        best = ray_cost.argmin(1)
+        idx = np.arange(K)
+        cost = ray_cost[idx, best]
+        vp = np.stack([vr[idx, best], vc[idx, best]], -1)
+        return vp, cost
+
+    def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:
+        """One action from the current map and the *estimated* pose ``(x, y, θ)``."""
+        c = self.config
+        self._since_plan += 1
+        self._goal_steps += 1
+        if self.goal_xy is not None and self._goal_steps > c.give_up_steps:
+            (self._looked if self._looking else self._blacklist).append(self.goal_xy)  # stop trying it
+            self.goal_xy = None
+        if self.goal_xy is not None and self._looking and self.follower.done:
+            self._looked.append(self.goal_xy)        # arrived at a viewpoint: it has been used
+        if self.goal_xy is None or self.follower.done or self._since_plan >= c.replan_every:
+            previous = self.goal_xy
+            self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted)
+            self._since_plan = 0
+            if self.goal_xy is None:
+                self.finished = True
+                return np.zeros(2, np.float32)
+            if previous is None or np.hypot(*(self.goal_xy - previous)) > c.blacklist_radius:
+                self._goal_steps = 0
+        self.finished = False
+        return self.follower(pose_xyt)
+
+
+def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8,
+                            psi_trust_chained: float | None = None) -> np.ndarray:
+    """Unknown cells of ``tri`` predicted by a *trusted* hypothesis of ``layer`` (a
+    :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer`): one that verification confirmed, or an
+    active one whose Ψ ≥ ``psi_trust`` — or ≥ ``psi_trust_chained`` (default: ``psi_trust``;
+    ``inf``: never) for one made from predicted cells (``meta["chained"]``). Retired hypotheses
+    never count."""
+    from pslam.agent.prediction.hypothesis import CONFIRMED, RETIRED
+
+    hyps = layer.hypotheses
+    if not hyps:
+        return np.zeros(np.shape(tri), bool)
+    chained = psi_trust if psi_trust_chained is None else psi_trust_chained
+    trusted = np.array([h.status == CONFIRMED or
+                        (h.status != RETIRED and h.psi >= (chained if h.meta.get("chained") else psi_trust))
+                        for h in hyps])
+    owner = layer.owner
+    return (np.asarray(tri) < 0) & (owner >= 0) & trusted[np.maximum(owner, 0)]

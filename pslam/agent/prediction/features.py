@@ -1,0 +1,371 @@
+"""Line and corner features of an occupancy raster (step 2 of the P-SLAM predictor).
+
+Walls, corridors and rooms are made of straight wall pieces (lines) that meet at corners; these
+are the features the predictor registers (seed 000, "feature extraction").
+
+Frames and units
+----------------
+Every feature is expressed in **continuous cell coordinates** of the raster it was extracted from:
+``x = col``, ``y = row``, the centre of cell ``[row, col]`` at ``(col, row)``. Because row 0 is the
+*lowest* y (:class:`~pslam.core.geometry.GridSpec`), this frame is a pure scaling + translation of
+the world frame (no reflection): an angle measured with ``atan2(dy, dx)`` in cell coordinates is the
+same angle in the world frame. Convert points with :func:`cells_to_world`. Lengths are in cells
+unless the name ends in ``_m``.
+
+Pipeline
+--------
+1. :func:`extract_lines`: probabilistic Hough transform (``cv2.HoughLinesP``) on the occupied mask,
+   then *merging*: Hough pieces with the same direction (within ``merge_angle_deg``) and offset
+   (within ``merge_offset``) are grouped, the occupied cells within ``merge_offset`` of the group's
+   line are refitted by total least squares (direction = principal axis of the cells' scatter
+   matrix, line through their centroid), and the cells' projections on the line are split where the
+   gap exceeds ``max_gap``; every run of at least ``min_length`` cells is one segment.
+2. :func:`extract_corners`: for every pair of segments whose directions differ by at least
+   ``min_corner_angle_deg``, the intersection X of their infinite lines is a corner if it lies within
+   ``corner_tol`` cells of both segments' extents. A segment contributes an *arm* on each side of X
+   along which it extends at least ``min_arm`` cells (an L-corner has one arm per segment, a
+   T-junction three arms, a crossing four); every pair of arms, one from each segment, is a corner
+   ``(X, phi1, phi2)`` with ``phi2`` counter-clockwise from ``phi1`` by the *opening angle*
+   ``delta = phi2 - phi1 in (0, pi)``. The ordered arm pair makes the corner's orientation
+   unambiguous, which is what lets one corner correspondence fix a rigid transform
+   (:mod:`pslam.agent.prediction.registration`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from pslam.core.geometry import GridSpec
+
+
+@dataclass(frozen=True)
+class FeatureParams:
+    """Parameters of line and corner extraction (lengths in cells, angles in degrees).
+
+    ``hough_threshold``: accumulator votes (cells) for a Hough line. ``hough_theta_deg``: angular
+    step of the Hough accumulator. ``min_length``: shortest segment kept (cells). ``max_gap``:
+    largest gap (cells) bridged inside one segment. ``merge_angle_deg`` / ``merge_offset``: Hough
+    pieces this close in direction / perpendicular offset are one wall. ``min_corner_angle_deg``:
+    lines closer than this to parallel do not make corners. ``corner_tol``: how far (cells) the
+    intersection may lie beyond a segment's end. ``min_arm``: shortest arm (cells) of a corner.
+    ``use_ends``: also use free wall ends as one-armed control points (:func:`extract_ends`).
+    """
+
+    hough_threshold: int = 8
+    hough_theta_deg: float = 0.5
+    min_length: float = 6.0
+    max_gap: float = 2.5
+    merge_angle_deg: float = 4.0
+    merge_offset: float = 1.5
+    min_corner_angle_deg: float = 30.0
+    corner_tol: float = 2.5
+    min_arm: float = 4.0
+    use_ends: bool = False
+
+    def __post_init__(self):
+        for name in ("min_length", "max_gap", "merge_offset", "corner_tol", "min_arm", "hough_theta_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"FeatureParams.{name} must be a finite value > 0, got {v!r}")
+        if int(self.hough_threshold) < 1:
+            raise ValueError(f"FeatureParams.hough_threshold must be >= 1, got {self.hough_threshold!r}")
+        if not 0 < self.merge_angle_deg < 45:
+            raise ValueError(f"FeatureParams.merge_angle_deg must be in (0, 45), got {self.merge_angle_deg!r}")
+        if not 0 < self.min_corner_angle_deg < 90:
+            raise ValueError("FeatureParams.min_corner_angle_deg must be in (0, 90), "
+                             f"got {self.min_corner_angle_deg!r}")
+
+
+@dataclass
+class Lines:
+    """Line segments in cell coordinates (``x = col``, ``y = row``).
+
+    ``p0``, ``p1``: ``(n, 2)`` end points; ``angle``: ``(n,)`` direction of ``p1 - p0`` in
+    ``[0, pi)`` (radians; undirected lines); ``length``: ``(n,)`` cells; ``support``: ``(n,)``
+    occupied cells on the segment.
+    """
+
+    p0: np.ndarray
+    p1: np.ndarray
+    angle: np.ndarray
+    length: np.ndarray
+    support: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.angle)
+
+    @classmethod
+    def empty(cls) -> "Lines":
+        z = np.zeros((0, 2))
+        return cls(z, z.copy(), np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vectors ``(n, 2)`` from ``p0`` to ``p1``."""
+        return np.stack([np.cos(self.angle), np.sin(self.angle)], -1)
+
+
+@dataclass
+class Corners:
+    """Corners ``(X, phi1, phi2)`` in cell coordinates.
+
+    ``xy``: ``(n, 2)`` intersection points (``x = col``, ``y = row``); ``phi``: ``(n, 2)`` arm
+    directions (radians, world-equivalent angles) with ``phi[:, 1] = phi[:, 0] + opening``;
+    ``opening``: ``(n,)`` in ``(0, pi)``; ``lines``: ``(n, 2)`` indices of the two segments.
+    """
+
+    xy: np.ndarray
+    phi: np.ndarray
+    opening: np.ndarray
+    lines: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+
+    def __len__(self) -> int:
+        return len(self.opening)
+
+    @classmethod
+    def empty(cls) -> "Corners":
+        return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2), np.int64))
+
+    def subset(self, mask) -> "Corners":
+        return Corners(self.xy[mask], self.phi[mask], self.opening[mask], self.lines[mask])
+
+
+@dataclass
+class MapFeatures:
+    """Lines and corners of one raster, with the raster shape they came from."""
+
+    lines: Lines
+    corners: Corners
+    shape: tuple[int, int]
+
+
+def cells_to_world(xy, spec: GridSpec) -> np.ndarray:
+    """World metres ``(n, 2)`` of cell-coordinate points ``(n, 2)`` (``x = col``, ``y = row``):
+    ``X = origin_x + (x + 0.5)·res``, ``Y = origin_y + (y + 0.5)·res``."""
+    xy = np.asarray(xy, float)
+    return np.stack([spec.origin_x + (xy[..., 0] + 0.5) * spec.resolution,
+                     spec.origin_y + (xy[..., 1] + 0.5) * spec.resolution], -1)
+
+
+def _as_occupied(occ) -> np.ndarray:
+    a = np.asarray(occ)
+    if a.ndim != 2:
+        raise ValueError(f"expected a 2-D raster, got shape {a.shape}")
+    if a.dtype == np.bool_:
+        return a
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"expected a boolean occupied mask or an int8 tri-state raster, got dtype {a.dtype}")
+    return a == 1
+
+
+def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
+    """Wall segments of an occupied mask (bool, or tri-state int8 where ``1`` = occupied).
+
+    Hough pieces are merged and refitted as described in the module docstring. The total-least-
+    squares fit of the cells ``q_k`` of one wall: centroid ``m = mean(q_k)``, direction ``d`` = unit
+    eigenvector of the largest eigenvalue of ``sum (q_k - m)(q_k - m)^T``; the segment spans the
+    cells' projections ``s_k = d·(q_k - m)`` from ``min s_k`` to ``max s_k``.
+    """
+    p = params or FeatureParams()
+    occ = _as_occupied(occupied)
+    if not occ.any():
+        return Lines.empty()
+    img = occ.astype(np.uint8) * 255
+    raw = cv2.HoughLinesP(img, 1.0, math.radians(p.hough_theta_deg), int(p.hough_threshold),
+                          minLineLength=float(p.min_length), maxLineGap=float(p.max_gap))
+    if raw is None or len(raw) == 0:
+        return Lines.empty()
+    seg = raw.reshape(-1, 4).astype(np.float64)
+    a0, a1 = seg[:, :2], seg[:, 2:]
+    d = a1 - a0
+    ln = np.hypot(d[:, 0], d[:, 1])
+    keep = ln > 0
+    a0, a1, d, ln = a0[keep], a1[keep], d[keep], ln[keep]
+    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
+    order = np.argsort(-ln, kind="stable")
+    a0, a1, ang, ln = a0[order], a1[order], ang[order], ln[order]
+    mid = 0.5 * (a0 + a1)
+
+    ys, xs = np.nonzero(occ)
+    pts = np.stack([xs, ys], -1).astype(np.float64)
+    tol_a = math.radians(p.merge_angle_deg)
+    assigned = np.zeros(len(ang), bool)
+    out_p0, out_p1, out_sup = [], [], []
+    covered = np.zeros(len(pts), bool)   # cells already explained by an accepted segment
+    for i in range(len(ang)):            # loop over Hough pieces (tens to hundreds), not cells
+        if assigned[i]:
+            continue
+        di = np.array([math.cos(ang[i]), math.sin(ang[i])])
+        ni = np.array([-di[1], di[0]])
+        rho = ni @ mid[i]
+        dang = np.abs(((ang - ang[i]) + np.pi / 2) % np.pi - np.pi / 2)
+        off0 = np.abs(a0 @ ni - rho)
+        off1 = np.abs(a1 @ ni - rho)
+        grp = (~assigned) & (dang <= tol_a) & (off0 <= p.merge_offset + 1.0) & (off1 <= p.merge_offset + 1.0)
+        assigned |= grp
+        # cells of this wall band
+        band = np.abs(pts @ ni - rho) <= p.merge_offset
+        q = pts[band]
+        if len(q) < p.min_length:
+            continue
+        m, dd = _pca_line(q)
+        nn = np.array([-dd[1], dd[0]])
+        # re-select the band around the refitted line, then split at gaps
+        off = (pts - m) @ nn
+        band = np.abs(off) <= p.merge_offset
+        idx = np.nonzero(band)[0]
+        s = (pts[idx] - m) @ dd
+        o = np.argsort(s)
+        s, idx = s[o], idx[o]
+        brk = np.nonzero(np.diff(s) > p.max_gap)[0]
+        starts = np.concatenate([[0], brk + 1])
+        ends = np.concatenate([brk, [len(s) - 1]])
+        for a, b in zip(starts, ends):
+            if s[b] - s[a] + 1.0 < p.min_length:
+                continue
+            run = idx[a:b + 1]
+            if covered[run].mean() > 0.8:        # an already extracted wall, seen again
+                continue
+            mm, dr = _robust_line_fit(pts[run], m, dd)
+            ss = (pts[run] - mm) @ dr
+            out_p0.append(mm + ss.min() * dr)
+            out_p1.append(mm + ss.max() * dr)
+            out_sup.append(len(run))
+            covered[run] = True
+    if not out_p0:
+        return Lines.empty()
+    p0 = np.array(out_p0)
+    p1 = np.array(out_p1)
+    d = p1 - p0
+    ang = np.arctan2(d[:, 1], d[:, 0])
+    flip = (ang < 0) | (ang >= np.pi)
+    p0[flip], p1[flip] = p1[flip].copy(), p0[flip].copy()
+    d = p1 - p0
+    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
+    return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
+
+
+def _pca_line(q: np.ndarray):
+    """Centroid and unit principal direction of points ``q`` ``(k, 2)``: with the scatter
+    ``sxx, syy, sxy`` about the centroid, the direction angle is ``½ atan2(2 sxy, sxx − syy)``
+    (closed form of the 2×2 eigenproblem)."""
+    m = q.mean(0)
+    d = q - m
+    sxx = float((d[:, 0] ** 2).sum())
+    syy = float((d[:, 1] ** 2).sum())
+    sxy = float((d[:, 0] * d[:, 1]).sum())
+    a = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
+    return m, np.array([math.cos(a), math.sin(a)])
+
+
+def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0.8, iters: int = 2):
+    """Total-least-squares line through cells ``q`` ``(k, 2)``, refitted ``iters`` times on the cells
+    within ``tol`` cells of the previous fit (so that the first cells of a perpendicular wall, which
+    fall inside the merge band at a corner, do not tilt a short segment). Returns (point, direction)."""
+    for _ in range(iters + 1):
+        n = np.array([-d[1], d[0]])
+        sel = np.abs((q - m) @ n) <= tol
+        if sel.sum() < 3:
+            break
+        m, d = _pca_line(q[sel])
+    return m, d
+
+
+def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corners:
+    """Corners where pairs of segments meet (see module docstring), vectorised over all pairs.
+
+    For segments ``i`` (point ``a_i``, unit direction ``d_i``, length ``L_i``) and ``j``, X solves
+    ``a_i + s_i d_i = a_j + s_j d_j``. It is a corner if ``-tol <= s_i <= L_i + tol`` (same for
+    ``j``); the arm ``+d_i`` exists when ``L_i - s_i >= min_arm`` and ``-d_i`` when
+    ``s_i >= min_arm``.
+    """
+    p = params or FeatureParams()
+    n = len(lines)
+    if n < 2:
+        return Corners.empty()
+    i, j = np.triu_indices(n, 1)
+    d = lines.direction
+    di, dj = d[i], d[j]
+    cross = di[:, 0] * dj[:, 1] - di[:, 1] * dj[:, 0]          # sin of the angle between them
+    ok = np.abs(cross) >= math.sin(math.radians(p.min_corner_angle_deg))
+    i, j, di, dj, cross = i[ok], j[ok], di[ok], dj[ok], cross[ok]
+    if len(i) == 0:
+        return Corners.empty()
+    ai, aj = lines.p0[i], lines.p0[j]
+    w = aj - ai
+    si = (w[:, 0] * dj[:, 1] - w[:, 1] * dj[:, 0]) / cross
+    sj = (w[:, 0] * di[:, 1] - w[:, 1] * di[:, 0]) / cross
+    Li, Lj = lines.length[i], lines.length[j]
+    tol = p.corner_tol
+    ok = (si >= -tol) & (si <= Li + tol) & (sj >= -tol) & (sj <= Lj + tol)
+    i, j, di, dj, si, sj, Li, Lj = i[ok], j[ok], di[ok], dj[ok], si[ok], sj[ok], Li[ok], Lj[ok]
+    x = lines.p0[i] + si[:, None] * di
+    ang_i = np.arctan2(di[:, 1], di[:, 0])
+    ang_j = np.arctan2(dj[:, 1], dj[:, 0])
+    xy, phi, opening, pairs = [], [], [], []
+    for sgi, has_i in ((1.0, Li - si >= p.min_arm), (-1.0, si >= p.min_arm)):
+        for sgj, has_j in ((1.0, Lj - sj >= p.min_arm), (-1.0, sj >= p.min_arm)):
+            m = has_i & has_j
+            if not m.any():
+                continue
+            a = ang_i[m] + (0.0 if sgi > 0 else np.pi)
+            b = ang_j[m] + (0.0 if sgj > 0 else np.pi)
+            delta = np.mod(b - a + np.pi, 2 * np.pi) - np.pi
+            first = np.where(delta > 0, a, b)
+            op = np.abs(delta)
+            xy.append(x[m])
+            phi.append(np.stack([first, first + op], -1))
+            opening.append(op)
+            pairs.append(np.stack([i[m], j[m]], -1))
+    if not xy:
+        return Corners.empty()
+    phi = np.concatenate(phi)
+    phi = np.mod(phi + np.pi, 2 * np.pi) - np.pi
+    return Corners(np.concatenate(xy), phi, np.concatenate(opening), np.concatenate(pairs))
+
+
+def extract_ends(lines: Lines, corners: Corners, params: FeatureParams | None = None) -> Corners:
+    """Free wall ends (door jambs, wall stubs) as one-armed control points.
+
+    Each segment end farther than ``corner_tol + 1`` cells from every corner is an end ``(X, φ)``
+    with its arm ``φ`` pointing from the end into the segment; it is stored like a corner with
+    ``phi = (φ, φ)`` and ``opening = 0`` and ``lines = (i, -1)``, so that ends match only ends
+    (their opening angles agree) and one end correspondence fixes a rigid transform as a corner does.
+    """
+    p = params or FeatureParams()
+    n = len(lines)
+    if n == 0:
+        return Corners.empty()
+    pts = np.concatenate([lines.p0, lines.p1])                     # (2n, 2)
+    d = lines.direction
+    arm = np.concatenate([np.arctan2(d[:, 1], d[:, 0]), np.arctan2(-d[:, 1], -d[:, 0])])
+    seg = np.concatenate([np.arange(n), np.arange(n)])
+    if len(corners):
+        dist = np.hypot(*(pts[:, None, :] - corners.xy[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+        free = dist > p.corner_tol + 1.0
+    else:
+        free = np.ones(len(pts), bool)
+    free &= lines.length[seg] >= p.min_arm
+    a = arm[free]
+    return Corners(pts[free], np.stack([a, a], -1), np.zeros(int(free.sum())),
+                   np.stack([seg[free], np.full(int(free.sum()), -1)], -1))
+
+
+def extract_features(occupied, params: FeatureParams | None = None) -> MapFeatures:
+    """:func:`extract_lines`, then :func:`extract_corners` and (``params.use_ends``)
+    :func:`extract_ends`, on one raster. ``MapFeatures.corners`` holds the corners followed by the
+    ends (``opening == 0``)."""
+    p = params or FeatureParams()
+    occ = _as_occupied(occupied)
+    lines = extract_lines(occ, p)
+    corners = extract_corners(lines, p)
+    if p.use_ends:
+        ends = extract_ends(lines, corners, p)
+        if len(ends):
+            corners = Corners(np.concatenate([corners.xy, ends.xy]), np.concatenate([corners.phi, ends.phi]),
+                              np.concatenate([corners.opening, ends.opening]),
+                              np.concatenate([corners.lines, ends.lines]))
+    return MapFeatures(lines, corners, occ.shape)

@@ -1,0 +1,422 @@
+"""Environmental-structure predictor: the four P-SLAM steps on a tri-state raster (seed 000).
+
+Input: a **tri-state int8 raster** ``[row, col]`` (``1`` occupied, ``0`` free, ``-1`` unknown; row
+0 = lowest y) and its :class:`~pslam.core.geometry.GridSpec` — independent of how a SLAM grid stores
+cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction resolution). Each
+:meth:`StructurePredictor.step` call
+
+0. **verifies** the live hypotheses against the map (:meth:`HypothesisLayer.verify`) and drops
+   predictions that new observations have cut off from the free space (``prune_disconnected``);
+1. **targets**: frontier clusters next to predictable unknown space that no live hypothesis covers
+   (:mod:`pslam.agent.prediction.frontier`), chosen by ``target_strategy``, at most ``max_targets``;
+2. **local structure** S_f: the ``window_m × window_m`` window of the map at the target (centred
+   on it, moved up to ``window_shift · window_m`` towards the unknown space; known cells only) and the corners inside it (:mod:`pslam.agent.prediction.features`; lines and corners of
+   the whole map are extracted once per call);
+3. **search**: registration of the window's corners against every corner of the map gives
+   candidate rigid transforms Γ, scored by Ψ (:mod:`pslam.agent.prediction.registration`,
+   :mod:`pslam.agent.prediction.similarity`);
+4. **hypothesis**: if the best Ψ ≥ ``psi_threshold``, the reference carried onto the window,
+   ``C̃ = map ∘ Γ``, fills the predictable unknown cells of the window where it is known, giving
+   ``h_k``; ``H_k = {H_{k-1}, h_k}``. With ``confine`` the prediction is limited to the space the
+   frontier opens into: the free space (known or predicted) is cut at openings narrower than
+   ``door_m`` (erosion into space cores, :meth:`StructurePredictor._confine`), the space holding the
+   frontier is kept, with the
+   predicted-occupied cells up to ``wall_cells`` cells from it (the walls that bound it) — so a match
+   of one room does not also paint the corridor or rooms behind the reference's doors.
+   Otherwise the target gets no prediction and is retried only after ``retry_known_frac`` of its
+   window has changed.
+
+Units: ``*_m`` metres, ``*_m2`` square metres, everything else cells; transforms in cell
+coordinates of the prediction raster (:class:`~pslam.agent.prediction.registration.RigidTransform`).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from pslam.core.geometry import GridSpec
+from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
+from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
+from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
+from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
+from pslam.agent.prediction.similarity import crop_window, near_occupied, sample_transformed
+
+
+def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: tuple[int, int] = (0, 0)):
+    """Coarsen a tri-state raster by an integer ``factor``: a coarse cell is occupied if any of its
+    fine cells is occupied, else free if any is free, else unknown.
+
+    ``offset`` = ``(row, col)`` fine cells dropped at the low edge before blocking (to choose the
+    phase of the coarse grid). Returns ``(coarse, coarse_spec)`` (``coarse_spec`` None if ``spec``
+    is None). Trailing fine cells that do not fill a block are dropped.
+    """
+    tri = np.asarray(tri)
+    if tri.ndim != 2 or tri.dtype.kind not in "iu":
+        raise ValueError(f"expected a 2-D integer tri-state raster, got {tri.dtype} {tri.shape}")
+    f = int(factor)
+    if f < 1:
+        raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
+    r0, c0 = (int(v) for v in offset)
+    if not (0 <= r0 < max(f, 1) and 0 <= c0 < max(f, 1)):
+        raise ValueError(f"offset must be in [0, factor), got {offset}")
+    a = tri[r0:, c0:]
+    H, W = a.shape[0] // f, a.shape[1] // f
+    a = a[:H * f, :W * f]
+    # per block, the max over its cells in the order unknown (-1) < free (0) < occupied (1) is
+    # exactly the rule above; f*f strided slices instead of a 4-D reduction (10x faster)
+    out = np.full((H, W), -1, np.int8)
+    for i in range(f):
+        for j in range(f):
+            np.maximum(out, a[i::f, j::f], out=out)
+    cs = None
+    if spec is not None:
+        cs = GridSpec(spec.resolution * f, spec.origin_x + c0 * spec.resolution,
+                      spec.origin_y + r0 * spec.resolution, W, H)
+    return out, cs
+
+
+@dataclass(frozen=True)
+class PredictorConfig:
+    """Predictor parameters.
+
+    ``window_m``: side d_s of the target window (m). ``psi_threshold``: accept a hypothesis when
+    the best Ψ reaches it; the default 0.8 is the lowest threshold whose pooled hit rates over the
+    office and generated offices 0-4 (``pslam eval threshold``) keep the 1-cell-tolerance
+    predicted-occupied precision ≥ 95 % and the hypothesis hit rate ≥ 90 %, i.e. the one that
+    predicts the most area under those two bounds. ``max_targets``: targets per call. ``target_strategy``: ``size``,
+    ``nearest`` or ``size_over_distance`` (:func:`~pslam.agent.prediction.frontier.select_targets`).
+    ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
+    unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
+    ``min_shift_frac``: the reference must be at least this × d_s away from the target (f' ≠ f).
+    ``prune_disconnected``: drop predictions cut off from the observed free space at every call
+    (:meth:`~pslam.agent.prediction.hypothesis.HypothesisLayer.prune_disconnected`). ``walls_only``: predict as occupied only reference cells on extracted wall lines (not
+    clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
+    (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
+    up to this wide separate spaces). ``include_occupied_frontiers``: also
+    target walls next to unknown space. ``ends_fallback``: a window with no corner registers on its
+    free wall ends instead (door jambs: :func:`~pslam.agent.prediction.features.extract_ends`; a window with
+    corners still uses corners only) — so a row of doors seen along a corridor ahead, with no
+    corner in view, can still be matched to rooms already mapped. ``chain``: frontiers, local
+    structure and references are taken from the combined map (observed ∪ live predictions), so
+    hypotheses extend hypotheses — how a space the robot can never enter (the office's barred
+    wing) gets filled beyond the part it glimpsed; new cells are still only ever written into
+    cells unknown in the observed map. A hypothesis whose window or copied reference used
+    predicted cells has ``meta["chained"]`` True. ``retry_known_frac``: retry a failed target once
+    this share of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
+    (``registration.min_gain`` and ``min_shift`` are overridden from the metric values here).
+    """
+
+    window_m: float = 6.0
+    psi_threshold: float = 0.8
+    max_targets: int = 3
+    target_strategy: str = "size"
+    min_frontier_m: float = 0.5
+    min_unknown_m2: float = 1.0
+    min_gain_m2: float = 1.0
+    min_shift_frac: float = 0.5
+    confine: bool = True
+    wall_cells: int = 2
+    door_m: float = 1.0
+    window_shift: float = 0.0
+    walls_only: bool = False
+    prune_disconnected: bool = True
+    include_occupied_frontiers: bool = False
+    chain: bool = False
+    ends_fallback: bool = False
+    retry_known_frac: float = 0.03
+    features: FeatureParams = field(default_factory=FeatureParams)
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    verification: VerificationConfig = field(default_factory=VerificationConfig)
+
+    def __post_init__(self):
+        for name in ("window_m", "min_frontier_m", "min_unknown_m2", "min_gain_m2"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"PredictorConfig.{name} must be a finite value > 0, got {v!r}")
+        if not 0.0 <= self.psi_threshold <= 1.0:
+            raise ValueError(f"PredictorConfig.psi_threshold must be in [0, 1], got {self.psi_threshold!r}")
+        if self.max_targets < 0 or self.wall_cells < 0:
+            raise ValueError("PredictorConfig.max_targets and wall_cells must be >= 0")
+        if not 0 <= self.min_shift_frac <= 2:
+            raise ValueError(f"PredictorConfig.min_shift_frac must be in [0, 2], got {self.min_shift_frac!r}")
+
+
+@dataclass
+class TargetAttempt:
+    """What happened at one target: ``psi`` of the best match (0 if none), ``accepted``,
+    ``hypothesis`` id or None, ``reason`` when rejected, ``seconds`` spent, the ``step`` and the
+    window's ``predictable`` mask (bool ``(h, w)``; for re-running the search offline)."""
+
+    target: tuple[int, int]
+    window: tuple
+    psi: float
+    accepted: bool
+    hypothesis: int | None
+    reason: str
+    seconds: float
+    n_candidates: int = 0
+    step: int = 0
+    predictable: np.ndarray | None = None
+
+
+@dataclass
+class StepResult:
+    """One :meth:`StructurePredictor.step`: new hypotheses, confirmations, retirements, attempts."""
+
+    new: list[Hypothesis]
+    confirmed: list[int]
+    retired: list[int]
+    attempts: list[TargetAttempt]
+    seconds: float
+
+
+class StructurePredictor:
+    """The P-SLAM structure predictor with its hypotheses layer, on a fixed raster ``spec``."""
+
+    def __init__(self, spec: GridSpec, config: PredictorConfig | None = None):
+        self.spec = spec
+        self.config = cfg = config or PredictorConfig()
+        res = spec.resolution
+        self.window_cells = max(8, int(round(cfg.window_m / res)))
+        self.reg_config = replace(cfg.registration,
+                                  min_gain=max(1, int(round(cfg.min_gain_m2 / res ** 2))),
+                                  min_shift=cfg.min_shift_frac * self.window_cells)
+        self.min_frontier = max(1, int(round(cfg.min_frontier_m / res)))
+        self.door_cells = int(round(cfg.door_m / res)) | 1
+        self.min_unknown = max(1, int(round(cfg.min_unknown_m2 / res ** 2)))
+        self._feature_params = replace(cfg.features, use_ends=True) if cfg.ends_fallback else cfg.features
+        self.layer = HypothesisLayer(spec.shape, cfg.verification)
+        self.attempted = np.zeros(spec.shape, bool)   # predictable cells inside a processed window
+        self._memo: dict[tuple[int, int], int] = {}
+        self.pruned_cells = 0
+        self.features: MapFeatures | None = None
+        self._walls: np.ndarray | None = None
+        self._near: np.ndarray | None = None
+        self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
+                       "hypothesis": 0.0, "total": 0.0}
+        self.attempts: list[TargetAttempt] = []
+
+    # ------------------------------------------------------------------ helpers
+    def _check(self, tri) -> np.ndarray:
+        tri = np.asarray(tri)
+        if tri.shape != self.spec.shape:
+            raise ValueError(f"map shape {tri.shape} does not match the predictor's grid {self.spec.shape}")
+        if tri.dtype.kind not in "iu":
+            raise ValueError(f"expected an integer tri-state raster (1/0/-1), got dtype {tri.dtype}")
+        return tri.astype(np.int8, copy=False)
+
+    def window_at(self, target) -> tuple[int, int, int, int]:
+        """The ``(r0, c0, h, w)`` window of side d_s centred on cell ``target`` (row, col)."""
+        d = self.window_cells
+        return (int(target[0]) - d // 2, int(target[1]) - d // 2, d, d)
+
+    def _wall_mask(self, tri) -> np.ndarray:
+        """int8 raster: 1 on occupied cells within one cell of an extracted line segment, else 0."""
+        if self._walls is None:
+            lines = self.features.lines
+            img = np.zeros(tri.shape, np.uint8)
+            if len(lines):
+                p = np.round(np.concatenate([lines.p0, lines.p1], 1) * 16).astype(np.int32)
+                for x0, y0, x1, y1 in p:            # one cv2.line per segment (tens to hundreds)
+                    cv2.line(img, (int(x0), int(y0)), (int(x1), int(y1)), 1, 3, cv2.LINE_8, shift=4)
+            self._walls = (img.astype(bool) & (tri == 1)).astype(np.int8)
+        return self._walls
+
+    def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
+        """The target window: centred on the frontier's target cell, then moved towards the
+        centroid ``u`` of the predictable unknown cells in it by ``min(|u − target|,
+        window_shift · d_s)`` (so the window holds more of the space to predict)."""
+        win = self.window_at(fr.target)
+        f = self.config.window_shift
+        if f <= 0:
+            return win
+        pw = crop_window(pred_unknown.astype(np.uint8), win, 0)
+        rr, cc = np.nonzero(pw)
+        if not len(rr):
+            return win
+        d = np.array([rr.mean() + win[0], cc.mean() + win[1]]) - np.asarray(fr.target, float)
+        n = float(np.hypot(*d))
+        if n < 1.0:
+            return win
+        step = d / n * min(n, f * self.window_cells)
+        return self.window_at(np.round(np.asarray(fr.target, float) + step).astype(int))
+
+    @staticmethod
+    def _confine(fill, ref, known_free, seeds, wall_cells: int, door_cells: int) -> np.ndarray:
+        """The part of ``fill`` that belongs to the space the frontier opens into.
+
+        Passable cells = predicted free (``fill & ref == 0``) or known free. Eroding them with a
+        disk of ``door_cells`` diameter D leaves the *cores* of spaces wider than D, separated at
+        openings narrower than D (doors); every passable cell then joins the core it is reached from
+        first when all cores grow together one 8-neighbour step at a time, for ``D/2 + 1`` steps (a
+        geodesic Voronoi split: a room's corners are ``D/2`` Chebyshev steps from its core and are
+        kept, while cells beyond a door are more than ``D/2`` steps away, so a stretch of corridor
+        with no core of its own — cut by the window's edge — is not absorbed through the door).
+        The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the space's predicted-free cells
+        plus the predicted-occupied cells within ``wall_cells`` (geodesic 8-neighbour steps) of
+        them (its walls).
+        """
+        pfree = fill & (ref == 0)
+        passable = (pfree | known_free).astype(np.uint8)
+        if door_cells > 1:
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (door_cells, door_cells))
+            core = cv2.erode(passable, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            n, lab = cv2.connectedComponents(core, connectivity=4)
+            lab = lab.astype(np.uint16)
+            pb = passable.astype(bool)
+            k3 = np.ones((3, 3), np.uint8)
+            for _ in range(door_cells // 2 + 1):   # grow every core over the passable cells, D/2 + 1 steps
+                grown = cv2.dilate(lab, k3)
+                new = (lab == 0) & pb & (grown > 0)
+                if not new.any():
+                    break
+                lab[new] = grown[new]
+            hit = np.unique(lab[seeds & pb])
+            space = np.isin(lab, hit[hit > 0])
+        else:
+            n, lab = cv2.connectedComponents(passable, connectivity=4)
+            hit = np.unique(lab[seeds & passable.astype(bool)])
+            space = np.isin(lab, hit[hit > 0])
+        region = space & pfree
+        occ = fill & (ref == 1)
+        k3 = np.ones((3, 3), np.uint8)
+        grown = region
+        for _ in range(int(wall_cells)):      # geodesic dilation into the walls (a few steps)
+            grown = grown | (cv2.dilate(grown.astype(np.uint8), k3).astype(bool) & occ)
+        return grown
+
+    # ------------------------------------------------------------------ main entry
+    def step(self, tri, robot_xy=None, step: int = 0) -> StepResult:
+        """Verify the live hypotheses, then try to predict at new targets (module docstring).
+
+        ``robot_xy``: robot position (world metres) for the ``nearest`` strategies; ``step``: the
+        scan index, stored in the hypotheses.
+        """
+        t0 = time.perf_counter()
+        cfg = self.config
+        tri = self._check(tri)
+        ta = time.perf_counter()
+        confirmed, retired = self.layer.verify(tri, step)
+        if cfg.prune_disconnected:
+            self.pruned_cells += self.layer.prune_disconnected(tri, cfg.wall_cells)
+        tb = time.perf_counter()
+        self.timing["verify"] += tb - ta
+        obs = tri
+        if cfg.chain:                     # predict on the combined map: hypotheses extend hypotheses
+            tri = self.layer.view(obs)
+        pred_unknown = predictable_unknown(tri, self.min_unknown) & (self.layer.state < 0)
+        fronts = find_frontiers(tri, self.min_frontier, pred_unknown, cfg.include_occupied_frontiers)
+        robot_rc = None
+        if robot_xy is not None:
+            robot_rc = self.spec.world_to_cell(np.asarray(robot_xy, float)[:2])
+        targets = select_targets(fronts, len(fronts), cfg.target_strategy, robot_rc)
+        tc = time.perf_counter()
+        self.timing["frontiers"] += tc - tb
+        new: list[Hypothesis] = []
+        attempts: list[TargetAttempt] = []
+        n_tried = 0
+        for fr in targets:                               # loop over frontier clusters
+            if n_tried >= cfg.max_targets:
+                break
+            win = self.window_for(fr, pred_unknown)
+            known_now = int((crop_window(tri, win) >= 0).sum())
+            key = (fr.target[0] * 4 // self.window_cells, fr.target[1] * 4 // self.window_cells)
+            last = self._memo.get(key)
+            if last is not None and abs(known_now - last) < cfg.retry_known_frac * self.window_cells ** 2:
+                continue
+            n_tried += 1
+            if self.features is None:
+                tf0 = time.perf_counter()
+                self.features = extract_features(tri == 1, self._feature_params)
+                self.timing["features"] += time.perf_counter() - tf0
+            att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
+            att.step = int(step)
+            attempts.append(att)
+            if h is None:
+                self._memo[key] = known_now
+            else:
+                self._memo.pop(key, None)
+                new.append(h)
+                pred_unknown &= self.layer.state < 0
+        self.features = None
+        self._walls = None
+        self._near = None
+        self.attempts.extend(attempts)
+        dt = time.perf_counter() - t0
+        self.timing["calls"] += 1
+        self.timing["total"] += dt
+        return StepResult(new, confirmed, retired, attempts, dt)
+
+    def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown, step) -> tuple[TargetAttempt, Hypothesis | None]:
+        """One target on map ``tri`` (the observed map ``obs``, or with ``chain`` the combined one)."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        r0, c0, h, w = win
+        corners = self.features.corners
+        xy = corners.xy
+        inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
+        if cfg.ends_fallback and not cfg.features.use_ends:
+            is_end = corners.opening == 0
+            inwin &= is_end if not (inwin & ~is_end).any() else ~is_end   # wall ends only without corners
+        pw = crop_window(pred_unknown.astype(np.int8), win, 0).astype(bool)
+        # record the cells this window could have predicted (for recall)
+        rr, cc = np.nonzero(pw)
+        self.attempted[rr + r0, cc + c0] = True
+        if not inwin.any():
+            return TargetAttempt(fr.target, win, 0.0, False, None, "no corner in window",
+                                 time.perf_counter() - t0), None
+        if self._near is None:
+            self._near = near_occupied(tri)
+        res = register(tri, win, corners.subset(inwin), corners, pw, self.reg_config, self._near)
+        t1 = time.perf_counter()
+        self.timing["register"] += t1 - t0
+        if res.transform is None:
+            return TargetAttempt(fr.target, win, 0.0, False, None, "no valid match", t1 - t0,
+                                 res.n_candidates, predictable=pw), None
+        if res.psi < cfg.psi_threshold:
+            return TargetAttempt(fr.target, win, res.psi, False, None, "psi below threshold", t1 - t0,
+                                 res.n_candidates, predictable=pw), None
+        tf = res.transform
+        ref = sample_transformed(tri, win, tf.theta, tf.tx, tf.ty)
+        fill = pw & (ref >= 0)
+        if cfg.confine:
+            seeds = np.zeros((h, w), bool)
+            fc = fr.cells - np.array([r0, c0])
+            ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
+            seeds[fc[ok, 0], fc[ok, 1]] = True
+            S = crop_window(tri, win)
+            fill = self._confine(fill, ref, S == 0, seeds, cfg.wall_cells, self.door_cells)
+        if cfg.walls_only:
+            # occupied reference cells off the extracted wall lines (clutter) are not predicted
+            wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
+            fill &= ~((ref == 1) & (wl != 1))
+        ii, jj = np.nonzero(fill)
+        hyp = None
+        if len(ii) >= self.reg_config.min_gain:
+            src = tf.apply(window_centre(win))
+            chained = False
+            if tri is not obs:         # chain: did the window or the copied reference use predicted cells?
+                pm = (tri != obs).astype(np.int8)
+                chained = bool(crop_window(pm, win, 0).any()
+                               or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
+            hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
+                                 meta={"target": fr.target, "frontier_cells": fr.size,
+                                       "counts": res.counts.tolist(), "chained": chained})
+        t2 = time.perf_counter()
+        self.timing["hypothesis"] += t2 - t1
+        reason = "accepted" if hyp is not None else "too few cells after confinement"
+        return TargetAttempt(fr.target, win, res.psi, hyp is not None, None if hyp is None else hyp.id,
+                             reason, t2 - t0, res.n_candidates, predictable=pw), hyp
+
+    # ------------------------------------------------------------------ views
+    def view(self, tri) -> np.ndarray:
+        """The map with the live predictions filled in (int8 tri-state)."""
+        return self.layer.view(self._check(tri))
+
+    @property
+    def hypotheses(self) -> list[Hypothesis]:
+        return self.layer.hypotheses

@@ -1,0 +1,221 @@
+"""Dice similarity Ψ between a target structure and a transformed reference region (seed 000).
+
+Tri-state rasters throughout: ``1`` occupied, ``0`` free, ``-1`` unknown (int8, ``[row, col]``,
+row 0 = lowest y). With ``S_f`` the target window and ``C̃_f'`` the reference region carried onto
+the window by a rigid transform Γ,
+
+    I(i, j) = 1  if S_f(i, j) and C̃_f'(i, j) are both occupied, else 0
+    J(R, i, j) = 1  if R(i, j) is occupied, else 0
+    Ψ = 2 · Σ I(i, j) / (Σ J(S_f, i, j) + Σ J(C̃_f', i, j))
+
+with the sums over the **known cells**: the cells ``M`` known in both ``S_f`` and ``C̃_f'`` (an
+unknown cell cannot agree or disagree). Ψ ∈ [0, 1]; Ψ = 0 when neither has an occupied cell in
+``M``. A wall of the reference that lands on known free space of the target counts in
+``Σ J(C̃)`` but not in ``Σ I``, so contradictions lower Ψ.
+
+Transforms act on **cell coordinates** ``(x, y) = (col, row)`` (see :mod:`pslam.agent.prediction.features`):
+a target cell at ``p`` takes the state of the map cell nearest to ``q = R(θ) p + t``, i.e.
+``map[floor(q_y + 0.5), floor(q_x + 0.5)]`` (nearest neighbour; cells outside the map are
+unknown). :func:`score_transforms` evaluates many transforms at once (numba, parallel over the
+transforms) and returns per transform the counts that Ψ and the predictor's acceptance tests need.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+#: Columns of the count matrix returned by :func:`score_transforms`.
+COUNT_FIELDS = ("I", "JS", "JC", "overlap", "gain", "gain_occ", "near_S", "near_C")
+I_, JS_, JC_, OVERLAP_, GAIN_, GAIN_OCC_, NEAR_S_, NEAR_C_ = range(8)
+
+
+def _check_tristate(a, name: str) -> np.ndarray:
+    a = np.asarray(a)
+    if a.ndim != 2:
+        raise ValueError(f"{name}: expected a 2-D tri-state raster, got shape {a.shape}")
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"{name}: expected an integer tri-state raster (1/0/-1), got dtype {a.dtype}")
+    return a
+
+
+def dice_counts(S, C, known=None) -> tuple[int, int, int, int]:
+    """``(Σ I, Σ J(S), Σ J(C), |M|)`` over ``M`` = cells known in both (and in ``known`` if given)."""
+    S = _check_tristate(S, "S")
+    C = _check_tristate(C, "C")
+    if S.shape != C.shape:
+        raise ValueError(f"S and C must have the same shape, got {S.shape} and {C.shape}")
+    m = (S >= 0) & (C >= 0)
+    if known is not None:
+        known = np.asarray(known, bool)
+        if known.shape != S.shape:
+            raise ValueError(f"known must have shape {S.shape}, got {known.shape}")
+        m &= known
+    s1 = (S == 1) & m
+    c1 = (C == 1) & m
+    return int((s1 & c1).sum()), int(s1.sum()), int(c1.sum()), int(m.sum())
+
+
+def dice(S, C, known=None) -> float:
+    """Ψ(S, C) = 2 Σ I / (Σ J(S) + Σ J(C)) over the cells known in both (0 if no occupied cell)."""
+    i, js, jc, _ = dice_counts(S, C, known)
+    return 2.0 * i / (js + jc) if js + jc > 0 else 0.0
+
+
+def psi_from_counts(counts: np.ndarray) -> np.ndarray:
+    """Ψ per row of a ``(K, 8)`` count matrix from :func:`score_transforms` (0 where undefined)."""
+    c = np.asarray(counts, np.float64)
+    den = c[..., JS_] + c[..., JC_]
+    return np.where(den > 0, 2.0 * c[..., I_] / np.maximum(den, 1.0), 0.0)
+
+
+@njit(cache=True, parallel=True)
+def _score_kernel(grid, near, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
+    H, W = grid.shape
+    for k in prange(cs.shape[0]):
+        c = cs[k]
+        s = sn[k]
+        n_i = 0
+        n_js = 0
+        n_jc = 0
+        n_m = 0
+        n_g = 0
+        n_go = 0
+        n_ns = 0
+        n_nc = 0
+        for i in range(h):
+            y = r0 + i
+            for j in range(w):
+                x = c0 + j
+                st = np.int8(-1)
+                nt = np.uint8(0)
+                if 0 <= y < H and 0 <= x < W:
+                    st = grid[y, x]
+                    nt = near[y, x]
+                qx = c * x - s * y + tx[k]
+                qy = s * x + c * y + ty[k]
+                qc = int(math.floor(qx + 0.5))
+                qr = int(math.floor(qy + 0.5))
+                rs = np.int8(-1)
+                nr = np.uint8(0)
+                if 0 <= qr < H and 0 <= qc < W:
+                    rs = grid[qr, qc]
+                    nr = near[qr, qc]
+                if rs < 0:
+                    continue
+                if st >= 0:
+                    n_m += 1
+                    if st == 1:
+                        n_js += 1
+                        if rs == 1:
+                            n_i += 1
+                        if nr:
+                            n_ns += 1
+                    if rs == 1:
+                        n_jc += 1
+                        if nt:
+                            n_nc += 1
+                elif predictable[i, j]:
+                    n_g += 1
+                    if rs == 1:
+                        n_go += 1
+        out[k, 0] = n_i
+        out[k, 1] = n_js
+        out[k, 2] = n_jc
+        out[k, 3] = n_m
+        out[k, 4] = n_g
+        out[k, 5] = n_go
+        out[k, 6] = n_ns
+        out[k, 7] = n_nc
+
+
+def near_occupied(grid, tolerance: int = 1) -> np.ndarray:
+    """uint8 raster: 1 where an occupied cell lies within ``tolerance`` cells (Chebyshev)."""
+    import cv2
+    occ = (np.asarray(grid) == 1).astype(np.uint8)
+    if tolerance <= 0:
+        return occ
+    return cv2.dilate(occ, np.ones((2 * tolerance + 1, 2 * tolerance + 1), np.uint8))
+
+
+def psi_tolerant_from_counts(counts: np.ndarray) -> np.ndarray:
+    """Ψ with a one-cell tolerance, used only to *rank* candidate transforms before refinement:
+    ``Ψ_1 = (near_S + near_C) / (Σ J(S) + Σ J(C̃))`` over M, where ``near_S`` counts target
+    occupied cells with a reference occupied cell within one cell and ``near_C`` the converse
+    (so ``Ψ_1 ∈ [0, 1]``, ``Ψ_1 ≥ Ψ``, and a wall one cell off still scores)."""
+    c = np.asarray(counts, np.float64)
+    den = c[..., JS_] + c[..., JC_]
+    return np.where(den > 0, (c[..., NEAR_S_] + c[..., NEAR_C_]) / np.maximum(den, 1.0), 0.0)
+
+
+def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None) -> np.ndarray:
+    """Counts for each transform ``q = R(theta_k) p + (tx_k, ty_k)`` of the target window.
+
+    ``grid``: the tri-state map (int8), used both as the target (the window) and as the reference
+    (the transformed cells). ``window``: ``(r0, c0, h, w)`` cells (may extend past the map; outside
+    is unknown). ``predictable``: bool ``(h, w)``, the unknown target cells a hypothesis may fill
+    (default: every unknown cell). ``near``: :func:`near_occupied` of ``grid`` (computed if None).
+    Returns int64 ``(K, 8)`` with columns :data:`COUNT_FIELDS`: ``I``, ``JS``, ``JC``, ``overlap``
+    (= |M|) over the cells known in both, ``gain`` = predictable target cells whose reference is
+    known, ``gain_occ`` = those whose reference is occupied, ``near_S`` / ``near_C`` = target /
+    reference occupied cells (in M) with an occupied cell of the other within one cell.
+    """
+    grid = np.ascontiguousarray(_check_tristate(grid, "grid"), np.int8)
+    r0, c0, h, w = (int(v) for v in window)
+    if h <= 0 or w <= 0:
+        raise ValueError(f"window must have positive size, got {window}")
+    if predictable is None:
+        predictable = np.ones((h, w), np.bool_)
+    predictable = np.ascontiguousarray(predictable, np.bool_)
+    if predictable.shape != (h, w):
+        raise ValueError(f"predictable must have shape {(h, w)}, got {predictable.shape}")
+    theta = np.atleast_1d(np.asarray(theta, np.float64))
+    tx = np.ascontiguousarray(np.broadcast_to(np.asarray(tx, np.float64), theta.shape))
+    ty = np.ascontiguousarray(np.broadcast_to(np.asarray(ty, np.float64), theta.shape))
+    if near is None:
+        near = near_occupied(grid)
+    near = np.ascontiguousarray(near, np.uint8)
+    if near.shape != grid.shape:
+        raise ValueError(f"near must have the grid's shape {grid.shape}, got {near.shape}")
+    out = np.zeros((len(theta), 8), np.int64)
+    if len(theta):
+        _score_kernel(grid, near, r0, c0, h, w, predictable, np.cos(theta), np.sin(theta), tx, ty, out)
+    return out
+
+
+def sample_transformed(grid, window, theta: float, tx: float, ty: float) -> np.ndarray:
+    """``C̃``: the reference carried onto the window by ``q = R(theta) p + t`` (int8 ``(h, w)``,
+    nearest neighbour, unknown outside the map) — the same sampling as :func:`score_transforms`."""
+    grid = _check_tristate(grid, "grid")
+    r0, c0, h, w = (int(v) for v in window)
+    yy, xx = np.mgrid[r0:r0 + h, c0:c0 + w].astype(np.float64)
+    c, s = math.cos(theta), math.sin(theta)
+    qc = np.floor(c * xx - s * yy + tx + 0.5).astype(np.int64)
+    qr = np.floor(s * xx + c * yy + ty + 0.5).astype(np.int64)
+    H, W = grid.shape
+    ok = (qr >= 0) & (qr < H) & (qc >= 0) & (qc < W)
+    out = np.full((h, w), -1, np.int8)
+    out[ok] = grid[qr[ok], qc[ok]]
+    return out
+
+
+def window_of(grid_shape, window) -> np.ndarray:
+    """Index helper: ``(rows, cols)`` int arrays of a window's cells clipped to the grid (flat)."""
+    r0, c0, h, w = (int(v) for v in window)
+    H, W = grid_shape
+    rr, cc = np.mgrid[r0:r0 + h, c0:c0 + w]
+    ok = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+    return rr[ok], cc[ok]
+
+
+def crop_window(grid, window, fill: int = -1) -> np.ndarray:
+    """The window ``(r0, c0, h, w)`` of ``grid`` as an ``(h, w)`` array, ``fill`` outside the grid."""
+    r0, c0, h, w = (int(v) for v in window)
+    H, W = grid.shape
+    out = np.full((h, w), fill, grid.dtype)
+    ra, rb = max(r0, 0), min(r0 + h, H)
+    ca, cb = max(c0, 0), min(c0 + w, W)
+    if ra < rb and ca < cb:
+        out[ra - r0:rb - r0, ca - c0:cb - c0] = grid[ra:rb, ca:cb]
+    return out

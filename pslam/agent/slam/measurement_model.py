@@ -1,0 +1,68 @@
+"""Measurement model: a likelihood field read from each particle's own map.
+
+Seed 001 weights particles with ``mapCorrelation`` (the number of scan endpoints that land on
+occupied cells, over a small grid of shifts). We use the smooth version of the same idea, the
+*likelihood field* model of Probabilistic Robotics (sec. 6.4): each beam endpoint ``z_i`` is scored
+by how close it lands to an obstacle of the map,
+
+    p(z_i | x, m) = z_hit * F(T_x z_i) + z_rand,
+
+where ``F`` is the particle's likelihood field (see :mod:`pslam.agent.slam.occupancy_grid`: a sum of
+Gaussian kernels, sigma = ``GridConfig.field_sigma``, around occupied cells, normalised so that a
+straight wall sums to 1, read with cubic-convolution interpolation and saturated as ``1 - exp(-sum)``). ``F`` is a
+monotone proxy of ``exp(-d^2 / 2 sigma^2)`` for the endpoint-to-obstacle distance ``d``. Beams with
+no return, beyond ``max_match_range`` or shorter than ``min_range`` are not scored. The scan
+log-likelihood is ``sum_i log p(z_i | x, m)``; consecutive beams are far from independent, which the
+filter compensates for with ``RBPFConfig.likelihood_gain`` (as GMapping's ``ogain``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pslam.agent.slam.field_kernels import evaluate_scan, scan_log_likelihood  # noqa: F401 (re-exported)
+
+
+@dataclass(frozen=True)
+class MeasurementConfig:
+    """Which beams are scored and how: ``beam_step`` keeps every k-th beam; ``z_hit``/``z_rand``
+    mix the field with a uniform floor; beams in ``[min_range, max_match_range)`` are used."""
+
+    z_hit: float = 0.95
+    z_rand: float = 0.05
+    min_range: float = 0.1
+    max_match_range: float = 15.0
+    beam_step: int = 1
+
+
+def scan_points(ranges, angles, max_range: float, cfg: MeasurementConfig) -> np.ndarray:
+    """Sensor-frame endpoints ``(K, 2)`` float64 of the beams the measurement model scores."""
+    r = np.asarray(ranges, np.float64)[::max(1, cfg.beam_step)]
+    a = np.asarray(angles, np.float64)[::max(1, cfg.beam_step)]
+    ok = (r >= cfg.min_range) & (r < max_range) & (r < cfg.max_match_range) & np.isfinite(r)
+    r, a = r[ok], a[ok]
+    return np.ascontiguousarray(np.stack([r * np.cos(a), r * np.sin(a)], axis=1))
+
+
+class LikelihoodField:
+    """Scores scans against one :class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid`."""
+
+    def __init__(self, cfg: MeasurementConfig | None = None):
+        self.cfg = cfg or MeasurementConfig()
+
+    def log_likelihood(self, grid, pose, points: np.ndarray) -> tuple[float, int]:
+        s = grid.store
+        x, y, th = (float(v) for v in pose)
+        return scan_log_likelihood(grid.table, s.pool_f, s.shift, s.origin_x, s.origin_y,
+                                   s.resolution, 1.0 / s.field_line_peak, points, x, y, th,
+                                   self.cfg.z_hit, self.cfg.z_rand)
+
+    def map_correlation(self, grid, pose, points: np.ndarray) -> int:
+        """Seed 001's ``mapCorrelation`` at one pose: endpoints landing on occupied cells."""
+        p = np.asarray(pose, float)
+        c, s_ = math.cos(p[2]), math.sin(p[2])
+        w = np.stack([p[0] + c * points[:, 0] - s_ * points[:, 1],
+                      p[1] + s_ * points[:, 0] + c * points[:, 1]], 1)
+        return int(np.count_nonzero(grid.log_odds_at(w) > grid.config.occupied_logodds))

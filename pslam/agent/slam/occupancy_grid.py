@@ -1,0 +1,640 @@
+"""Log-odds occupancy grids that share unchanged data between particles (copy-on-write tiles).
+
+Storage model
+-------------
+A :class:`MapStore` owns a pool of square *tiles* (``tile_size`` x ``tile_size`` cells, default 16)
+and the grid geometry shared by every map built on it. An :class:`OccupancyGrid` is only a small
+table of tile indices (``-1`` = never observed, no storage). ``grid.copy()`` copies the table and
+bumps the tiles' reference counts; the first write to a tile whose count is > 1 copies that tile
+(copy-on-write, as GMapping's ``HierarchicalArray2D`` with shared patches does). So N particles
+that descend from one another hold one copy of the map they agree on plus the tiles each changed
+since they split.
+
+Each cell stores
+
+* its **log-odds** ``l = log(p / (1 - p))`` as int8 fixed point (``LOGODDS_SCALE`` = 32 steps per
+  unit, |l| < 3.97, i.e. p in [0.019, 0.981]), clamped to ``[l_min, l_max]``;
+* the **mean position of the beam endpoints** that fell in it (x/y offsets in 1/64 cell and a hit
+  count, packed in a uint16; the running mean stops after ``max_hits`` <= 15), as GMapping keeps:
+  walls are located to sub-cell precision, free of the half-cell quantisation and erosion bias of
+  cell centres;
+* a **likelihood field** value (uint16): the sum, over the *occupied* cells (``l > l_field``)
+  around it, of a Gaussian kernel of the distance to their mean hit (kernel centre quantised to
+  1/16 cell). It is maintained incrementally: when a cell crosses ``l_field`` or its quantised mean
+  moves, its kernel is removed / added (exact integer arithmetic), so scan matching reads one
+  smooth value per beam (see :mod:`pslam.agent.slam.measurement_model`) instead of searching a window.
+
+That is ``CELL_BYTES`` = 5 bytes per cell (a 16 x 16 tile: 1280 bytes), against 4 for a plain
+float32 grid; sharing is what saves memory. Cells are written only when their value changes
+(saturated free / occupied cells with a frozen hit mean are skipped), so re-observing known space
+does not copy tiles. Pool capacity is reserved as lazily committed zero pages: unused capacity
+costs address space, not resident memory.
+
+Ray integration (:meth:`OccupancyGrid.integrate_scan`) is the inverse sensor model of Probabilistic
+Robotics (table 9.2) with a Bresenham ray (seed 001's ``bresenham2D``) per beam, in one numba
+kernel: cells the beam passes get ``l_free`` (except the last ``hit_margin_cells`` before a hit),
+the endpoint cell gets ``l_occ``; beams at or beyond the max range ("no return") and beams longer
+than ``usable_range`` only clear free space, up to ``usable_range`` or the max range, whichever is
+shorter; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
+several beams of one scan is updated once per beam (the usual per-beam formulation).
+
+Extent: with ``bounds`` known up front the grid is fixed (scans beyond it are clipped); otherwise it
+grows by whole tiles as the robot goes (:meth:`MapStore.ensure_contains`), which never moves existing
+cells. Arrays returned by the dense views are in :class:`~pslam.core.geometry.GridSpec` order
+(``[row, col]``, row 0 = lowest y).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from pslam.core.geometry import GridSpec
+
+#: int8 log-odds steps per unit of log-odds.
+LOGODDS_SCALE = 32.0
+#: Bytes per cell: int8 log-odds, uint16 field, uint16 packed hit mean.
+CELL_BYTES = 5
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """Parameters of the occupancy grid and its likelihood field.
+
+    ``l_occ`` / ``l_free``: log-odds added at a hit / along a beam. ``l_min`` / ``l_max``: clamp.
+    ``l_field``: cells above it count as obstacles for the likelihood field. ``occupied_logodds`` /
+    ``free_logodds``: thresholds of the tri-state view. ``field_sigma``: Gaussian sigma of the
+    likelihood field in metres (kernel radius ``field_radius_sigmas * sigma + 1/2`` cells). ``max_hits``: hits after
+    which a cell's mean hit position is frozen (and its tile no longer copied for it). ``hit_margin_cells``: a beam with a
+    return does not clear the last k cells before its endpoint (the occupied band of the inverse
+    sensor model has a thickness; clearing right up to the hit erodes the near face of walls seen
+    obliquely, which biases scan matching by ~half a cell towards the sensor). ``bounds``: ``(xmin, ymin, xmax, ymax)``
+    fixed extent, or ``None`` to grow. ``usable_range``: beams are integrated up to this range.
+    """
+
+    resolution: float = 0.05
+    tile_size: int = 16
+    l_occ: float = 0.85
+    l_free: float = -0.4
+    l_min: float = -2.0
+    l_max: float = 3.5
+    l_field: float = 0.0
+    occupied_logodds: float = 0.2
+    free_logodds: float = -0.2
+    field_sigma: float = 0.05
+    field_radius_sigmas: float = 2.5
+    bounds: tuple[float, float, float, float] | None = None
+    min_range: float = 0.05
+    usable_range: float = 15.0
+    hit_margin_cells: int = 1
+    max_hits: int = 5
+    initial_capacity_tiles: int = 1 << 19
+
+    def __post_init__(self):
+        if not self.resolution > 0:
+            raise ValueError(f"resolution must be > 0, got {self.resolution}")
+        if self.tile_size < 4 or self.tile_size & (self.tile_size - 1):
+            raise ValueError(f"tile_size must be a power of two >= 4, got {self.tile_size}")
+        if not (self.l_min < 0 < self.l_max):
+            raise ValueError("need l_min < 0 < l_max")
+        if self.l_occ <= 0 or self.l_free >= 0:
+            raise ValueError("need l_occ > 0 and l_free < 0")
+        if max(abs(self.l_min), abs(self.l_max)) * LOGODDS_SCALE > 127:
+            raise ValueError(f"|l_min|, |l_max| must be <= {127 / LOGODDS_SCALE:.2f}")
+        if not 0 <= self.max_hits <= 15:
+            raise ValueError("max_hits must be in 0..15")
+        if self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            if not (x1 > x0 and y1 > y0):
+                raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax), got {self.bounds}")
+
+
+def _q(v: float) -> int:
+    return int(round(v * LOGODDS_SCALE))
+
+
+# --------------------------------------------------------------------------------------------
+# numba kernels
+#
+# Performance note: in numba, every call of a helper that takes arrays costs ~10-50 ns (reference
+# counting of the array arguments), even when inlined. The per-cell fast paths below are therefore
+# written out in full; helpers are only called on slow paths (copy-on-write, kernel stamps).
+
+
+@njit(cache=True)
+def _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount, free_stack, free_top):
+    """Tile index at table[tr, tc] that this grid may write (allocating / copying); -1 if the pool
+    is exhausted."""
+    t = table[tr, tc]
+    if t >= 0 and refcount[t] == 1:
+        return t
+    top = free_top[0]
+    if top == 0:
+        return -1
+    top -= 1
+    n = free_stack[top]
+    free_top[0] = top
+    T = pool_lo.shape[1]
+    if t >= 0:
+        for i in range(T):
+            for j in range(T):
+                pool_lo[n, i, j] = pool_lo[t, i, j]
+                pool_f[n, i, j] = pool_f[t, i, j]
+                pool_h[n, i, j] = pool_h[t, i, j]
+        refcount[t] -= 1
+    else:
+        for i in range(T):
+            for j in range(T):
+                pool_lo[n, i, j] = 0
+                pool_f[n, i, j] = 0
+                pool_h[n, i, j] = 0
+    refcount[n] = 1
+    table[tr, tc] = n
+    return n
+
+
+@njit(cache=True)
+def _stamp(table, row, col, sign, qx, qy, ktab, shift, height, width, pool_lo, pool_f, pool_h,
+           refcount, free_stack, free_top):
+    """Add (sign > 0) or remove the field kernel centred ``(qx, qy)`` sixteenths of a cell from
+    the centre of cell (row, col). ``ktab[q + 8, i]`` is the 1-D kernel (x256) for offset q/16."""
+    mask = (1 << shift) - 1
+    rad = ktab.shape[1] // 2
+    for i in range(-rad, rad + 1):
+        rr = row + i
+        if rr < 0 or rr >= height:
+            continue
+        ky = ktab[qy + 8, i + rad]
+        if ky == 0:
+            continue
+        for j in range(-rad, rad + 1):
+            cc = col + j
+            if cc < 0 or cc >= width:
+                continue
+            k = (ktab[qx + 8, j + rad] * ky) >> 6
+            if k == 0:
+                continue
+            tr = rr >> shift
+            tc = cc >> shift
+            t = table[tr, tc]
+            if t < 0 or refcount[t] != 1:
+                t = _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount, free_stack, free_top)
+                if t < 0:
+                    return False
+            v = np.int32(pool_f[t, rr & mask, cc & mask])
+            if sign > 0:
+                v += k
+                if v > 65535:
+                    v = 65535
+            else:
+                v -= k
+                if v < 0:
+                    v = 0
+            pool_f[t, rr & mask, cc & mask] = v
+    return True
+
+
+@njit(cache=True)
+def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, free_top, ktab,
+                          shift, origin_x, origin_y, res, px, py, pth, ranges, angles,
+                          max_range, min_range, usable_range, lo_free, lo_occ, lo_min, lo_max,
+                          lo_field, hit_margin, max_hits):
+    """Integrate one scan taken from sensor pose (px, py, pth). Returns False if the tile pool ran out."""
+    height = table.shape[0] << shift
+    width = table.shape[1] << shift
+    mask = (1 << shift) - 1
+    inv = 1.0 / res
+    fx = (px - origin_x) * inv
+    fy = (py - origin_y) * inv
+    c0 = int(math.floor(fx))
+    r0 = int(math.floor(fy))
+    ok = True
+    for b in range(ranges.shape[0]):
+        rng = ranges[b]
+        if not (rng >= min_range):  # also catches NaN
+            continue
+        hit = True
+        if rng >= max_range or rng > usable_range:
+            # no return: free up to the lidar's range; a hit beyond usable_range: free up to it
+            rng = min(usable_range, max_range)
+            hit = False
+        a = pth + angles[b]
+        ex = fx + rng * math.cos(a) * inv
+        ey = fy + rng * math.sin(a) * inv
+        c1 = int(math.floor(ex))
+        r1 = int(math.floor(ey))
+        # Bresenham from (r0, c0) to (r1, c1): n steps, then the endpoint cell
+        dc = abs(c1 - c0)
+        dr = abs(r1 - r0)
+        sc = 1 if c1 > c0 else -1
+        sr = 1 if r1 > r0 else -1
+        err = dc - dr
+        c = c0
+        r = r0
+        n = max(dc, dr)
+        n_free = max(n - hit_margin, 0) if hit else n
+        for k in range(n + 1):
+            is_hit = False
+            if k == n:
+                r = r1
+                c = c1
+                delta = lo_occ if hit else lo_free
+                is_hit = hit
+            elif k < n_free:
+                delta = lo_free
+            else:
+                delta = 0
+            if delta != 0 and 0 <= r < height and 0 <= c < width:
+                tr = r >> shift
+                tc = c >> shift
+                rr = r & mask
+                cc = c & mask
+                t = table[tr, tc]
+                v = np.int32(0) if t < 0 else np.int32(pool_lo[t, rr, cc])
+                nv = v + delta
+                if nv < lo_min:
+                    nv = lo_min
+                elif nv > lo_max:
+                    nv = lo_max
+                nh = 0
+                if is_hit and t >= 0:
+                    nh = np.int32(pool_h[t, rr, cc]) & 15
+                update_mean = is_hit and nh < max_hits
+                if nv != v or update_mean:  # saturated cells need neither a write nor a copy
+                    if t < 0 or refcount[t] != 1:
+                        t = _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount,
+                                      free_stack, free_top)
+                    if t < 0:
+                        ok = False
+                    else:
+                        hv = np.int32(pool_h[t, rr, cc])
+                        mx = ((hv >> 4) & 63) - 32
+                        my = ((hv >> 10) & 63) - 32
+                        was = v > lo_field
+                        now = nv > lo_field
+                        nmx = mx
+                        nmy = my
+                        if update_mean:
+                            # running mean of the hit position inside the cell, 1/64 cell units
+                            qx = int(round((ex - c1 - 0.5) * 64.0))
+                            qy = int(round((ey - r1 - 0.5) * 64.0))
+                            qx = min(max(qx, -32), 31)
+                            qy = min(max(qy, -32), 31)
+                            nmx = mx + int(round((qx - mx) / (nh + 1.0)))
+                            nmy = my + int(round((qy - my) / (nh + 1.0)))
+                            pool_h[t, rr, cc] = (nh + 1) | ((nmx + 32) << 4) | ((nmy + 32) << 10)
+                        pool_lo[t, rr, cc] = nv
+                        # keep the field = kernels at the (1/16-cell) mean hit of occupied cells
+                        ox = (mx + 2) >> 2
+                        oy = (my + 2) >> 2
+                        nox = (nmx + 2) >> 2
+                        noy = (nmy + 2) >> 2
+                        if was and (not now or nox != ox or noy != oy):
+                            if not _stamp(table, r, c, -1, ox, oy, ktab, shift, height, width,
+                                          pool_lo, pool_f, pool_h, refcount, free_stack, free_top):
+                                ok = False
+                        if now and (not was or nox != ox or noy != oy):
+                            if not _stamp(table, r, c, 1, nox, noy, ktab, shift, height, width,
+                                          pool_lo, pool_f, pool_h, refcount, free_stack, free_top):
+                                ok = False
+            e2 = 2 * err
+            if e2 > -dr:
+                err -= dr
+                c += sc
+            if e2 < dc:
+                err += dc
+                r += sr
+    return ok
+
+
+@njit(cache=True)
+def read_cells_kernel(table, pool, shift, rows, cols, out):
+    """Gather ``pool`` values at cells (rows, cols); missing tiles / outside give 0."""
+    mask = (1 << shift) - 1
+    th = table.shape[0]
+    tw = table.shape[1]
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        c = cols[i]
+        tr = r >> shift
+        tc = c >> shift
+        if r < 0 or c < 0 or tr >= th or tc >= tw:
+            out[i] = 0
+            continue
+        t = table[tr, tc]
+        out[i] = 0 if t < 0 else pool[t, r & mask, c & mask]
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def field_kernel_table(sigma_cells: float, radius_sigmas: float = 2.5) -> np.ndarray:
+    """1-D Gaussian kernels (x256, int32) for centre offsets q/16 cell, q = -8..8: shape
+    ``(17, 2 rad + 1)``, ``rad = ceil(radius_sigmas * sigma + 0.5)``. The 2-D stamp is ``(kx * ky) >> 6``
+    (peak 1024), so adding and removing a stamp are exact integer inverses."""
+    rad = max(1, int(math.ceil(radius_sigmas * sigma_cells + 0.5)))
+    d = np.arange(-rad, rad + 1, dtype=np.float64)
+    q = np.arange(-8, 9, dtype=np.float64)[:, None] / 16.0
+    k = np.round(256.0 * np.exp(-0.5 * (d[None, :] - q) ** 2 / sigma_cells ** 2))
+    return k.astype(np.int32)
+
+
+class MapStore:
+    """Tile pool and geometry shared by a family of :class:`OccupancyGrid` (e.g. all particles)."""
+
+    def __init__(self, config: GridConfig | None = None):
+        self.config = config or GridConfig()
+        cfg = self.config
+        self.tile_size = cfg.tile_size
+        self.shift = int(round(math.log2(cfg.tile_size)))
+        self.resolution = float(cfg.resolution)
+        self.tile_m = self.tile_size * self.resolution
+        cap = int(cfg.initial_capacity_tiles)
+        t = self.tile_size
+        # np.zeros is lazily committed by the OS: unused capacity costs no resident memory.
+        self.pool_lo = np.zeros((cap, t, t), np.int8)
+        self.pool_f = np.zeros((cap, t, t), np.uint16)
+        self.pool_h = np.zeros((cap, t, t), np.uint16)
+        self.refcount = np.zeros(cap, np.int32)
+        self.free_stack = np.arange(cap - 1, -1, -1, dtype=np.int32)
+        self.free_top = np.array([cap], np.int64)
+        sigma_cells = max(cfg.field_sigma / cfg.resolution, 0.5)
+        self.ktab = field_kernel_table(sigma_cells, cfg.field_radius_sigmas)
+        # field value of an infinite straight wall of occupied cells (centred hits), on the wall
+        k0 = self.ktab[8]
+        self.field_line_peak = float(((k0[:, None] * k0[None, :]) >> 6)[:, k0.shape[0] // 2].sum())
+        self.max_hits = int(cfg.max_hits)
+        self.lo_free, self.lo_occ = _q(cfg.l_free), _q(cfg.l_occ)
+        self.lo_min, self.lo_max, self.lo_field = _q(cfg.l_min), _q(cfg.l_max), _q(cfg.l_field)
+        # geometry: tile (0, 0) of the table starts at (origin_x, origin_y)
+        self.version = 0
+        if cfg.bounds is not None:
+            x0, y0, x1, y1 = cfg.bounds
+            self.origin_x = math.floor(x0 / self.tile_m) * self.tile_m
+            self.origin_y = math.floor(y0 / self.tile_m) * self.tile_m
+            self.tiles_w = int(math.ceil((x1 - self.origin_x) / self.tile_m - 1e-9))
+            self.tiles_h = int(math.ceil((y1 - self.origin_y) / self.tile_m - 1e-9))
+            self.fixed = True
+        else:
+            self.origin_x = self.origin_y = None
+            self.tiles_w = self.tiles_h = 0
+            self.fixed = False
+        # offset (in tiles) of the table origin w.r.t. the first origin, for lazy re-padding
+        self.off_r = self.off_c = 0
+
+    # ---------------------------------------------------------------- geometry
+    @property
+    def spec(self) -> GridSpec:
+        if self.origin_x is None:
+            raise RuntimeError("the grid has no extent yet: call ensure_contains first")
+        return GridSpec(self.resolution, self.origin_x, self.origin_y,
+                        self.tiles_w * self.tile_size, self.tiles_h * self.tile_size)
+
+    def ensure_contains(self, xmin: float, ymin: float, xmax: float, ymax: float, margin: float = 2.0):
+        """Grow (by whole tiles) so that the box plus ``margin`` lies inside; no-op for fixed bounds."""
+        if self.fixed:
+            return
+        tm = self.tile_m
+        x0, y0 = xmin - margin, ymin - margin
+        x1, y1 = xmax + margin, ymax + margin
+        if self.origin_x is None:
+            self.origin_x = math.floor(x0 / tm) * tm
+            self.origin_y = math.floor(y0 / tm) * tm
+            self.tiles_w = int(math.ceil((x1 - self.origin_x) / tm))
+            self.tiles_h = int(math.ceil((y1 - self.origin_y) / tm))
+            self.version += 1
+            return
+        grow_l = max(0, int(math.ceil((self.origin_x - x0) / tm - 1e-9)))
+        grow_b = max(0, int(math.ceil((self.origin_y - y0) / tm - 1e-9)))
+        grow_r = max(0, int(math.ceil((x1 - (self.origin_x + self.tiles_w * tm)) / tm - 1e-9)))
+        grow_t = max(0, int(math.ceil((y1 - (self.origin_y + self.tiles_h * tm)) / tm - 1e-9)))
+        if grow_l or grow_b or grow_r or grow_t:
+            # grow a little extra so that growth is rare
+            extra = 4
+            grow_l = grow_l + extra if grow_l else 0
+            grow_b = grow_b + extra if grow_b else 0
+            grow_r = grow_r + extra if grow_r else 0
+            grow_t = grow_t + extra if grow_t else 0
+            self.origin_x -= grow_l * tm
+            self.origin_y -= grow_b * tm
+            self.off_c += grow_l
+            self.off_r += grow_b
+            self.tiles_w += grow_l + grow_r
+            self.tiles_h += grow_b + grow_t
+            self.version += 1
+
+    # ---------------------------------------------------------------- pool
+    @property
+    def free_tiles(self) -> int:
+        return int(self.free_top[0])
+
+    @property
+    def tiles_in_use(self) -> int:
+        return len(self.refcount) - self.free_tiles
+
+    @property
+    def tile_bytes(self) -> int:
+        return self.tile_size * self.tile_size * CELL_BYTES
+
+    def memory_bytes(self) -> int:
+        """Bytes of map data in use (tiles in use; tables excluded)."""
+        return self.tiles_in_use * self.tile_bytes
+
+    def reserve(self, n: int) -> None:
+        """Make sure at least ``n`` tiles are free (grows the pool, copying it, if needed)."""
+        if self.free_tiles >= n:
+            return
+        cap = len(self.refcount)
+        new_cap = max(int(cap * 1.5), cap + n - self.free_tiles + 1024)
+        t = self.tile_size
+        lo = np.zeros((new_cap, t, t), np.int8)
+        lo[:cap] = self.pool_lo
+        f = np.zeros((new_cap, t, t), np.uint16)
+        f[:cap] = self.pool_f
+        hh = np.zeros((new_cap, t, t), np.uint16)
+        hh[:cap] = self.pool_h
+        rc = np.zeros(new_cap, np.int32)
+        rc[:cap] = self.refcount
+        fs = np.empty(new_cap, np.int32)
+        top = self.free_tiles
+        added = np.arange(new_cap - 1, cap - 1, -1, dtype=np.int32)
+        fs[:len(added)] = added
+        fs[len(added):len(added) + top] = self.free_stack[:top]
+        self.pool_lo, self.pool_f, self.pool_h = lo, f, hh
+        self.refcount, self.free_stack = rc, fs
+        self.free_top[0] = top + len(added)
+
+    def _retain(self, table: np.ndarray) -> None:
+        ids = table[table >= 0]
+        self.refcount[ids] += 1
+
+    def _release(self, table: np.ndarray) -> None:
+        ids = table[table >= 0]
+        if len(ids) == 0:
+            return
+        self.refcount[ids] -= 1
+        dead = ids[self.refcount[ids] == 0]
+        if len(dead):
+            top = int(self.free_top[0])
+            self.free_stack[top:top + len(dead)] = dead
+            self.free_top[0] = top + len(dead)
+
+    def new_grid(self) -> "OccupancyGrid":
+        return OccupancyGrid(self)
+
+
+class OccupancyGrid:
+    """One log-odds occupancy grid (e.g. one particle's map) on a shared :class:`MapStore`.
+
+    Cheap to :meth:`copy` (copy-on-write). Call :meth:`release` (or drop the last reference) when
+    done so that its tiles can be reused.
+    """
+
+    def __init__(self, store: MapStore, _table: np.ndarray | None = None, _version: tuple | None = None):
+        self.store = store
+        if _table is None:
+            _table = np.full((store.tiles_h, store.tiles_w), -1, np.int32)
+            _version = (store.off_r, store.off_c)
+        self._table = _table
+        self._off = _version
+
+    # ---------------------------------------------------------------- bookkeeping
+    @property
+    def config(self) -> GridConfig:
+        return self.store.config
+
+    @property
+    def spec(self) -> GridSpec:
+        return self.store.spec
+
+    @property
+    def table(self) -> np.ndarray:
+        """The tile table, padded to the store's current extent."""
+        s = self.store
+        t = self._table
+        if t is None:
+            raise RuntimeError("grid was released")
+        if t.shape != (s.tiles_h, s.tiles_w) or self._off != (s.off_r, s.off_c):
+            dr, dc = s.off_r - self._off[0], s.off_c - self._off[1]
+            nt = np.full((s.tiles_h, s.tiles_w), -1, np.int32)
+            h, w = t.shape
+            nt[dr:dr + h, dc:dc + w] = t
+            self._table, self._off = nt, (s.off_r, s.off_c)
+        return self._table
+
+    def copy(self) -> "OccupancyGrid":
+        """A copy sharing every tile with this grid until either is written."""
+        t = self.table.copy()
+        self.store._retain(t)
+        return OccupancyGrid(self.store, t, self._off)
+
+    def release(self) -> None:
+        """Give this grid's tiles back to the store; the grid cannot be used afterwards."""
+        if self._table is not None:
+            self.store._release(self._table)
+            self._table = None
+
+    def __del__(self):
+        try:
+            self.release()
+        except Exception:
+            pass
+
+    def tile_ids(self) -> np.ndarray:
+        t = self.table
+        return t[t >= 0]
+
+    def unique_tiles(self) -> int:
+        """Tiles referenced only by this grid."""
+        ids = self.tile_ids()
+        return int(np.count_nonzero(self.store.refcount[ids] == 1))
+
+    # ---------------------------------------------------------------- update
+    def integrate_scan(self, pose, ranges, angles, max_range: float) -> None:
+        """Integrate one range scan taken from sensor ``pose`` ``(x, y, theta)`` (world frame).
+
+        ``ranges`` (metres; ``>= max_range`` = no return, ``< min_range`` / 0 = invalid) and
+        ``angles`` (radians, CCW from the sensor heading) have one entry per beam.
+        """
+        cfg = self.config
+        s = self.store
+        px, py, pth = (float(v) for v in pose)
+        ranges = np.ascontiguousarray(ranges, np.float64)
+        angles = np.ascontiguousarray(angles, np.float64)
+        reach = min(float(cfg.usable_range), float(np.max(ranges, initial=0.0)))
+        s.ensure_contains(px - reach, py - reach, px + reach, py + reach)
+        table = self.table
+        # worst case tiles written: all tiles within reach (+ kernel) of the sensor
+        kr = (s.ktab.shape[1] // 2) * s.resolution
+        nt = int(math.pi * ((reach + kr) / s.tile_m + 2) ** 2) + 16
+        s.reserve(min(nt, table.size + 16))
+        ok = integrate_scan_kernel(table, s.pool_lo, s.pool_f, s.pool_h, s.refcount, s.free_stack,
+                                   s.free_top, s.ktab, s.shift, s.origin_x, s.origin_y, s.resolution,
+                                   px, py, pth, ranges, angles, float(max_range),
+                                   float(cfg.min_range), float(cfg.usable_range), s.lo_free,
+                                   s.lo_occ, s.lo_min, s.lo_max, s.lo_field,
+                                   int(cfg.hit_margin_cells), s.max_hits)
+        if not ok:  # cannot happen with the reserve above; kept as a guard
+            raise MemoryError("map tile pool exhausted")
+
+    # ---------------------------------------------------------------- views
+    def _dense(self, pool: np.ndarray, dtype) -> np.ndarray:
+        table = self.table
+        T = self.store.tile_size
+        th, tw = table.shape
+        out = np.zeros((th, tw, T, T), dtype)
+        m = table >= 0
+        out[m] = pool[table[m]]
+        return out.transpose(0, 2, 1, 3).reshape(th * T, tw * T)
+
+    def log_odds(self) -> np.ndarray:
+        """Dense float32 log-odds (0 = unknown), shape ``spec.shape``."""
+        return self._dense(self.store.pool_lo, np.float32) * np.float32(1.0 / LOGODDS_SCALE)
+
+    def probability(self) -> np.ndarray:
+        """Dense float32 occupancy probability (0.5 = unknown)."""
+        return (1.0 / (1.0 + np.exp(-self.log_odds()))).astype(np.float32)
+
+    def tri_state(self) -> np.ndarray:
+        """Dense int8: 1 occupied, 0 free, -1 unknown (thresholds ``occupied_logodds`` / ``free_logodds``)."""
+        lo = self._dense(self.store.pool_lo, np.int16)
+        out = np.full(lo.shape, -1, np.int8)
+        out[lo > _q(self.config.occupied_logodds)] = 1
+        out[lo < _q(self.config.free_logodds)] = 0
+        return out
+
+    def occupied(self) -> np.ndarray:
+        return self.tri_state() == 1
+
+    def likelihood_field(self) -> np.ndarray:
+        """Dense float32 likelihood field, normalised so a straight wall peaks at about 1."""
+        return self._dense(self.store.pool_f, np.float32) / np.float32(self.store.field_line_peak)
+
+    def observed_bounds(self) -> GridSpec:
+        """Smallest sub-grid (whole tiles) holding every observed tile."""
+        table = self.table
+        T = self.store.tile_size
+        r, c = np.nonzero(table >= 0)
+        if len(r) == 0:
+            return self.spec
+        sp = self.spec
+        return GridSpec(sp.resolution, sp.origin_x + c.min() * T * sp.resolution,
+                        sp.origin_y + r.min() * T * sp.resolution,
+                        int(c.max() - c.min() + 1) * T, int(r.max() - r.min() + 1) * T)
+
+    def crop(self, arr: np.ndarray, sub: GridSpec) -> np.ndarray:
+        """Cut a dense array on :attr:`spec` down to ``sub`` (a tile-aligned sub-grid)."""
+        sp = self.spec
+        c0 = int(round((sub.origin_x - sp.origin_x) / sp.resolution))
+        r0 = int(round((sub.origin_y - sp.origin_y) / sp.resolution))
+        return arr[r0:r0 + sub.height, c0:c0 + sub.width]
+
+    def log_odds_at(self, xy) -> np.ndarray:
+        """Log-odds at world points ``(N, 2)`` (0 outside / unknown)."""
+        rc = self.spec.world_to_cell(np.asarray(xy, float).reshape(-1, 2))
+        out = np.zeros(len(rc), np.int8)
+        read_cells_kernel(self.table, self.store.pool_lo, self.store.shift,
+                          np.ascontiguousarray(rc[:, 0]), np.ascontiguousarray(rc[:, 1]), out)
+        return out.astype(np.float32) / LOGODDS_SCALE

@@ -1,0 +1,447 @@
+"""Rao-Blackwellised particle filter for occupancy-grid SLAM (GMapping-style).
+
+Each particle carries a pose, a log weight, its own :class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid`
+(copy-on-write tiles on one shared :class:`~pslam.agent.slam.occupancy_grid.MapStore`) and a node in a
+trajectory tree (parent pointers, shared by descendants), so the full path of any particle, e.g. the
+best one at the end, can be read back.
+
+One step (:meth:`RBPF.process`), given the odometry pose and the scan:
+
+1. **Predict**: each particle's noise-free odometry prediction ``x'`` (its pose composed with the
+   odometry increment) and the motion model's covariance ``Sigma_u`` there (the Probabilistic
+   Robotics odometry model's ``rot1, trans, rot2`` noise pushed through the motion Jacobian,
+   :func:`pslam.agent.slam.motion_model.motion_covariance`); a motion-model sample is drawn too
+   (:func:`pslam.agent.slam.motion_model.sample_motion`).
+2. **Improved proposal** (Grisetti et al. 2007, ``proposal="improved"``): the target
+   ``p(z | x, m) p(x | x', u)`` is maximised by Levenberg-Marquardt on the particle's own map,
+   ``scan_weight * sum (1 - F)^2 + (x - x')^T Sigma_u^-1 (x - x')``
+   (:mod:`pslam.agent.slam.scan_matching`), and the new pose is drawn from the Gaussian approximation
+   ``N(x*, proposal_noise_scale^2 H^-1)`` of the proposal at the optimum (``H`` the Gauss-Newton
+   Hessian). The paper finds ``x*`` by scan matching *from* the motion sample and ignores the
+   motion term in the optimum; we keep the prior, which matters when odometry is locally better
+   than the scan (translation in corridors) and makes the match a proper MAP estimate. If the
+   match is poor (few endpoints near obstacles) the motion sample is kept, as GMapping does.
+   ``proposal="motion"`` skips matching (plain SIR: motion sample, weighted by the likelihood),
+   which needs many more particles.
+3. **Weight**: ``log w += likelihood_gain * log p(z | x, m)`` with the likelihood-field model
+   (:mod:`pslam.agent.slam.measurement_model`) at the new pose: the usual approximation of the
+   improved proposal's normaliser ``eta = int p(z | x, m) p(x | x', u) dx`` by its integrand's
+   scan term near the mode (GMapping does the same). ``likelihood_gain`` < 1 (GMapping's
+   ``1 / ogain``) tempers the overconfidence of treating neighbouring beams as independent.
+4. **Map update**: the scan is integrated into each particle's map at its new pose *before*
+   resampling, so duplicated particles share the updated map instead of each copying it.
+   Following GMapping's ``linearUpdate`` / ``angularUpdate``, steps 2-4 can be limited to scans
+   after the odometry moved ``linear_update`` m or turned ``angular_update`` rad since the last
+   processed scan; in between, particles follow the odometry (noise-free increment) and a pose is
+   still reported for every scan. Both default to 0 (every scan processed): the subsampled CARMEN
+   logs already hold one scan per ~0.7 m / 20 deg (intel), and gating costs accuracy on freiburg.
+5. **Resample** when ``Neff = 1 / sum w^2`` drops below ``resample_threshold * N`` (systematic by
+   default; weights reset to uniform). Copies share their parent's map tiles and trajectory.
+
+Estimates: :attr:`best_index` (largest weight), :meth:`best_pose`, :meth:`mean_pose` (weighted mean,
+circular mean of the heading), :meth:`trajectory` (a particle's full smoothed path).
+Every random draw comes from the ``numpy.random.Generator`` built from ``seed`` (or passed in).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pslam.core.geometry import wrap_angle
+
+from pslam.agent.slam.measurement_model import LikelihoodField, MeasurementConfig, scan_points
+from pslam.agent.slam.motion_model import (MotionConfig, _relative, apply_increment, motion_covariance, odometry_increment,
+                           sample_motion)
+from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
+from pslam.agent.slam.resampling import RESAMPLERS, effective_sample_size, normalize_log_weights
+from pslam.agent.slam.scan_matching import MatcherConfig, ScanMatcher
+from pslam.agent.slam.texture import TextureMap
+
+
+@dataclass(frozen=True)
+class RBPFConfig:
+    """Filter parameters (see the module docstring). Sub-configs: ``grid``, ``motion``,
+    ``measurement``, ``matcher``."""
+
+    n_particles: int = 30
+    grid: GridConfig = field(default_factory=GridConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    measurement: MeasurementConfig = field(default_factory=MeasurementConfig)
+    matcher: MatcherConfig = field(default_factory=MatcherConfig)
+    proposal: str = "improved"
+    proposal_noise_scale: float = 0.3
+    scan_weight: float = 3.0
+    min_match_fraction: float = 0.25
+    likelihood_gain: float = 0.05
+    resample_threshold: float = 0.5
+    resampler: str = "systematic"
+    linear_update: float = 0.0
+    angular_update: float = 0.0
+    initial_pose_sd: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        if self.n_particles < 1:
+            raise ValueError(f"n_particles must be >= 1, got {self.n_particles}")
+        if self.proposal not in ("improved", "motion"):
+            raise ValueError(f"proposal must be 'improved' or 'motion', got {self.proposal!r}")
+        if self.resampler not in RESAMPLERS:
+            raise ValueError(f"resampler must be one of {sorted(RESAMPLERS)}, got {self.resampler!r}")
+        if not 0 <= self.resample_threshold <= 1:
+            raise ValueError("resample_threshold is a fraction of N in [0, 1]")
+
+
+class _TrajectoryTree:
+    """Append-only poses with parent links (index -1 = root)."""
+
+    def __init__(self):
+        self.pose = np.zeros((1024, 3))
+        self.parent = np.full(1024, -1, np.int64)
+        self.step = np.zeros(1024, np.int64)
+        self.n = 0
+
+    def add(self, poses: np.ndarray, parents: np.ndarray, step: int) -> np.ndarray:
+        k = len(poses)
+        while self.n + k > len(self.parent):
+            m = len(self.parent) * 2
+            self.pose = np.resize(self.pose, (m, 3))
+            self.parent = np.resize(self.parent, m)
+            self.step = np.resize(self.step, m)
+        ids = np.arange(self.n, self.n + k)
+        self.pose[ids] = poses
+        self.parent[ids] = parents
+        self.step[ids] = step
+        self.n += k
+        return ids
+
+    def path(self, leaf: int) -> tuple[np.ndarray, np.ndarray]:
+        """(steps, poses) from the root to ``leaf``."""
+        ids = []
+        i = int(leaf)
+        while i >= 0:
+            ids.append(i)
+            i = int(self.parent[i])
+        ids = np.array(ids[::-1], np.int64)
+        return self.step[ids], self.pose[ids]
+
+    def compact(self, leaves: np.ndarray) -> np.ndarray:
+        """Drop nodes no leaf descends from; returns the new ids of ``leaves``."""
+        keep = np.zeros(self.n, bool)
+        frontier = np.unique(leaves)
+        while len(frontier):
+            frontier = frontier[~keep[frontier]]
+            keep[frontier] = True
+            frontier = self.parent[frontier]
+            frontier = np.unique(frontier[frontier >= 0])
+        new_id = np.cumsum(keep) - 1
+        idx = np.nonzero(keep)[0]
+        par = self.parent[idx]
+        par = np.where(par >= 0, new_id[np.maximum(par, 0)], -1)
+        m = max(1024, 2 * len(idx))
+        pose = np.zeros((m, 3))
+        pose[:len(idx)] = self.pose[idx]
+        parent = np.full(m, -1, np.int64)
+        parent[:len(idx)] = par
+        step = np.zeros(m, np.int64)
+        step[:len(idx)] = self.step[idx]
+        self.pose, self.parent, self.step, self.n = pose, parent, step, len(idx)
+        return new_id[leaves]
+
+
+@dataclass
+class StepInfo:
+    """What one :meth:`RBPF.process` call did."""
+
+    step: int
+    updated: bool
+    resampled: bool
+    neff: float
+    best: int
+    match_fraction: float
+
+
+class RBPF:
+    """The filter. ``process`` one (odometry pose, scan) pair at a time; see the module docstring."""
+
+    def __init__(self, config: RBPFConfig | None = None, seed: int | None = 0,
+                 rng: np.random.Generator | None = None, texture: bool = False):
+        self.cfg = config or RBPFConfig()
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.store = MapStore(self.cfg.grid)
+        self.field_model = LikelihoodField(self.cfg.measurement)
+        self.matcher = ScanMatcher(self.cfg.matcher, self.cfg.measurement.z_hit,
+                                   self.cfg.measurement.z_rand)
+        n = self.cfg.n_particles
+        self.poses = np.zeros((n, 3))
+        self.log_w = np.zeros(n)
+        self.grids: list[OccupancyGrid] = []
+        self.nodes = np.full(n, -1, np.int64)
+        self.tree = _TrajectoryTree()
+        self.step_count = 0
+        self.timestamps: list[float] = []
+        self.best_poses: list[np.ndarray] = []
+        self.mean_poses: list[np.ndarray] = []
+        self.prev_odom = None
+        self.last_update_odom = None
+        self.n_resamples = 0
+        self.n_updates = 0
+        self.n_searches = 0
+        self.texture = TextureMap() if texture else None
+        self.timing = {"predict": 0.0, "match": 0.0, "map_update": 0.0, "resample": 0.0}
+        #: optional ``f(poses (n, 3), points_sensor (M, 2)) -> (n,)`` extra log-likelihood added to
+        #: the weights (scaled by ``likelihood_gain``), e.g. P-SLAM's S2; None = plain RBPF
+        self.weight_hook = None
+        self.peak_tiles = 0
+
+    # ------------------------------------------------------------------ estimates
+    @property
+    def n(self) -> int:
+        return self.cfg.n_particles
+
+    @property
+    def weights(self) -> np.ndarray:
+        return normalize_log_weights(self.log_w)
+
+    @property
+    def best_index(self) -> int:
+        return int(np.argmax(self.log_w))
+
+    def best_pose(self) -> np.ndarray:
+        return self.poses[self.best_index].copy()
+
+    def mean_pose(self) -> np.ndarray:
+        w = self.weights
+        x = float(w @ self.poses[:, 0])
+        y = float(w @ self.poses[:, 1])
+        th = math.atan2(float(w @ np.sin(self.poses[:, 2])), float(w @ np.cos(self.poses[:, 2])))
+        return np.array([x, y, th])
+
+    @property
+    def best_map(self) -> OccupancyGrid:
+        """The best particle's map. It belongs to the filter (released when the particle dies at a
+        resampling): ``copy()`` it to keep it across later steps."""
+        return self.grids[self.best_index]
+
+    def neff(self) -> float:
+        return effective_sample_size(self.weights)
+
+    def trajectory(self, particle: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(timestamps, poses)`` of one particle's (default: the best's) whole path."""
+        i = self.best_index if particle is None else int(particle)
+        steps, poses = self.tree.path(self.nodes[i])
+        ts = np.asarray(self.timestamps, np.float64)[steps]
+        return ts, poses
+
+    def online_trajectory(self, which: str = "best") -> tuple[np.ndarray, np.ndarray]:
+        """The estimate as it was at each step (``best`` particle or weighted ``mean``)."""
+        p = self.best_poses if which == "best" else self.mean_poses
+        return np.asarray(self.timestamps, np.float64), np.array(p).reshape(-1, 3)
+
+    def memory_bytes(self) -> int:
+        """Map data in use (tiles) plus tile tables."""
+        return self.store.memory_bytes() + sum(g.table.nbytes for g in self.grids)
+
+    def peak_map_bytes(self) -> int:
+        """Largest tile data held at the end of any step so far, plus the tile tables."""
+        return self.peak_tiles * self.store.tile_bytes + sum(g.table.nbytes for g in self.grids)
+
+    # ------------------------------------------------------------------ the step
+    def process(self, odom_pose, ranges, angles, max_range: float, timestamp: float | None = None,
+                colors=None, extra_xy_sd: float = 0.0) -> StepInfo:
+        """Run one filter step; ``odom_pose`` is the sensor's odometry pose ``(x, y, theta)``.
+
+        ``extra_xy_sd`` (m): extra position uncertainty of this step's odometry, added to the
+        motion model in quadrature (e.g. while a bumper reports wheel slip), so that the scan
+        match, not the odometry prior, decides where the robot went.
+
+        The first call places every particle at ``odom_pose`` (the map frame is the odometry frame
+        at the first scan, so SLAM and a reference that share the start pose need no alignment).
+        """
+        cfg = self.cfg
+        odom = np.asarray(odom_pose, np.float64).reshape(3)
+        ranges = np.asarray(ranges, np.float64)
+        angles = np.asarray(angles, np.float64)
+        step = self.step_count
+        ts = float(step if timestamp is None else timestamp)
+        if self.prev_odom is None:
+            info = self._first(odom, ranges, angles, max_range)
+        else:
+            self._extra_xy_sd = float(extra_xy_sd)
+            info = self._step(odom, ranges, angles, max_range)
+        self.prev_odom = odom
+        self.timestamps.append(ts)
+        self.nodes = self.tree.add(self.poses, self.nodes, step)
+        b = self.best_index
+        self.best_poses.append(self.poses[b].copy())
+        self.mean_poses.append(self.mean_pose())
+        if self.texture is not None and colors is not None and info.updated:
+            self.texture.add_scan(self.store.spec, self.poses[b], ranges, angles, colors, max_range,
+                                  cfg.grid.min_range)
+        self.peak_tiles = max(self.peak_tiles, self.store.tiles_in_use)
+        if self.tree.n > 50 * self.n + 100000:
+            self.nodes = self.tree.compact(self.nodes)
+        self.step_count += 1
+        info.best = b
+        return info
+
+    def _first(self, odom, ranges, angles, max_range) -> StepInfo:
+        n = self.n
+        self.poses = np.tile(odom, (n, 1))
+        sd = np.asarray(self.cfg.initial_pose_sd, float)
+        if np.any(sd > 0):
+            self.poses[1:] += self.rng.standard_normal((n - 1, 3)) * sd
+            self.poses[:, 2] = wrap_angle(self.poses[:, 2])
+        self.log_w = np.zeros(n)
+        if np.any(sd > 0):
+            self.grids = []
+            for i in range(n):
+                g = self.store.new_grid()
+                g.integrate_scan(self.poses[i], ranges, angles, max_range)
+                self.grids.append(g)
+        else:
+            g = self.store.new_grid()
+            g.integrate_scan(odom, ranges, angles, max_range)
+            self.grids = [g] + [g.copy() for _ in range(n - 1)]
+        self.last_update_odom = odom
+        self.n_updates += 1
+        return StepInfo(0, True, False, float(n), 0, 1.0)
+
+    def _step(self, odom, ranges, angles, max_range) -> StepInfo:
+        cfg = self.cfg
+        step = self.step_count
+        # decide whether this scan is processed (GMapping's linearUpdate / angularUpdate)
+        lu, au = cfg.linear_update, cfg.angular_update
+        process = True
+        if lu > 0 or au > 0:
+            ref = self.last_update_odom
+            moved = math.hypot(odom[0] - ref[0], odom[1] - ref[1])
+            turned = abs(float(wrap_angle(odom[2] - ref[2])))
+            process = moved >= lu or turned >= au
+        if not process:
+            r1, tr, r2 = odometry_increment(self.prev_odom, odom)
+            self.poses = apply_increment(self.poses, r1, tr, r2)
+            return StepInfo(step, False, False, self.neff(), 0, float("nan"))
+
+        t_start = time.perf_counter()
+        base = self.last_update_odom
+        n = self.n
+        # noise-free prediction (skipped steps already followed the odometry), and motion samples
+        r1, tr, r2 = odometry_increment(self.prev_odom, odom)
+        pred = apply_increment(self.poses, r1, tr, r2)
+        rel = _relative(base, odom)
+        noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, cfg.motion, self.rng)
+        sampled = _perturb(pred, noisy, np.array(rel))
+        extra = getattr(self, "_extra_xy_sd", 0.0)
+        if extra > 0:
+            sampled[:, :2] += extra * self.rng.standard_normal((n, 2))
+
+        t0 = time.perf_counter()
+        self.timing["predict"] += t0 - t_start
+        pts = scan_points(ranges, angles, max_range, cfg.measurement)
+        ll = np.zeros(n)
+        fractions = np.zeros(n)
+        if cfg.proposal == "improved" and len(pts) >= 3:
+            b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel)
+            base_poses = pred.copy()
+            base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
+            cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)
+            if extra > 0:
+                cov[:, :2, :2] += extra ** 2 * np.eye(2)
+            info_m = np.linalg.inv(cov)
+            z = self.rng.standard_normal((n, 3))
+            new = sampled.copy()
+            matched = np.zeros(n, bool)
+            mposes = np.zeros((n, 3))
+            hess = np.tile(np.eye(3), (n, 1, 1))
+            for i in range(n):
+                m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i],
+                                       cfg.scan_weight)
+                self.n_searches += int(m.searched)
+                fractions[i] = m.good_fraction
+                if m.good_fraction >= cfg.min_match_fraction:
+                    matched[i] = True
+                    mposes[i] = m.pose
+                    hess[i] = m.hessian
+            if matched.any():
+                new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
+            self.poses = new
+        else:
+            self.poses = sampled
+        if len(pts) >= 3:
+            for i in range(n):
+                ll[i], good = self.field_model.log_likelihood(self.grids[i], self.poses[i], pts)
+                if cfg.proposal != "improved":
+                    fractions[i] = good / len(pts)
+            self.log_w += cfg.likelihood_gain * (ll - ll.max())
+            if self.weight_hook is not None:      # P-SLAM's S2 term (pslam.agent.prediction.structure_likelihood)
+                extra = np.asarray(self.weight_hook(self.poses, pts), np.float64)
+                self.log_w += cfg.likelihood_gain * (extra - extra.max())
+            self.log_w -= self.log_w.max()
+        t1 = time.perf_counter()
+        # map update before resampling: duplicates then share the updated map
+        for i in range(n):
+            self.grids[i].integrate_scan(self.poses[i], ranges, angles, max_range)
+        t2 = time.perf_counter()
+        self.timing["match"] += t1 - t0
+        self.timing["map_update"] += t2 - t1
+        self.n_updates += 1
+        self.last_update_odom = odom
+        w = self.weights
+        neff = effective_sample_size(w)
+        resampled = False
+        if neff < cfg.resample_threshold * n:
+            self._resample(w)
+            resampled = True
+        self.timing["resample"] += time.perf_counter() - t2
+        return StepInfo(step, True, resampled, neff, 0, float(np.mean(fractions)))
+
+    def _draw_around(self, poses: np.ndarray, hessians: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """Draws from N(match, scale^2 H^-1), the Gaussian approximation of the improved proposal
+        (batched over particles; a draw never moves further than a few cells from its match)."""
+        k = self.cfg.proposal_noise_scale
+        if k <= 0:
+            return poses.copy()
+        H = hessians + 1e-9 * np.eye(3)
+        try:
+            L = np.linalg.cholesky(np.linalg.inv(H))
+        except np.linalg.LinAlgError:
+            L = np.zeros_like(H)
+            for i in range(len(H)):
+                try:
+                    L[i] = np.linalg.cholesky(np.linalg.inv(H[i]))
+                except np.linalg.LinAlgError:
+                    pass
+        d = k * np.einsum("nij,nj->ni", L, z)
+        d[:, :2] = np.clip(d[:, :2], -0.1, 0.1)
+        d[:, 2] = np.clip(d[:, 2], -0.03, 0.03)
+        out = poses + d
+        out[:, 2] = wrap_angle(out[:, 2])
+        return out
+
+    def _resample(self, w: np.ndarray) -> None:
+        idx = RESAMPLERS[self.cfg.resampler](w, self.rng, self.n)
+        old = self.grids
+        self.grids = [old[i].copy() for i in idx]
+        for g in old:
+            g.release()
+        self.poses = self.poses[idx].copy()
+        self.nodes = self.nodes[idx].copy()
+        self.log_w = np.zeros(self.n)
+        self.n_resamples += 1
+
+
+def _perturb(pred: np.ndarray, noisy: np.ndarray, clean: np.ndarray) -> np.ndarray:
+    """Apply to ``pred`` the difference between noisy and clean relative increments."""
+    # error of each noisy increment relative to the clean one, in the clean end frame
+    c, s = math.cos(clean[2]), math.sin(clean[2])
+    ex, ey = noisy[:, 0] - clean[0], noisy[:, 1] - clean[1]
+    lx, ly = c * ex + s * ey, -s * ex + c * ey
+    eth = wrap_angle(noisy[:, 2] - clean[2])
+    out = pred.copy()
+    cp, sp = np.cos(pred[:, 2]), np.sin(pred[:, 2])
+    out[:, 0] += cp * lx - sp * ly
+    out[:, 1] += sp * lx + cp * ly
+    out[:, 2] = wrap_angle(pred[:, 2] + eth)
+    return out

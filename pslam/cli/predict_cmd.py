@@ -1,0 +1,309 @@
+"""``pslam predict`` and ``pslam eval``: run the structure predictor and measure its hit rate.
+
+    pslam predict WORLD_OR_LOG --out DIR     map a route (or a log) with known poses, predict,
+                                             write predict.png, hitrate.md, metrics.json
+    pslam eval hitrate   [--worlds ...]      one hit-rate table over several worlds / seeds / logs
+    pslam eval threshold [--worlds ...]      the same, pooled, for several Ψ thresholds
+    pslam eval exactness [--worlds ...]      registration vs brute-force search on sampled targets
+
+A source is a built-in world name (``office``, ``l_corridor``), a world or ROS map YAML, ``gen:N``
+(the procedural office of seed N; ``gen:0-4`` expands to five in ``eval``), ``intel`` (the
+Intel Research Lab corrected log in ``shared/datasets/carmen``) or a CARMEN log path.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from pslam.cli.main import write_outputs
+
+LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
+
+
+def _dataset(name: str) -> Path:
+    here = Path(__file__).resolve().parents[1]
+    for base in (Path.cwd() / ".." / "shared", here / ".." / "shared", Path("/work/shared")):
+        p = base / "datasets" / "carmen" / name
+        if p.is_file():
+            return p
+    from pslam.cli.main import CommandError
+    raise CommandError(f"data set {name} not found under ../shared/datasets/carmen")
+
+
+def expand_sources(spec: str) -> list[str]:
+    """Split a comma list and expand ``gen:A-B`` ranges."""
+    from pslam.cli.main import CommandError
+
+    out = []
+    for item in (s.strip() for s in spec.split(",")):
+        if not item:
+            continue
+        if item.startswith("gen:") and "-" in item[4:]:
+            a, b = item[4:].split("-", 1)
+            try:
+                lo, hi = int(a), int(b)
+            except ValueError:
+                raise CommandError(f"bad seed range {item!r}: expected gen:A-B with integers") from None
+            if hi < lo:
+                raise CommandError(f"bad seed range {item!r}: B < A")
+            out += [f"gen:{k}" for k in range(lo, hi + 1)]
+        else:
+            out.append(item)
+    if not out:
+        raise CommandError("no source given")
+    return out
+
+
+def is_log(source: str) -> bool:
+    return source == "intel" or source.lower().endswith(LOG_SUFFIXES)
+
+
+def load_source(source: str, args, progress=None):
+    """:class:`~pslam.eval.hitrate.RunData` for one source (see the module docstring)."""
+    from pslam.eval.hitrate import carmen_run, simulate_run
+    from pslam.cli.main import CommandError
+
+    if is_log(source):
+        path = _dataset("intel-corrected.log.gz") if source == "intel" else Path(source)
+        return carmen_run(path, max_scans=args.max_scans, stride=args.stride)
+    if source.startswith("gen:"):
+        from pslam.sim.world.generator import generate_office
+        try:
+            seed = int(source[4:])
+        except ValueError:
+            raise CommandError(f"bad generated-office source {source!r}: expected gen:N") from None
+        world = generate_office(seed)
+    else:
+        world = source
+    return simulate_run(world, lidar=None, max_steps=args.max_steps, progress=progress, route=args.route)
+
+
+def _eval_config(args, log: bool, psi: float | None = None):
+    from pslam.eval.hitrate import EvalConfig
+    from pslam.agent.prediction.predictor import PredictorConfig
+    from pslam.cli.main import CommandError, predictor_overrides
+
+    pc = PredictorConfig()
+    over = {}
+    if psi is not None:
+        over["psi_threshold"] = psi
+    elif args.psi is not None:
+        over["psi_threshold"] = args.psi
+    if args.window is not None:
+        over["window_m"] = args.window
+    if args.include_walls:
+        over["include_occupied_frontiers"] = True
+    over.update(predictor_overrides(args.predictor))
+    try:
+        pc = replace(pc, **over)
+    except ValueError as e:
+        raise CommandError(str(e)) from None
+    if args.every < 1:
+        raise CommandError(f"--every must be >= 1, got {args.every}")
+    offset = (0, 0) if log else (1, 1)
+    if args.phase is not None:
+        offset = (args.phase, args.phase)
+    return EvalConfig(predict_every=args.every, offset=offset, predictor=pc)
+
+
+def _common(p) -> None:
+    p.add_argument("--every", type=int, default=10, help="scans between predictor calls (default: 10)")
+    p.add_argument("--psi", type=float, default=None, help="Ψ threshold (default: the predictor's)")
+    p.add_argument("--window", type=float, default=None, help="target window side d_s in metres (default: 6)")
+    p.add_argument("--route", default=None, help="world route name (default: 'tour', else the first)")
+    p.add_argument("--max-steps", type=int, default=8000, help="simulation steps at most (default: 8000)")
+    p.add_argument("--max-scans", type=int, default=None, help="log scans at most (default: all)")
+    p.add_argument("--stride", type=int, default=1, help="use every k-th log scan (default: 1)")
+    p.add_argument("--phase", type=int, choices=(0, 1), default=None,
+                   help="coarse-grid phase in map cells (default: 1 for simulated worlds, 0 for logs)")
+    p.add_argument("--include-walls", action="store_true",
+                   help="also target walls next to unknown space (predict beyond walls)")
+    p.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="further PredictorConfig overrides, e.g. chain=true ends_fallback=true")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("predict", help="predict unexplored structure along a route or log; PNG + hit rates",
+                       description="Map a simulated route (exact sensors, true poses) or a CARMEN log "
+                                   "(its corrected poses), run the P-SLAM structure predictor as the map "
+                                   "grows and score its predictions against later scans and ground truth.")
+    p.add_argument("source", nargs="?", default="office", help="world, gen:N, intel or a CARMEN log (default: office)")
+    p.add_argument("--out", default="out/predict", help="output folder (default: out/predict)")
+    p.add_argument("--scale", type=int, default=3, help="PNG pixels per cell (default: 3)")
+    _common(p)
+    p.set_defaults(handler=run_predict)
+
+    e = sub.add_parser("eval", help="hit-rate tables over several worlds, seeds and logs")
+    esub = e.add_subparsers(dest="what", metavar="WHAT")
+    esub.required = True
+    h = esub.add_parser("hitrate", help="one hit-rate table over sources")
+    h.add_argument("--worlds", default="office,l_corridor,gen:0-4,intel", help="comma list of sources "
+                   "(default: office,l_corridor,gen:0-4,intel)")
+    h.add_argument("--out", default=None, help="also write table.md and metrics.json here")
+    _common(h)
+    h.set_defaults(handler=run_eval_hitrate)
+    t = esub.add_parser("threshold", help="pooled hit rates for several Ψ thresholds")
+    t.add_argument("--worlds", default="office,gen:0-4", help="comma list of sources (default: office,gen:0-4)")
+    t.add_argument("--values", default="0.5,0.6,0.7,0.8,0.9", help="Ψ thresholds (default: 0.5,...,0.9)")
+    t.add_argument("--out", default=None, help="also write threshold.md and threshold.json here")
+    _common(t)
+    t.set_defaults(handler=run_eval_threshold)
+    x = esub.add_parser("exactness", help="registration vs brute-force search (Ψ and time)")
+    x.add_argument("--worlds", default="office,gen:0-2", help="comma list of sources (default: office,gen:0-2)")
+    x.add_argument("--targets", type=int, default=10, help="targets sampled per source (default: 10)")
+    x.add_argument("--rot-step", type=float, default=1.0, help="brute-force rotation step, degrees (default: 1)")
+    x.add_argument("--subcell", type=int, default=1, help="brute-force translation step 1/K cell (default: 1)")
+    x.add_argument("--seed", type=int, default=0, help="seed of the target sampling (default: 0)")
+    x.add_argument("--out", default=None, help="also write exactness.md and exactness.json here")
+    _common(x)
+    x.set_defaults(handler=run_eval_exactness)
+
+
+def _bar(total: int, desc: str):
+    from tqdm import tqdm
+    return tqdm(total=total, desc=desc, unit="scan", leave=False)
+
+
+def _evaluate(source: str, args, psi: float | None = None, keep_snapshots: bool = False):
+    from pslam.eval.hitrate import evaluate_run
+
+    run = load_source(source, args)
+    cfg = _eval_config(args, run.world is None, psi)
+    with _bar(len(run), f"predict {run.name}") as bar:
+        res = evaluate_run(run, cfg, progress=bar.update, keep_snapshots=keep_snapshots)
+    return res
+
+
+def _clean(o):
+    """JSON-safe copy (NaN -> None, numpy scalars -> Python)."""
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return _clean(o.tolist())
+    return o
+
+
+def run_predict(args) -> int:
+    import cv2
+    from pslam.eval.hitrate import render_overlay, table_header, table_row
+
+    res = _evaluate(args.source, args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    png = out / "predict.png"
+    cv2.imwrite(str(png), render_overlay(res, max(1, args.scale)))
+    table = table_header() + "\n" + table_row(res.name, res.metrics) + "\n"
+    (out / "hitrate.md").write_text(table)
+    metrics = dict(res.metrics)
+    metrics["hypotheses_list"] = [h.summary() for h in res.predictor.hypotheses]
+    (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1))
+    print(table, end="")
+    t = res.metrics["timing"]
+    print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "
+          f"1 call per {args.every} scans)")
+    print(f"wrote {png}, {out / 'hitrate.md'}, {out / 'metrics.json'}")
+    return 0
+
+
+def run_eval_hitrate(args) -> int:
+    from pslam.eval.hitrate import pooled, table_header, table_row
+
+    rows, allm = [], {}
+    sources = expand_sources(args.worlds)
+    gen = []
+    for src in sources:
+        res = _evaluate(src, args)
+        allm[res.name] = res.metrics
+        rows.append(table_row(res.name, res.metrics))
+        if src.startswith("gen:"):
+            gen.append(res.metrics)
+    if len(gen) > 1:
+        rows.append(table_row(f"generated offices pooled ({len(gen)})", pooled(gen)))
+    table = table_header() + "\n" + "\n".join(rows) + "\n"
+    print(table, end="")
+    if args.out:
+        write_outputs(Path(args.out), "table", table, "metrics", _clean(allm))
+    return 0
+
+
+def run_eval_threshold(args) -> int:
+    from pslam.eval.hitrate import pooled, table_header, table_row
+    from pslam.cli.main import CommandError
+
+    try:
+        values = [float(v) for v in args.values.split(",") if v.strip()]
+    except ValueError:
+        raise CommandError(f"--values: expected comma-separated numbers, got {args.values!r}") from None
+    sources = expand_sources(args.worlds)
+    rows, allm = [], {}
+    for v in values:
+        ms = []
+        for src in sources:
+            res = _evaluate(src, args, psi=v)
+            ms.append(res.metrics)
+            allm.setdefault(str(v), {})[res.name] = res.metrics
+        rows.append(table_row(f"Ψ ≥ {v:.2f}", pooled(ms)))
+        print(rows[-1], flush=True)
+    table = (f"pooled over {', '.join(sources)}\n\n" + table_header() + "\n" + "\n".join(rows) + "\n")
+    print(table, end="")
+    if args.out:
+        write_outputs(Path(args.out), "threshold", table, "threshold", _clean(allm))
+    return 0
+
+
+def run_eval_exactness(args) -> int:
+    from tqdm import tqdm
+
+    from pslam.eval.hitrate import exactness_study
+    from pslam.cli.main import CommandError
+
+    if args.targets < 1 or args.subcell < 1 or not args.rot_step > 0:
+        raise CommandError("--targets and --subcell must be >= 1 and --rot-step > 0")
+    rng = np.random.default_rng(args.seed)
+    rot = np.arange(0.0, 360.0, args.rot_step)
+    lines = ["| source | targets | Ψ_reg / Ψ_bf mean (median, p10) | reg ≥ bf − 0.05 | same accept/reject | "
+             "reg ms (median) | brute force ms (median) | speed-up (total time) |", "|---|---|---|---|---|---|---|---|"]
+    allr = {}
+    all_rows = []
+    for src in expand_sources(args.worlds):
+        res = _evaluate(src, args, keep_snapshots=True)
+        with tqdm(total=args.targets, desc=f"brute force {res.name}", unit="target", leave=False) as bar:
+            try:
+                ex = exactness_study(res, args.targets, rng, rot, args.subcell, progress=bar.update)
+            except ValueError as e:
+                print(f"{res.name}: {e}")
+                continue
+        s = ex["summary"]
+        allr[res.name] = ex
+        all_rows += ex["rows"]
+        lines.append(f"| {res.name} | {s['targets']} | {s['ratio_mean']:.3f} ({s['ratio_median']:.3f}, {s['ratio_p10']:.3f}) "
+                     f"| {100 * s['reg_within_0.05']:.0f} % | {100 * s['same_decision_at_threshold']:.0f} % "
+                     f"| {s['reg_ms_median']:.1f} | {s['bf_ms_median']:.0f} | {s['speedup_total']:.0f}× |")
+        print(lines[-1], flush=True)
+    if all_rows:
+        pr = np.array([r["psi_reg"] for r in all_rows])
+        pb = np.array([r["psi_bf"] for r in all_rows])
+        ok = pb > 0
+        ratio = pr[ok] / pb[ok]
+        tr = np.array([r["reg_ms"] for r in all_rows])
+        tb = np.array([r["bf_ms"] for r in all_rows])
+        thr = _eval_config(args, False).predictor.psi_threshold
+        lines.append(f"| all | {len(all_rows)} | {ratio.mean():.3f} ({np.median(ratio):.3f}, {np.percentile(ratio, 10):.3f}) "
+                     f"| {100 * np.mean(pr[ok] >= pb[ok] - 0.05):.0f} % | {100 * np.mean((pr >= thr) == (pb >= thr)):.0f} % "
+                     f"| {np.median(tr):.1f} | {np.median(tb):.0f} | {tb.sum() / tr.sum():.0f}× |")
+    table = (f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n")
+    print(table, end="")
+    if args.out:
+        write_outputs(Path(args.out), "exactness", table, "exactness", _clean(allr))
+    return 0

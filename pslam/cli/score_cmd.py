@@ -1,0 +1,68 @@
+"""``pslam score``: ATE / RPE of any trajectory against a reference, as the data sets' README scores.
+
+    pslam score EST REF.tum [--delta 1.0] [--max-dt 0.02]
+
+``EST`` is a TUM trajectory (from ``pslam slam``, GMapping, Cartographer, ...) or a CARMEN log, whose
+laser odometry (dead reckoning) is scored. Poses are associated by nearest timestamp within
+``--max-dt`` s (out-of-order poses dropped); ATE = position RMSE without alignment (both must start
+in the same frame); RPE = mean relative-pose error over each pose and the first later one
+``--delta`` m of reference path away (translation m, rotation deg); see :mod:`pslam.eval.metrics`.
+Prints one JSON line.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def register(sub) -> None:
+    p = sub.add_parser("score", help="ATE / RPE of a trajectory (TUM) or a log's odometry against a reference",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("estimate", metavar="EST", help="TUM trajectory, or a CARMEN log (scores its odometry)")
+    p.add_argument("reference", metavar="REF.tum", help="reference trajectory (TUM)")
+    p.add_argument("--delta", type=float, default=1.0, help="RPE pair spacing, m of reference path (default: 1)")
+    p.add_argument("--max-dt", type=float, default=0.02, help="timestamp association tolerance, s (default: 0.02)")
+    p.set_defaults(handler=run_score)
+
+
+def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> int:
+    """Number of estimate timestamps associated with the reference; a :class:`CommandError` when
+    fewer than half are (a reference of another log, or another clock)."""
+    from pslam.eval.metrics import associate
+    from pslam.cli.main import CommandError
+
+    n_ok = len(associate(t_est, t_ref, max_dt)[0])
+    if n_ok < 0.5 * len(t_est):
+        raise CommandError(f"{ref_name}: only {n_ok} of the {len(t_est)} poses of {est_name} have a reference "
+                           f"pose within {max_dt:g} s; is it the reference of another log?")
+    return n_ok
+
+
+def run_score(args) -> int:
+    from pslam.eval.metrics import trajectory_scores
+    from pslam.cli.main import CommandError
+    from pslam.io.tum import read_tum
+
+    if not args.delta > 0:
+        raise CommandError(f"--delta must be > 0, got {args.delta}")
+    if not args.max_dt > 0:
+        raise CommandError(f"--max-dt must be > 0, got {args.max_dt}")
+    for f in (args.estimate, args.reference):
+        if not Path(f).is_file():
+            raise CommandError(f"{f}: no such file")
+    ref = read_tum(args.reference)
+    name = args.estimate
+    if name.endswith(".tum") or name.endswith(".txt"):
+        est = read_tum(name)
+        t, poses, kind = est.timestamps, est.poses, "trajectory"
+    else:
+        from pslam.io.carmen import read_carmen
+        log = read_carmen(name)
+        t, poses, kind = log.scan_timestamps(), log.scan_odometry(), "log odometry"
+    require_matching_timestamps(t, ref.timestamps, name, args.reference, args.max_dt)
+    s = trajectory_scores(t, poses, ref.timestamps, ref.poses, delta=args.delta, max_dt=args.max_dt)
+    out = {"estimate": name, "kind": kind, "reference": args.reference, **s.as_dict()}
+    print(json.dumps({k: (round(v, 4) if isinstance(v, float) and np.isfinite(v) else v) for k, v in out.items()}))
+    return 0

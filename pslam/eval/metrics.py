@@ -1,0 +1,203 @@
+"""Trajectory and map quality metrics.
+
+Definitions (they reproduce the dead-reckoning table of ``shared/datasets/README.md``:
+intel-noisy 9.24 m / 0.047 m / 2.28 deg, freiburg-079-noisy 21.98 m / 0.044 m / 3.38 deg):
+
+* **Association** (:func:`associate`): estimate and reference are matched by timestamp (nearest,
+  within ``max_dt``). Poses whose timestamp is out of order in their file (a timestamp larger than a
+  later one or smaller than an earlier one, as happens 4 times in the intel log) cannot be associated
+  unambiguously and are dropped on both sides, *both* members of each inverted pair.
+* **ATE** (:func:`ate`): RMSE of the position difference over associated pairs, with *no* alignment
+  (SLAM and reference start at the same pose, so the frames coincide).
+* **RPE** (:func:`rpe`): for every associated reference pose ``i`` the partner ``j`` is the first
+  later pose whose cumulative reference path length from ``i`` is ``>= delta`` (1 m). The error is
+  ``(ref_i^-1 ref_j)^-1 (est_i^-1 est_j)``; the reported numbers are the *mean* translation norm (m)
+  and the *mean* absolute rotation (deg) over all such (overlapping) pairs.
+* **Map** (:func:`map_scores`): precision / recall / IoU of occupied cells of an estimated grid against
+  a ground-truth raster, after resampling the estimate onto the ground-truth grid; an optional
+  tolerance in cells counts a cell as matched if an occupied cell of the other map lies within it.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from pslam.core.geometry import GridSpec
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def monotone_mask(timestamps) -> np.ndarray:
+    """True for timestamps that are >= every earlier one and <= every later one (strictly ordered)."""
+    t = np.asarray(timestamps, np.float64)
+    if len(t) == 0:
+        return np.zeros(0, bool)
+    run_max = np.maximum.accumulate(t)
+    later_min = np.minimum.accumulate(t[::-1])[::-1]
+    return (t >= run_max) & (t <= later_min)
+
+
+def associate(t_est, t_ref, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``(i_est, i_ref)`` of pairs matched by nearest timestamp within ``max_dt`` seconds,
+    in reference order, each pose used at most once; out-of-order poses are dropped."""
+    t_est = np.asarray(t_est, np.float64)
+    t_ref = np.asarray(t_ref, np.float64)
+    ie = np.nonzero(monotone_mask(t_est))[0]
+    ir = np.nonzero(monotone_mask(t_ref))[0]
+    if len(ie) == 0 or len(ir) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    te = t_est[ie]
+    k = np.clip(np.searchsorted(te, t_ref[ir]), 1, max(len(te) - 1, 1))
+    if len(te) == 1:
+        best = np.zeros(len(ir), np.int64)
+    else:
+        left, right = k - 1, k
+        best = np.where(np.abs(te[left] - t_ref[ir]) <= np.abs(te[right] - t_ref[ir]), left, right)
+    ok = np.abs(te[best] - t_ref[ir]) <= max_dt
+    best, ir = best[ok], ir[ok]
+    # one-to-one: keep the first reference pose for each estimate pose
+    _, first = np.unique(best, return_index=True)
+    first.sort()
+    return ie[best[first]], ir[first]
+
+
+def relative_motion(poses: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """``poses[i]^-1 ⊕ poses[j]`` for index arrays, shape ``(K, 3)``."""
+    p = np.asarray(poses, np.float64)
+    dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
+    c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, _wrap(p[j, 2] - p[i, 2])], axis=-1)
+
+
+def ate(est_xy, ref_xy) -> float:
+    """Absolute trajectory error: position RMSE (m) of already associated poses, no alignment."""
+    d = np.asarray(est_xy, np.float64)[:, :2] - np.asarray(ref_xy, np.float64)[:, :2]
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1)))) if len(d) else float("nan")
+
+
+def rpe_pairs(ref: np.ndarray, delta: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``(i, j)``: ``j`` is the first pose with reference path length from ``i`` >= ``delta``."""
+    ref = np.asarray(ref, np.float64)
+    if len(ref) < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    seg = np.hypot(np.diff(ref[:, 0]), np.diff(ref[:, 1]))
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    j = np.searchsorted(cum, cum + delta, side="left")
+    i = np.arange(len(ref))
+    ok = j < len(ref)
+    return i[ok], j[ok]
+
+
+def rpe(est: np.ndarray, ref: np.ndarray, delta: float = 1.0) -> tuple[float, float, int]:
+    """Relative pose error over pairs ``delta`` metres of reference travel apart (already associated
+    ``(N, 3)`` arrays): ``(mean translation error m, mean rotation error deg, number of pairs)``."""
+    i, j = rpe_pairs(ref, delta)
+    if len(i) == 0:
+        return float("nan"), float("nan"), 0
+    de = relative_motion(est, i, j)
+    dr = relative_motion(ref, i, j)
+    # error = dr^-1 ⊕ de
+    c, s = np.cos(dr[:, 2]), np.sin(dr[:, 2])
+    ex, ey = de[:, 0] - dr[:, 0], de[:, 1] - dr[:, 1]
+    et = np.hypot(c * ex + s * ey, -s * ex + c * ey)
+    er = np.degrees(np.abs(_wrap(de[:, 2] - dr[:, 2])))
+    return float(et.mean()), float(er.mean()), int(len(i))
+
+
+@dataclass
+class TrajectoryScores:
+    ate_m: float
+    rpe_trans_m: float
+    rpe_rot_deg: float
+    pairs: int
+    rpe_pairs: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def trajectory_scores(t_est, est, t_ref, ref, *, delta: float = 1.0, max_dt: float = 0.02) -> TrajectoryScores:
+    """Associate by timestamp, then ATE and RPE (see the module docstring)."""
+    est = np.asarray(est, np.float64).reshape(-1, 3)
+    ref = np.asarray(ref, np.float64).reshape(-1, 3)
+    ie, ir = associate(t_est, t_ref, max_dt)
+    if len(ie) == 0:
+        raise ValueError("no estimate pose could be associated with the reference by timestamp")
+    e, r = est[ie], ref[ir]
+    tr, rr, n = rpe(e, r, delta)
+    return TrajectoryScores(ate(e, r), tr, rr, int(len(ie)), n)
+
+
+# ---------------------------------------------------------------------------------------------
+# maps
+
+def resample_to(mask: np.ndarray, spec: GridSpec, target: GridSpec) -> np.ndarray:
+    """Resample a boolean grid ``mask`` on ``spec`` onto ``target`` (any-of when downsampling:
+    a target cell is set if any source cell centre inside it is set)."""
+    mask = np.asarray(mask, bool)
+    out = np.zeros(target.shape, bool)
+    rows, cols = np.nonzero(mask)
+    if len(rows):
+        xy = spec.cell_to_world(np.stack([rows, cols], 1))
+        rc = target.world_to_cell(xy)
+        ok = target.contains(rc)
+        out[rc[ok, 0], rc[ok, 1]] = True
+    if spec.resolution > target.resolution * 1.01:
+        # upsample: each target cell takes the source cell its centre lies in
+        rr, cc = np.mgrid[0:target.height, 0:target.width]
+        xy = target.cell_to_world(np.stack([rr.ravel(), cc.ravel()], 1))
+        rc = spec.world_to_cell(xy)
+        ok = spec.contains(rc)
+        v = np.zeros(len(xy), bool)
+        v[ok] = mask[rc[ok, 0], rc[ok, 1]]
+        out |= v.reshape(target.shape)
+    return out
+
+
+def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    if r <= 0:
+        return mask
+    import cv2
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
+
+
+@dataclass
+class MapScores:
+    precision: float
+    recall: float
+    iou: float
+    tolerance_cells: int
+    occupied_estimate: int
+    occupied_truth: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def map_scores(est_occupied: np.ndarray, est_spec: GridSpec, gt_occupied: np.ndarray,
+               gt_spec: GridSpec, tolerance_cells: int = 0, region: np.ndarray | None = None) -> MapScores:
+    """Occupied-cell precision / recall / IoU of an estimate against a ground-truth raster.
+
+    The estimate is resampled onto ``gt_spec``. With ``tolerance_cells = r`` an estimated occupied
+    cell counts as correct if a true occupied cell lies within ``r`` cells (and vice versa for
+    recall); IoU is then ``TP / (TP + FP + FN)`` with those tolerant counts. ``region`` (bool on
+    ``gt_spec``) restricts the comparison, e.g. to cells the robot observed.
+    """
+    est = resample_to(est_occupied, est_spec, gt_spec)
+    gt = np.asarray(gt_occupied, bool)
+    if region is not None:
+        est = est & region
+        gt = gt & region
+    tp_p = int(np.count_nonzero(est & _dilate(gt, tolerance_cells)))
+    tp_r = int(np.count_nonzero(gt & _dilate(est, tolerance_cells)))
+    ne, ng = int(est.sum()), int(gt.sum())
+    precision = tp_p / ne if ne else float("nan")
+    recall = tp_r / ng if ng else float("nan")
+    fp, fn = ne - tp_p, ng - tp_r
+    tp = 0.5 * (tp_p + tp_r)
+    iou = tp / (tp + fp + fn) if (tp + fp + fn) else float("nan")
+    return MapScores(precision, recall, iou, int(tolerance_cells), ne, ng)

@@ -1,0 +1,145 @@
+"""Drive an :class:`~pslam.agent.slam.rbpf.RBPF` over a CARMEN log (used by the CLI, tests, benchmarks)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+
+
+@dataclass
+class RunResult:
+    """A finished run: the filter, its final best trajectory, timing."""
+
+    slam: RBPF
+    timestamps: np.ndarray
+    poses: np.ndarray
+    online_poses: np.ndarray
+    odometry: np.ndarray
+    seconds: float
+    n_scans: int
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ms_per_scan(self) -> float:
+        return 1000.0 * self.seconds / max(self.n_scans, 1)
+
+
+def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int | None = None,
+            progress=None, drop_no_return: bool = False) -> RunResult:
+    """Run SLAM over the scans of a :class:`pslam.io.carmen.CarmenLog` (laser pose = robot pose:
+    the filter estimates the laser's trajectory, which is what the reference TUM files hold).
+
+    ``drop_no_return``: treat readings at or beyond the log's max range (the SICK's 81.83 / 81.91 m
+    "no return" codes: glass, dazzle, open space) as invalid, as GMapping does with readings above
+    its ``maxRange``, instead of letting them clear free space up to ``usable_range``. Dropping them
+    gives maps without the fans of free space seen through windows, but on freiburg-079 it costs
+    accuracy (30 particles, seeds 0-2: ATE 0.47-0.61 m instead of 0.10-0.18 m; the clearing beams
+    remove people and glass reflections from the map), so the default keeps them.
+    """
+    scans = log.scans if max_scans is None else log.scans[:max_scans]
+    slam = RBPF(config, seed=seed)
+    angles_cache = {}
+    t0 = time.perf_counter()
+    for s in scans:
+        key = (len(s.ranges), s.angle_min, s.angle_increment)
+        a = angles_cache.get(key)
+        if a is None:
+            a = angles_cache[key] = s.angles
+        ranges = s.ranges
+        if drop_no_return:
+            ranges = np.where(ranges >= s.max_range, 0.0, ranges)
+        slam.process(s.pose, ranges, a, s.max_range, s.timestamp)
+        if progress is not None:
+            progress(1)
+    dt = time.perf_counter() - t0
+    ts, poses = slam.trajectory()
+    _, online = slam.online_trajectory()
+    odo = np.array([s.pose for s in scans]).reshape(-1, 3)
+    return RunResult(slam, ts, poses, online, odo, dt, len(scans))
+
+
+@dataclass
+class SimRunResult:
+    """A finished simulated run: SLAM estimate, true and dead-reckoned poses, the world raster."""
+
+    slam: RBPF
+    timestamps: np.ndarray
+    poses: np.ndarray
+    online_poses: np.ndarray
+    truth: np.ndarray
+    odometry: np.ndarray
+    world_occupied: np.ndarray
+    world_spec: object
+    seconds: float
+    n_scans: int
+    world_name: str
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ms_per_scan(self) -> float:
+        return 1000.0 * self.seconds / max(self.n_scans, 1)
+
+
+def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
+            max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
+            texture: bool = True, progress=None) -> SimRunResult:
+    """Drive the simulator along one of the world's scripted routes (the driver steers with the
+    privileged true pose), run SLAM on the encoder + gyro odometry and the lidar, and return the
+    estimate with the truth and the dead reckoning of the same encoders + gyro.
+
+    The map frame is the true start pose (both SLAM and dead reckoning start there), so no
+    alignment is needed for the metrics.
+    """
+    from pslam.sim.drivers import WaypointFollower
+    from pslam.sim.slam_env import PSlamEnv
+
+    from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
+    from pslam.agent.agent import AgentConfig, PSlamAgent
+
+    env = PSlamEnv(world, config=sim_config or {})
+    obs, info = env.reset(seed=seed)
+    routes = env.world.routes
+    if not routes:
+        raise ValueError(f"world '{env.world.name}' has no scripted routes")
+    name = route or ("tour" if "tour" in routes else next(iter(routes)))
+    if name not in routes:
+        raise ValueError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
+    driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+    rp = env.robot_params
+    wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
+    cfg = config or RBPFConfig()
+    # the same agent as the exploration envs (bumper-aware odometry → RBPF), without prediction
+    agent = PSlamAgent(wheel, env.lidar.config.angles(), env.lidar.config.range_max, env.control_period,
+                       info["pose"], config=AgentConfig(particles=cfg.n_particles, rbpf=cfg, prediction=False),
+                       rng=np.random.default_rng(seed), texture=texture)
+    slam = agent.rbpf
+    dead_reckoning = EncoderGyroOdometry(wheel, pose=tuple(info["pose"]))   # plain encoders + gyro
+    truth, odom = [], []
+    steps = max_steps or 20000
+    t_slam = 0.0
+    n = 0
+    for k in range(steps):
+        if k > 0:
+            obs, _, terminated, truncated, info = env.step(driver(obs, info))
+            pose_odo = dead_reckoning.step(obs["encoder_ticks"], obs["gyro"], env.control_period)
+        else:
+            pose_odo = dead_reckoning.pose.copy()
+        t0 = time.perf_counter()
+        agent.observe(obs)
+        t_slam += time.perf_counter() - t0
+        n += 1
+        truth.append(np.asarray(info["pose"], np.float64).copy())
+        odom.append(pose_odo.copy())
+        if progress is not None:
+            progress(1)
+        if driver.done:
+            break
+    ts, poses = slam.trajectory()
+    _, online = slam.online_trajectory()
+    occ, spec = env.world.occupancy_raster(slam.cfg.grid.resolution)
+    env.close()
+    return SimRunResult(slam, ts, poses, online, np.array(truth), np.array(odom), occ, spec, t_slam, n,
+                        env.world.name, {"route": name, "control_period": env.control_period})

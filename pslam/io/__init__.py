@@ -1,0 +1,1 @@
+"""File formats: ROS map_server maps, CARMEN logs, TUM trajectories (depends on ``pslam.core`` only)."""

@@ -1,0 +1,565 @@
+"""A planar scanning lidar (SICK LMS200-like) over the world's wall segments.
+
+Frames and units
+----------------
+* Metres and radians throughout. Beam angles in a :class:`LidarConfig` / :class:`LidarScan`
+  are in the **sensor frame**, which is the robot frame shifted forward by ``mount_x``: angle 0
+  is the robot's heading and angles grow counter-clockwise (to the robot's left), the first beam
+  at ``-fov/2`` (as in CARMEN logs: -90° … +90° for the LMS200's 180° field of view).
+* :meth:`RayCaster.cast` takes **world-frame** origins and angles (CCW from the world x axis).
+* Walls are infinitely thin: the centre lines of the world's wall pieces
+  (:meth:`pslam.sim.world.world.World.segments`).
+
+Range semantics of :meth:`Lidar.scan` (``ranges``, float32 metres)
+-----------------------------------------------------------------
+* **max-range reading** — no wall within ``range_max`` along the beam: reported as exactly
+  ``float32(range_max)``. It means "free up to range_max, nothing seen": a mapper may clear the
+  beam's cells but must not mark an obstacle. Its colour is (0, 0, 0).
+* **dropout** — with probability ``dropout_prob`` per beam the sensor returns nothing usable:
+  reported as ``0.0``. Any reading below ``range_min`` (``0.0`` included) is invalid and must be
+  ignored; its colour is (0, 0, 0).
+* **too close** — a hit whose noisy range is below ``range_min`` is reported as ``0.0`` (invalid).
+* otherwise **a hit**: ``true_range + N(0, range_noise_std²)``, clipped to
+  ``[range_min, range_max)`` (the upper clip stays strictly below ``range_max`` so that a hit is
+  never mistaken for a max-range reading). ``colors`` holds the RGB of the wall piece hit.
+
+So ``valid = (ranges >= range_min) & (ranges < range_max)`` selects the obstacle readings.
+``true_ranges`` (float64) are the noiseless distances to the first wall, ``inf`` where none lies
+within ``range_max``. ``rng=None`` scans noiselessly (no noise, no dropouts); otherwise all
+randomness comes from the passed ``numpy.random.Generator``, and every scan draws exactly
+``2 * num_beams`` samples from it (``num_beams`` normals, then ``num_beams`` uniforms) whatever the
+outcome, so episodes replay deterministically from a seed.
+
+Ray casting
+-----------
+:class:`RayCaster` is exact ray-vs-segment geometry accelerated by a uniform grid: every wall piece
+is listed (CSR arrays) in each grid cell that it touches, cells slightly enlarged so that pieces
+lying on cell borders are listed on both sides. Each ray walks the cells it crosses
+(Amanatides–Woo DDA) in a ``numba`` kernel, tests the pieces listed there and stops as soon as the
+nearest hit found so far lies before the exit of the current cell, when the walk passes
+``max_range``, or when it leaves the grid (the grid covers every segment, so leaving it means no
+hit). Degenerate cases are resolved deterministically:
+
+* a piece is hit when the ray meets it with segment parameter ``u ∈ [-1e-9, 1 + 1e-9]``, so a ray
+  through an endpoint shared by two pieces (a polyline vertex, a corner) always hits, never slips
+  through the crack;
+* equal distances are resolved by the lower segment index;
+* a ray parallel to a piece does not hit it, unless exactly collinear with it, in which case it
+  hits the piece's nearer endpoint (or at distance 0 when the origin lies on the piece);
+* an origin exactly on a piece gives distance 0 for every beam that is not parallel to the piece.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from pslam.core.geometry import Pose2D
+
+#: Tolerance on the segment parameter u (fraction of the piece's length) for endpoint hits.
+U_EPS = 1e-9
+#: Largest number of grid cells the acceleration grid may have (the cell size grows to fit).
+MAX_GRID_CELLS = 1 << 22
+
+
+# ---------------------------------------------------------------------------------------- config
+@dataclass
+class LidarConfig:
+    """Scanner parameters; defaults are a SICK LMS200 as in the CARMEN data sets.
+
+    Attributes:
+        num_beams: number of beams per scan (181: 1° spacing over 180°).
+        fov_deg: field of view in degrees, ``0 < fov_deg <= 360``.
+        range_min: readings below this (metres) are invalid and reported as 0.
+        range_max: beams that see no wall within this (metres) are reported as ``range_max``.
+        range_noise_std: standard deviation (metres) of the additive Gaussian range noise.
+        dropout_prob: probability that a beam returns nothing usable (reported as 0).
+        mount_x: forward offset (metres) of the sensor from the robot's centre, robot frame.
+    """
+
+    num_beams: int = 181
+    fov_deg: float = 180.0
+    range_min: float = 0.1
+    range_max: float = 80.0
+    range_noise_std: float = 0.01
+    dropout_prob: float = 0.002
+    mount_x: float = 0.0
+
+    def __post_init__(self):
+        if isinstance(self.num_beams, bool) or int(self.num_beams) != self.num_beams or self.num_beams < 1:
+            raise ValueError(f"num_beams must be an integer >= 1, got {self.num_beams!r}")
+        self.num_beams = int(self.num_beams)
+        checks = [
+            ("fov_deg", 0.0 < self.fov_deg <= 360.0, "must be in (0, 360] degrees"),
+            ("range_min", math.isfinite(self.range_min) and self.range_min >= 0.0, "must be a finite value >= 0 m"),
+            ("range_max", math.isfinite(self.range_max) and self.range_max > self.range_min,
+             f"must be finite and > range_min ({self.range_min!r} m)"),
+            ("range_noise_std", math.isfinite(self.range_noise_std) and self.range_noise_std >= 0.0,
+             "must be a finite value >= 0 m"),
+            ("dropout_prob", 0.0 <= self.dropout_prob <= 1.0, "must be a probability in [0, 1]"),
+            ("mount_x", math.isfinite(self.mount_x), "must be finite (m)"),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f"{name} {why}, got {getattr(self, name)!r}")
+
+    def angles(self) -> np.ndarray:
+        """Beam angles (radians, float64 ``(num_beams,)``) in the sensor frame, CCW from the heading.
+
+        The first beam is at ``-fov/2``; for ``fov < 360°`` the last is at ``+fov/2`` (endpoint
+        included), for ``fov = 360°`` the beams are evenly spaced from -180° with the endpoint
+        excluded (so that no direction is scanned twice).
+        """
+        half = math.radians(self.fov_deg) / 2.0
+        if self.fov_deg >= 360.0:
+            return -math.pi + 2.0 * math.pi * np.arange(self.num_beams) / self.num_beams
+        if self.num_beams == 1:
+            return np.zeros(1)
+        return np.linspace(-half, half, self.num_beams)
+
+
+# ---------------------------------------------------------------------------------------- kernels
+@numba.njit(cache=True, error_model="numpy")
+def _seg_touches_box(x1, y1, x2, y2, bx0, by0, bx1, by1):
+    """Whether segment (x1,y1)-(x2,y2) meets the closed box [bx0,bx1]×[by0,by1]."""
+    if max(x1, x2) < bx0 or min(x1, x2) > bx1 or max(y1, y2) < by0 or min(y1, y2) > by1:
+        return False
+    ex = x2 - x1
+    ey = y2 - y1
+    c0 = ex * (by0 - y1) - ey * (bx0 - x1)
+    c1 = ex * (by0 - y1) - ey * (bx1 - x1)
+    c2 = ex * (by1 - y1) - ey * (bx0 - x1)
+    c3 = ex * (by1 - y1) - ey * (bx1 - x1)
+    if c0 > 0 and c1 > 0 and c2 > 0 and c3 > 0:
+        return False
+    if c0 < 0 and c1 < 0 and c2 < 0 and c3 < 0:
+        return False
+    return True
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _grid_pass(segs, gx0, gy0, h, nx, ny, eps, fill_mode, counts, fill, cell_idx, cell_seg):
+    """One pass over the segments: count (``fill_mode`` False) or store their cell entries."""
+    for s in range(segs.shape[0]):
+        x1, y1, x2, y2 = segs[s, 0], segs[s, 1], segs[s, 2], segs[s, 3]
+        i0 = max(int(math.floor((min(x1, x2) - eps - gx0) / h)), 0)
+        i1 = min(int(math.floor((max(x1, x2) + eps - gx0) / h)), nx - 1)
+        j0 = max(int(math.floor((min(y1, y2) - eps - gy0) / h)), 0)
+        j1 = min(int(math.floor((max(y1, y2) + eps - gy0) / h)), ny - 1)
+        for j in range(j0, j1 + 1):
+            by0 = gy0 + j * h - eps
+            by1 = gy0 + (j + 1) * h + eps
+            for i in range(i0, i1 + 1):
+                bx0 = gx0 + i * h - eps
+                bx1 = gx0 + (i + 1) * h + eps
+                if _seg_touches_box(x1, y1, x2, y2, bx0, by0, bx1, by1):
+                    c = j * nx + i
+                    if not fill_mode:
+                        counts[c + 1] += 1
+                    else:
+                        k = fill[c]
+                        cell_idx[k] = s
+                        cell_seg[k, 0] = x1
+                        cell_seg[k, 1] = y1
+                        cell_seg[k, 2] = x2 - x1
+                        cell_seg[k, 3] = y2 - y1
+                        fill[c] = k + 1
+
+
+def _build_grid(segs, gx0, gy0, h, nx, ny, eps):
+    """CSR lists of the segments touching each (eps-enlarged) cell; cell id = iy * nx + ix.
+
+    Returns ``(cell_start (nx*ny+1,) int64, cell_idx (K,) int32, cell_seg (K,4) float64)`` where
+    ``cell_seg`` rows are ``[x1, y1, x2-x1, y2-y1]`` of ``cell_idx`` (stored per cell for locality).
+    """
+    counts = np.zeros(nx * ny + 1, np.int64)
+    no_idx = np.empty(0, np.int32)
+    no_seg = np.empty((0, 4), np.float64)
+    _grid_pass(segs, gx0, gy0, h, nx, ny, eps, False, counts, counts, no_idx, no_seg)
+    np.cumsum(counts, out=counts)
+    cell_idx = np.empty(counts[-1], np.int32)
+    cell_seg = np.empty((counts[-1], 4), np.float64)
+    fill = counts[:-1].copy()
+    _grid_pass(segs, gx0, gy0, h, nx, ny, eps, True, counts, fill, cell_idx, cell_seg)
+    return counts, cell_idx, cell_seg
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _hit_t(ox, oy, dx, dy, px, py, ex, ey):
+    """Ray parameter (distance for a unit direction) at which ray o + t d meets segment p + u e; inf if none."""
+    wx = px - ox
+    wy = py - oy
+    denom = dx * ey - dy * ex
+    if denom != 0.0:
+        # u = un / denom in [-U_EPS, 1 + U_EPS] and t = tn / denom >= 0, tested without dividing
+        un = wx * dy - wy * dx
+        tn = wx * ey - wy * ex
+        if denom > 0.0:
+            if un < -U_EPS * denom or un > (1.0 + U_EPS) * denom or tn < 0.0:
+                return np.inf
+        else:
+            if un > -U_EPS * denom or un < (1.0 + U_EPS) * denom or tn > 0.0:
+                return np.inf
+        return tn / denom + 0.0  # -0.0 -> +0.0
+    # parallel: a hit only when exactly collinear, at the nearer endpoint
+    if wx * dy - wy * dx != 0.0:
+        return np.inf
+    t0 = wx * dx + wy * dy
+    t1 = (wx + ex) * dx + (wy + ey) * dy
+    lo = min(t0, t1)
+    hi = max(t0, t1)
+    if hi < 0.0:
+        return np.inf
+    return max(lo, 0.0)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _cast_ray(ox, oy, dx, dy, max_range, gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg):
+    """Nearest hit ``(t, segment index)`` of the ray o + t d (|d| = 1) within max_range; (inf, -1) if none."""
+    best_t = np.inf
+    best_i = -1
+    gx1 = gx0 + nx * h
+    gy1 = gy0 + ny * h
+    # clip the ray to the grid box (slab test)
+    t_in = 0.0
+    t_out = max_range
+    inv_dx = 1.0 / dx if dx != 0.0 else np.inf
+    inv_dy = 1.0 / dy if dy != 0.0 else np.inf
+    if dx != 0.0:
+        ta = (gx0 - ox) * inv_dx
+        tb = (gx1 - ox) * inv_dx
+        t_in = max(t_in, min(ta, tb))
+        t_out = min(t_out, max(ta, tb))
+    elif ox < gx0 or ox > gx1:
+        return best_t, best_i
+    if dy != 0.0:
+        ta = (gy0 - oy) * inv_dy
+        tb = (gy1 - oy) * inv_dy
+        t_in = max(t_in, min(ta, tb))
+        t_out = min(t_out, max(ta, tb))
+    elif oy < gy0 or oy > gy1:
+        return best_t, best_i
+    if t_in > t_out:
+        return best_t, best_i
+    inv_h = 1.0 / h
+    ix = int(math.floor((ox + t_in * dx - gx0) * inv_h))
+    iy = int(math.floor((oy + t_in * dy - gy0) * inv_h))
+    ix = min(max(ix, 0), nx - 1)
+    iy = min(max(iy, 0), ny - 1)
+    step_x = 1 if dx > 0.0 else -1
+    step_y = 1 if dy > 0.0 else -1
+    # x (y) of the cell border the ray crosses next, relative to the grid origin, in cells
+    off_x = 1 if dx > 0.0 else 0
+    off_y = 1 if dy > 0.0 else 0
+    while True:
+        # t at which the ray leaves the current cell (recomputed each step: no drift)
+        tx = (gx0 + (ix + off_x) * h - ox) * inv_dx if dx != 0.0 else np.inf
+        ty = (gy0 + (iy + off_y) * h - oy) * inv_dy if dy != 0.0 else np.inf
+        c = iy * nx + ix
+        for k in range(cell_start[c], cell_start[c + 1]):
+            t = _hit_t(ox, oy, dx, dy, cell_seg[4 * k], cell_seg[4 * k + 1], cell_seg[4 * k + 2], cell_seg[4 * k + 3])
+            if t < best_t or (t == best_t and t < np.inf and cell_idx[k] < best_i):
+                best_t = t
+                best_i = cell_idx[k]
+        t_exit = min(tx, ty)
+        if best_t <= t_exit or t_exit >= max_range:
+            break
+        if tx < ty:
+            ix += step_x
+            if ix < 0 or ix >= nx:
+                break
+        else:
+            iy += step_y
+            if iy < 0 or iy >= ny:
+                break
+    if best_t > max_range:
+        return np.inf, -1
+    return best_t, best_i
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cast_fan(ox, oy, angles, max_range, gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg, dist, seg):
+    for b in range(angles.shape[0]):
+        t, i = _cast_ray(ox, oy, math.cos(angles[b]), math.sin(angles[b]), max_range,
+                         gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg)
+        dist[b] = t
+        seg[b] = i
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cast_fans(origins, angles, max_range, gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg, dist, seg):
+    for m in range(origins.shape[0]):
+        ox = origins[m, 0]
+        oy = origins[m, 1]
+        for b in range(angles.shape[1]):
+            t, i = _cast_ray(ox, oy, math.cos(angles[m, b]), math.sin(angles[m, b]), max_range,
+                             gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg)
+            dist[m, b] = t
+            seg[m, b] = i
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _scan_kernel(ox, oy, theta, beam_cos, beam_sin, range_max, gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg,
+                 seg_colors, noisy, normals, uniforms, noise_std, dropout_prob, range_min, hit_max,
+                 true_out, seg_out, ranges_out, colors_out):
+    """Cast one scan and turn true ranges into readings (see the module docstring)."""
+    rmax32 = np.float32(range_max)
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    for b in range(beam_cos.shape[0]):
+        # direction theta + beam angle, by rotating the precomputed beam direction
+        dx = ct * beam_cos[b] - st * beam_sin[b]
+        dy = st * beam_cos[b] + ct * beam_sin[b]
+        t, i = _cast_ray(ox, oy, dx, dy, range_max,
+                         gx0, gy0, h, nx, ny, cell_start, cell_idx, cell_seg)
+        true_out[b] = t
+        seg_out[b] = i
+        r = t
+        if noisy:
+            if uniforms[b] < dropout_prob:
+                r = 0.0
+            elif i >= 0:
+                r = t + noise_std * normals[b]
+        if i < 0 and r != 0.0:
+            ranges_out[b] = rmax32
+            colors_out[b, 0] = 0
+            colors_out[b, 1] = 0
+            colors_out[b, 2] = 0
+        elif r < range_min:
+            ranges_out[b] = 0.0
+            colors_out[b, 0] = 0
+            colors_out[b, 1] = 0
+            colors_out[b, 2] = 0
+        else:
+            ranges_out[b] = np.float32(min(r, hit_max))
+            colors_out[b, 0] = seg_colors[i, 0]
+            colors_out[b, 1] = seg_colors[i, 1]
+            colors_out[b, 2] = seg_colors[i, 2]
+
+
+# ---------------------------------------------------------------------------------------- caster
+class RayCaster:
+    """Exact 2-D ray casting against static wall segments, with a uniform-grid accelerator.
+
+    Args:
+        segments: ``(S, 4)`` rows ``[x1, y1, x2, y2]`` (metres, world frame), e.g. ``world.segments()``.
+        colors: ``(S, 3)`` uint8 RGB per segment (default mid grey).
+        cell_size: grid cell edge (metres); default chosen from the segment density
+            (see :meth:`auto_cell_size`). Grown if the grid would exceed ``MAX_GRID_CELLS`` cells.
+
+    Attributes:
+        segments, colors: the inputs (float64 / uint8 copies).
+        cell_size: the grid cell edge used (m); ``grid_shape``: ``(ny, nx)``; ``grid_origin``: lower-left (m).
+    """
+
+    def __init__(self, segments, colors=None, cell_size: float | None = None):
+        segs = np.ascontiguousarray(np.asarray(segments, np.float64).reshape(-1, 4))
+        if not np.all(np.isfinite(segs)):
+            raise ValueError("segments must be finite")
+        if colors is None:
+            colors = np.full((len(segs), 3), 160, np.uint8)
+        colors = np.ascontiguousarray(np.asarray(colors).reshape(-1, 3)).astype(np.uint8)
+        if len(colors) != len(segs):
+            raise ValueError(f"colors has {len(colors)} rows for {len(segs)} segments")
+        self.segments = segs
+        self.colors = colors
+        if len(segs):
+            xmin = float(min(segs[:, 0].min(), segs[:, 2].min()))
+            xmax = float(max(segs[:, 0].max(), segs[:, 2].max()))
+            ymin = float(min(segs[:, 1].min(), segs[:, 3].min()))
+            ymax = float(max(segs[:, 1].max(), segs[:, 3].max()))
+        else:
+            xmin = ymin = 0.0
+            xmax = ymax = 1.0
+        h = float(cell_size) if cell_size is not None else self.auto_cell_size(segs)
+        if not h > 0:
+            raise ValueError(f"cell_size must be > 0 m, got {cell_size!r}")
+        while True:
+            nx = int(math.floor((xmax - xmin) / h)) + 3  # one margin cell on each side
+            ny = int(math.floor((ymax - ymin) / h)) + 3
+            if nx * ny <= MAX_GRID_CELLS:
+                break
+            h *= 1.25
+        self.cell_size = h
+        self.grid_origin = (xmin - h, ymin - h)
+        self.grid_shape = (ny, nx)
+        scale = max(abs(xmin), abs(xmax), abs(ymin), abs(ymax), 1.0)
+        # cell enlargement: covers rounding and hits up to U_EPS beyond a segment's ends
+        max_len = float(np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]).max()) if len(segs) else 0.0
+        eps = 1e-7 * h + 2.0 * U_EPS * max_len + 1e-12 * scale
+        self._grid = (self.grid_origin[0], self.grid_origin[1], h, nx, ny)
+        self._cell_start, self._cell_idx, cell_seg = _build_grid(segs, self.grid_origin[0], self.grid_origin[1],
+                                                                 h, nx, ny, eps)
+        self._cell_seg = cell_seg.reshape(-1)  # flat [x1, y1, ex, ey] * K: cheaper indexing in the kernel
+
+    @classmethod
+    def from_world(cls, world, cell_size: float | None = None) -> "RayCaster":
+        """A caster over ``world.segments()`` with ``world.segment_colors()``."""
+        return cls(world.segments(), world.segment_colors(), cell_size=cell_size)
+
+    @staticmethod
+    def auto_cell_size(segments) -> float:
+        """Default cell edge (m): the mean spacing of segments, ``sqrt(bbox area / S)``, clipped to [0.5, 2] m.
+
+        Scan time is flat within about a factor of two of this (measured: ~150 long office walls
+        → 1.8 m, 10,000 short pieces over 3,600–10,000 m² → 0.6–1 m).
+        """
+        segs = np.asarray(segments, float).reshape(-1, 4)
+        if len(segs) == 0:
+            return 1.0
+        w = np.ptp(segs[:, [0, 2]])
+        hgt = np.ptp(segs[:, [1, 3]])
+        area = max(w, 1.0) * max(hgt, 1.0)
+        return float(np.clip(math.sqrt(area / len(segs)), 0.5, 2.0))
+
+    @property
+    def num_segments(self) -> int:
+        return len(self.segments)
+
+    @property
+    def grid_entries(self) -> int:
+        """Total number of (cell, segment) entries in the grid."""
+        return int(self._cell_idx.shape[0])
+
+    def cast(self, origin_xy, angles_world, max_range: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Cast rays from one origin.
+
+        Args:
+            origin_xy: ``(2,)`` ray origin (m, world frame).
+            angles_world: ``(N,)`` ray directions (rad, CCW from the world x axis).
+            max_range: hits farther than this (m) are dropped.
+
+        Returns:
+            ``(dist, seg_index)``: float64 ``(N,)`` distances (m, ``inf`` for no hit) and int32
+            ``(N,)`` indices into ``segments`` (``-1`` for no hit).
+        """
+        ang = np.ascontiguousarray(angles_world, np.float64).reshape(-1)
+        dist = np.empty(ang.shape[0], np.float64)
+        seg = np.empty(ang.shape[0], np.int32)
+        ox, oy = float(origin_xy[0]), float(origin_xy[1])
+        _cast_fan(ox, oy, ang, float(max_range), *self._grid, self._cell_start, self._cell_idx, self._cell_seg,
+                  dist, seg)
+        return dist, seg
+
+    def cast_many(self, origins, angles, max_range: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
+        """Cast ``(M, N)`` rays: ``origins`` ``(M, 2)`` (m), ``angles`` ``(M, N)`` or ``(N,)`` (rad, world frame).
+
+        Returns ``(dist (M, N) float64, seg_index (M, N) int32)`` as :meth:`cast`.
+        """
+        org = np.ascontiguousarray(origins, np.float64).reshape(-1, 2)
+        ang = np.asarray(angles, np.float64)
+        if ang.ndim == 1:
+            ang = np.broadcast_to(ang, (org.shape[0], ang.shape[0]))
+        ang = np.ascontiguousarray(ang)
+        if ang.shape[0] != org.shape[0]:
+            raise ValueError(f"angles has {ang.shape[0]} rows for {org.shape[0]} origins")
+        dist = np.empty(ang.shape, np.float64)
+        seg = np.empty(ang.shape, np.int32)
+        _cast_fans(org, ang, float(max_range), *self._grid, self._cell_start, self._cell_idx, self._cell_seg,
+                   dist, seg)
+        return dist, seg
+
+
+# ---------------------------------------------------------------------------------------- lidar
+@dataclass
+class LidarScan:
+    """One scan (see the module docstring for the range semantics).
+
+    Attributes:
+        ranges: float32 ``(N,)`` readings (m): ``range_max`` = nothing seen, ``0`` = invalid.
+        colors: uint8 ``(N, 3)`` RGB of the wall hit, ``0`` where the reading is not a hit.
+        true_ranges: float64 ``(N,)`` noiseless distance to the first wall (m), ``inf`` if none within range_max.
+        angles: float64 ``(N,)`` beam angles in the sensor frame (rad, CCW from the heading); read-only.
+        seg_index: int32 ``(N,)`` index of the wall piece hit (noiseless), ``-1`` if none.
+    """
+
+    ranges: np.ndarray
+    colors: np.ndarray
+    true_ranges: np.ndarray
+    angles: np.ndarray
+    seg_index: np.ndarray | None = None
+
+
+class Lidar:
+    """A scanner mounted on the robot: ``scan(pose_world, rng)`` returns a :class:`LidarScan`.
+
+    The sensor sits ``config.mount_x`` metres ahead of the robot's centre, facing forward.
+    """
+
+    def __init__(self, config: LidarConfig, raycaster: RayCaster):
+        self.config = config
+        self.raycaster = raycaster
+        self._angles = np.ascontiguousarray(config.angles(), np.float64)
+        self._angles.flags.writeable = False
+        self._cos = np.cos(self._angles)
+        self._sin = np.sin(self._angles)
+        # largest float32 strictly below range_max: the upper clip of a noisy hit
+        self._hit_max = float(np.nextafter(np.float32(config.range_max), np.float32(0.0)))
+        self._dummy = np.zeros(config.num_beams)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles (rad, sensor frame), read-only."""
+        return self._angles
+
+    def scan(self, pose_world: Pose2D, rng: np.random.Generator | None = None) -> LidarScan:
+        """Scan from the robot pose ``pose_world`` (world frame); ``rng=None`` is noiseless."""
+        cfg = self.config
+        n = cfg.num_beams
+        c, s = math.cos(pose_world.theta), math.sin(pose_world.theta)
+        ox = pose_world.x + cfg.mount_x * c
+        oy = pose_world.y + cfg.mount_x * s
+        if rng is None:
+            normals = uniforms = self._dummy
+        else:
+            normals = rng.standard_normal(n)
+            uniforms = rng.random(n)
+        true = np.empty(n, np.float64)
+        seg = np.empty(n, np.int32)
+        ranges = np.empty(n, np.float32)
+        colors = np.empty((n, 3), np.uint8)
+        rc = self.raycaster
+        _scan_kernel(ox, oy, pose_world.theta, self._cos, self._sin, float(cfg.range_max), *rc._grid,
+                     rc._cell_start, rc._cell_idx, rc._cell_seg, rc.colors, rng is not None,
+                     normals, uniforms, float(cfg.range_noise_std), float(cfg.dropout_prob),
+                     float(cfg.range_min), self._hit_max, true, seg, ranges, colors)
+        return LidarScan(ranges=ranges, colors=colors, true_ranges=true, angles=self._angles, seg_index=seg)
+
+
+# ---------------------------------------------------------------------------------------- baseline
+def pymunk_space_from_segments(segments):
+    """A ``pymunk.Space`` with one static radius-0 ``Segment`` per row; ``shape.seg_index`` is the row."""
+    import pymunk
+
+    space = pymunk.Space()
+    shapes = []
+    for i, (x1, y1, x2, y2) in enumerate(np.asarray(segments, float).reshape(-1, 4)):
+        sh = pymunk.Segment(space.static_body, (x1, y1), (x2, y2), 0.0)
+        sh.seg_index = i
+        shapes.append(sh)
+    space.add(*shapes)
+    return space
+
+
+def pymunk_reference_scan(space, origin_xy, angles_world, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+    """Baseline: one ``space.segment_query_first`` per beam (radius 0), Python loop.
+
+    Returns ``(dist, seg_index)`` like :meth:`RayCaster.cast` (``seg_index`` from ``shape.seg_index``
+    when the space was made by :func:`pymunk_space_from_segments`, else -2 for a hit).
+    """
+    import pymunk
+
+    flt = pymunk.ShapeFilter()
+    ox, oy = float(origin_xy[0]), float(origin_xy[1])
+    ang = np.asarray(angles_world, float).reshape(-1)
+    dist = np.full(ang.shape[0], np.inf)
+    seg = np.full(ang.shape[0], -1, np.int32)
+    for b, a in enumerate(ang):
+        end = (ox + max_range * math.cos(a), oy + max_range * math.sin(a))
+        q = space.segment_query_first((ox, oy), end, 0.0, flt)
+        if q is not None:
+            dist[b] = q.alpha * max_range
+            seg[b] = getattr(q.shape, "seg_index", -2)
+    return dist, seg

@@ -1,0 +1,297 @@
+"""The base simulation environment: a Pioneer-3DX-like robot with encoders, gyro and lidar."""
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pslam.core.geometry import Pose2D
+from pslam.sim.render import TopDownRenderer
+from pslam.sim.coverage import CoverageMap
+from pslam.sim.lidar import Lidar, LidarConfig, RayCaster
+from pslam.sim.robot import DiffDriveRobot, RobotParams, build_space
+from pslam.sim.sensors import EncoderParams, Gyro, GyroParams, WheelEncoders
+from pslam.sim.world.world import World, WorldFileError
+from pslam.sim.world.loading import load_world
+
+#: Documented defaults of the ``config`` argument (see :class:`PSlamEnv`).
+DEFAULT_CONFIG: dict[str, Any] = {
+    "control_period": 0.1,        # s per env step
+    "substeps": 5,                # physics substeps per step (2.4 cm at top speed: no tunnelling)
+    "action_mode": "velocity",    # "velocity": (v, ω) normalised; "wheels": (left, right) normalised
+    "noise": True,                # False: noiseless encoders, gyro and lidar (for tests)
+    "start": "start",             # name of a world pose, [x, y, heading_deg], or "random"
+    "robot": {},                  # RobotParams overrides
+    "lidar": {},                  # LidarConfig overrides
+    "encoder": {},                # EncoderParams overrides
+    "gyro": {},                   # GyroParams overrides
+    "generator": {},              # OfficeParams overrides when world == "random"
+    "coverage_resolution": 0.1,   # m, raster of the reward's footprint coverage
+    "collision_penalty": 1.0,     # reward units (m²) subtracted on a step with wall contact
+    "render": {"pixels_per_metre": 30.0, "ray_stride": 4, "trajectory": True},
+}
+
+GYRO_BOUND = 20.0  # rad/s, observation-space bound of the gyro samples (measured values are clipped)
+
+
+def merge_config(base: dict, override: dict | None, where: str = "config") -> dict:
+    """Deep-merge ``override`` into a copy of ``base``; unknown keys raise a ``ValueError``."""
+    out = copy.deepcopy(base)
+    for key, value in (override or {}).items():
+        if key not in base:
+            raise ValueError(f"{where}.{key}: unknown option (known: {', '.join(sorted(base))})")
+        if isinstance(base[key], dict) and base[key] and isinstance(value, dict):
+            out[key] = merge_config(base[key], value, f"{where}.{key}")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _dataclass_from(cls, overrides: dict, where: str):
+    try:
+        return cls(**overrides)
+    except (TypeError, ValueError) as e:
+        msg = str(e)
+        prefix = f"{where}."
+        raise ValueError(f"config.{msg}" if msg.startswith(prefix) else f"config.{where}: {msg}") from None
+
+
+class PSlamEnv(gym.Env):
+    """2-D indoor world with a differential-drive robot carrying wheel encoders, a gyro and a lidar.
+
+    ## Description
+    A pymunk simulation of a Pioneer 3-DX-like robot (see :mod:`pslam.sim.robot`) among the
+    static walls of a world (:mod:`pslam.sim.world.world`). Each step applies the action for
+    ``control_period`` seconds (``substeps`` physics substeps, acceleration-limited) and returns
+    what the robot's own sensors measured. It never observes its true pose.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``; out-of-range values are clipped, NaN/inf raise ``ValueError``.
+
+    | mode (``action_mode``) | index 0 | index 1 |
+    |---|---|---|
+    | ``velocity`` (default) | forward speed / ``max_speed`` (1.2 m/s) | yaw rate / ``max_yaw_rate`` (300 °/s), CCW |
+    | ``wheels`` | left wheel speed / ``max_wheel_speed`` | right wheel speed / ``max_wheel_speed`` |
+
+    ## Observation Space
+    ``Dict``:
+
+    | key | shape, dtype | meaning |
+    |---|---|---|
+    | ``lidar_ranges`` | (N,) float32 | metres per beam; ``range_max`` = no return (clears free space only); 0.0 = invalid/dropout |
+    | ``lidar_colors`` | (3N,) uint8 | RGB of the wall each beam hit, interleaved (``.reshape(-1, 3)`` gives (N, 3)); 0 for none |
+    | ``encoder_ticks`` | (2,) int32 | [left, right] encoder ticks since the previous step (slip included) |
+    | ``gyro`` | (K,) float32 | yaw-rate samples (rad/s, CCW), evenly spaced over the step (K = period × rate) |
+    | ``bumper`` | (1,) int8 | 1 when the bumper ring touched a wall during the step (the P3-DX's bumpers): the encoders may be slipping |
+
+    Beam i points at ``env.unwrapped.lidar.config.angles()[i]`` radians, counter-clockwise from the
+    heading (first beam at -fov/2, as in CARMEN). Wheel geometry for odometry:
+    ``env.unwrapped.robot.params`` (``wheel_radius``, ``track_width``, ``ticks_per_rev``).
+
+    ## Rewards
+    Floor area (m²) newly swept by the *true* lidar footprint this step, minus
+    ``collision_penalty`` when the robot touched a wall. (The ``-Explore`` environments reward the
+    accuracy of the agent's own map instead: :class:`~pslam.tasks.explore_env.PSlamExploreEnv`.)
+
+    ## Starting State
+    The world's ``start`` pose (or ``config["start"]``: another named pose, ``[x, y, heading_deg]``,
+    or ``"random"`` for a uniformly drawn free pose), at rest. ``world="random"`` generates a new
+    office floor from ``np_random`` on every reset.
+
+    ## Episode End
+    No termination; truncation by the registered ``max_episode_steps``.
+
+    ## Info (privileged: for evaluation only, never feed it to a policy or the SLAM agent)
+    ``pose`` true [x, y, theta] (world frame, m/rad); ``collision`` (bool, wall contact this
+    step); ``new_area`` and ``seen_area`` (m²); ``true_ranges`` noiseless ranges (inf = no hit).
+
+    ## Arguments
+    ``world``: built-in name (``office``, ``l_corridor``), a world/ROS-map YAML path, a
+    :class:`World`, or ``"random"``. ``config``: overrides of :data:`DEFAULT_CONFIG` (nested dicts
+    merge). ``render_mode``: ``"rgb_array"`` or None.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, world: str | World = "office", config: dict | None = None,
+                 render_mode: str | None = None):
+        super().__init__()
+        cfg = merge_config(DEFAULT_CONFIG, config)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
+        if float(cfg["lidar"].get("mount_x", 0.0)) != 0.0:
+            raise ValueError("config.lidar.mount_x: only 0 (lidar at the robot's centre) is supported so far")
+        if cfg["action_mode"] not in ("velocity", "wheels"):
+            raise ValueError(f"config.action_mode: expected 'velocity' or 'wheels', got {cfg['action_mode']!r}")
+        if not (cfg["control_period"] > 0 and int(cfg["substeps"]) >= 1):
+            raise ValueError("config.control_period must be > 0 s and config.substeps >= 1")
+        self.cfg = cfg
+        self.render_mode = render_mode
+        self.control_period = float(cfg["control_period"])
+        self.substeps = int(cfg["substeps"])
+        self.noise = bool(cfg["noise"])
+        self.robot_params = _dataclass_from(RobotParams, cfg["robot"], "robot")
+        self.lidar_config = _dataclass_from(LidarConfig, cfg["lidar"], "lidar")
+        self.encoder_params = _dataclass_from(EncoderParams, cfg["encoder"], "encoder")
+        self.gyro_params = _dataclass_from(GyroParams, cfg["gyro"], "gyro")
+        self._random_world = isinstance(world, str) and world == "random"
+        if self._random_world:
+            from pslam.sim.world.generator import OfficeParams, generate_office
+            self._office_params = _dataclass_from(OfficeParams, cfg["generator"], "generator")
+            self._generate = generate_office
+            world = generate_office(np.random.default_rng(0), params=self._office_params)
+        elif not isinstance(world, World):
+            world = load_world(world, clearance=self.robot_params.radius)
+        self.gyro = Gyro(self.gyro_params, self.control_period)
+        self.encoders = WheelEncoders(self.encoder_params, self.robot_params.metres_per_tick)
+        self._set_world(world)
+
+        n = self.lidar_config.num_beams
+        tick_bound = np.iinfo(np.int32).max
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.observation_space = spaces.Dict({
+            "lidar_ranges": spaces.Box(0.0, self.lidar_config.range_max, (n,), np.float32),
+            "lidar_colors": spaces.Box(0, 255, (3 * n,), np.uint8),   # flat: SB3 policies take 1-D vectors
+            "encoder_ticks": spaces.Box(-tick_bound, tick_bound, (2,), np.int32),
+            "gyro": spaces.Box(-GYRO_BOUND, GYRO_BOUND, (self.gyro.samples_per_step,), np.float32),
+            "bumper": spaces.MultiBinary(1),
+        })
+        self._trajectory: list[tuple[float, float]] = []
+        self._last_scan = None
+
+    # ------------------------------------------------------------------ world setup
+    def _set_world(self, world: World) -> None:
+        self.world = world
+        segments = world.segments()
+        self.space = build_space(segments)
+        self.raycaster = RayCaster(segments, world.segment_colors())
+        self.lidar = Lidar(self.lidar_config, self.raycaster)
+        self.robot = DiffDriveRobot(self.space, self.robot_params, world.start)
+        occ, spec = world.occupancy_raster(self.cfg["coverage_resolution"])
+        self.coverage = CoverageMap(~occ, spec)
+        self._renderer = None
+        self._free_cells = None
+
+    def _start_pose(self) -> Pose2D:
+        start = self.cfg["start"]
+        if isinstance(start, str) and start == "random":
+            if self._free_cells is None:
+                free, spec = self.world.free_raster(0.1, clearance=self.robot_params.radius + 0.05)
+                self._free_cells = (np.argwhere(free), spec)
+            cells, spec = self._free_cells
+            if not len(cells):
+                raise ValueError(f"config.start: world '{self.world.name}' has no free cell for a random start")
+            rc = cells[self.np_random.integers(len(cells))]
+            x, y = spec.cell_to_world(rc)
+            return Pose2D(x, y, self.np_random.uniform(-math.pi, math.pi))
+        if isinstance(start, str):
+            if start not in self.world.poses:
+                raise ValueError(f"config.start: world '{self.world.name}' has no pose {start!r} "
+                                 f"(poses: {', '.join(self.world.poses) or 'none'})")
+            return self.world.poses[start]
+        try:
+            x, y, h = (float(v) for v in start)
+        except (TypeError, ValueError):
+            raise ValueError(f"config.start: expected a pose name, 'random' or [x, y, heading_deg], got {start!r}") from None
+        pose = Pose2D(x, y, math.radians(h))
+        probe = World(self.world.name, self.world.bounds, self.world.walls, {"start": pose},
+                      source=f"config.start of world '{self.world.name}'")
+        try:
+            probe.validate(self.robot_params.radius)
+        except WorldFileError as e:
+            raise ValueError(str(e)) from None
+        return pose
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if self._random_world:
+            self._set_world(self._generate(self.np_random, params=self._office_params))
+        rng = self.np_random if self.noise else None
+        self.robot.reset(self._start_pose())
+        self.encoders.reset(rng)
+        self.gyro.reset(rng)
+        self.coverage.reset()
+        self._steps = 0
+        pose = self.robot.pose
+        self._trajectory = [(pose.x, pose.y)]
+        scan = self.lidar.scan(pose, rng)
+        new_area = self.coverage.update(pose, scan.angles, scan.true_ranges, self.lidar_config.range_max)
+        self._last_scan = scan
+        obs = {
+            "lidar_ranges": scan.ranges,
+            "lidar_colors": scan.colors.reshape(-1),
+            "encoder_ticks": np.zeros(2, np.int32),
+            "gyro": np.zeros(self.gyro.samples_per_step, np.float32),
+            "bumper": np.zeros(1, np.int8),
+        }
+        return obs, self._info(pose, False, new_area, scan)
+
+    def _target_twist(self, action: np.ndarray) -> tuple[float, float]:
+        p = self.robot_params
+        if self.cfg["action_mode"] == "velocity":
+            return float(action[0]) * p.max_speed, float(action[1]) * p.max_yaw_rate
+        return self.robot.wheel_speeds_to_twist(float(action[0]) * p.max_wheel_speed,
+                                                float(action[1]) * p.max_wheel_speed)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action: expected 2 values, got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action: must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
+        v_target, w_target = self._target_twist(a)
+        rng = self.np_random if self.noise else None
+        dt = self.control_period / self.substeps
+        travel, rates, collision = self.robot.drive(v_target, w_target, dt, self.substeps)
+        ticks = self.encoders.step(travel, rng)
+        k_gyro = self.gyro.samples_per_step
+        idx = np.minimum(((np.arange(k_gyro) + 0.5) * self.substeps / k_gyro).astype(int), self.substeps - 1)
+        gyro = np.clip(self.gyro.step(rates[idx], rng), -GYRO_BOUND, GYRO_BOUND)
+        pose = self.robot.pose
+        scan = self.lidar.scan(pose, rng)
+        self._last_scan = scan
+        self._trajectory.append((pose.x, pose.y))
+        self._steps += 1
+        new_area = self.coverage.update(pose, scan.angles, scan.true_ranges, self.lidar_config.range_max)
+        reward = new_area - (self.cfg["collision_penalty"] if collision else 0.0)
+        obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors.reshape(-1), "encoder_ticks": ticks,
+               "gyro": gyro, "bumper": np.array([collision], np.int8)}
+        return obs, float(reward), False, False, self._info(pose, collision, new_area, scan)
+
+    def _info(self, pose: Pose2D, collision: bool, new_area: float, scan) -> dict:
+        return {
+            "pose": pose.as_array(),
+            "collision": bool(collision),
+            "new_area": float(new_area),
+            "seen_area": self.coverage.seen_area,
+            "true_ranges": scan.true_ranges,
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        rc = self.cfg["render"]
+        if self._renderer is None:
+            self._renderer = TopDownRenderer(self.world, rc["pixels_per_metre"])
+        pose = self.robot.pose
+        hits = None
+        if self._last_scan is not None:
+            r = np.minimum(self._last_scan.true_ranges, self.lidar_config.range_max)
+            a = pose.theta + self._last_scan.angles
+            hit = np.isfinite(self._last_scan.true_ranges)
+            hits = np.stack([pose.x + r * np.cos(a), pose.y + r * np.sin(a)], -1)[hit]
+        traj = np.asarray(self._trajectory) if rc["trajectory"] else None
+        return self._renderer.draw(pose, self.robot_params.radius, traj, hits, rc["ray_stride"])
+
+    def close(self):
+        self._renderer = None

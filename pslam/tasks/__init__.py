@@ -1,0 +1,1 @@
+"""Tasks built on simulator + agent + evaluation: the ``-Explore`` Gymnasium environments."""

@@ -1,0 +1,308 @@
+"""Exploration environment: the simulator with the P-SLAM agent running inside, rewarded by the
+accuracy of its combined (observed ∪ predicted) map."""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from pslam.sim.slam_env import PSlamEnv, merge_config
+from pslam.core.geometry import GridSpec, Pose2D
+
+#: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
+EXPLORE_CONFIG: dict[str, Any] = {
+    "sim": {},                    # PSlamEnv config overrides (sensors, robot, start, ...)
+    "particles": 30,              # RBPF particles
+    "prediction": True,           # run the structure predictor
+    "predict_every": 10,          # steps between predictor calls
+    "prediction_factor": 2,       # prediction/evaluation raster = SLAM grid (0.05 m) × this
+    "predictor": {},              # PredictorConfig overrides, on top of EXPLORE_PREDICTOR
+    "s2_weight": 1.0,             # weight of the hypotheses' sensor model S2 in the particle weights (0: plain RBPF)
+    "reward": "prediction",       # "prediction": combined-map accuracy; "coverage": observed cells only
+    "wrong_weight": 1.0,          # reward units per m² that newly became wrong
+    "collision_penalty": 1.0,     # per step with wall contact
+    "time_penalty": 0.01,         # per step
+    "coverage_goal": 0.95,        # terminate when the combined map covers this share of the reachable floor
+    "crop_size": 64,              # pixels of the egocentric map image (square)
+    "crop_resolution": 0.15,      # metres per pixel of the egocentric map image
+    "map_margin": 1.0,            # m added around the world's bounds for the agent's fixed map extent
+}
+
+#: PredictorConfig settings of the exploration envs that differ from the predictor's own defaults:
+#: a window with no corner registers on its wall ends (door jambs), so that rooms seen only
+#: through their doors along a corridor ahead are predicted. Measured: prediction-aware exploration
+#: saves 18.4 % of the travel to 85 % combined coverage on the office (seeds 0-2) and 16.7 % on
+#: generated offices (seeds 0-5) with it, 9.1 % and 23.2 % without (`pslam compare explorers`);
+#: known-pose predicted-occupied precision drops from 99.2 % / 87.6 % (office / generated) to
+#: 85.4 % / 81.3 % (`pslam eval hitrate --worlds office,gen:0-4 --predictor ends_fallback=true`).
+EXPLORE_PREDICTOR = {"ends_fallback": True}
+
+MAP_CHANNELS = ("occupied", "unknown", "predicted_occupied", "predicted_free")
+STATE_FIELDS = ("speed_mps", "yaw_rate_rps", "gyro_rps", "explored_share", "predicted_share")
+
+
+class PSlamExploreEnv(gym.Env):
+    """Exploration with P-SLAM inside: the policy sees the agent's own map, never the truth.
+
+    ## Description
+    Wraps :class:`~pslam.sim.slam_env.PSlamEnv`. Every step the simulated sensors feed the
+    P-SLAM agent (:class:`~pslam.agent.agent.PSlamAgent`: RBPF SLAM on encoders + gyro + lidar,
+    and every ``predict_every`` steps the structure predictor on the best particle's map, with
+    :data:`EXPLORE_PREDICTOR` under ``config["predictor"]``). The agent knows its start pose, so
+    its map frame is the world frame.
+
+    ## Action Space
+    As :class:`PSlamEnv`: ``Box(-1, 1, (2,), float32)``, normalised (v, ω).
+
+    ## Observation Space
+    ``Dict``:
+
+    | key | shape, dtype | meaning |
+    |---|---|---|
+    | ``map`` | (4, S, S) uint8 | egocentric crop (S = ``crop_size``, ``crop_resolution`` m/px) of the agent's map around its *estimated* pose, heading up; channels (0/255): occupied, unknown (neither observed nor predicted), predicted-occupied, predicted-free |
+    | ``state`` | (5,) float32 | estimated speed (m/s) and yaw rate (rad/s) from odometry, mean gyro (rad/s), explored share and predicted share of the map's evaluated cells |
+
+    ## Rewards (all terms in ``info["reward_terms"]``)
+    On the evaluation raster (the prediction raster, default 0.1 m), with C_t the cells whose
+    combined state (observed, else predicted) equals the ground truth and W_t the known cells that
+    disagree, over the evaluated cells (walls and the building's floor, reachable or not)::
+
+        r_t = a·|C_t \\ C_{t-1}|  −  wrong_weight · a·|W_t \\ W_{t-1}|  −  collision_penalty·[contact]  −  time_penalty
+
+    with ``a`` the cell area (m²). A correct prediction earns its cells' area without travel; a
+    wrong one costs when it is made (and a cell that flips from correct to wrong costs once).
+    With ``reward="coverage"`` C_t counts observed cells only (any state) and W_t is empty.
+
+    ## Episode End
+    Terminated when the combined map covers ``coverage_goal`` of the reachable floor;
+    truncated by ``max_episode_steps``.
+
+    ## Info
+    ``reward_terms``; ``coverage`` (combined), ``coverage_observed``, ``coverage_correct``
+    (privileged: share of the reachable floor whose combined-map state is right); ``explored_area_m2`` and
+    ``predicted_area_m2``; ``cell_hit_rate`` (of the cells predicted before they were first
+    observed, the share whose *first* predicted state matched the state first observed — a
+    prediction counts even if its hypothesis was retired before the robot got there; ``pslam eval
+    hitrate`` instead scores the prediction standing at first observation against the final map;
+    None before any) and ``cells_scored``; ``hypotheses`` (active / confirmed / retired counts) and
+    ``hypothesis_hit_rate`` (confirmed / (confirmed + retired), None before any); privileged:
+    ``pose`` (true), ``pose_estimate``, ``pose_error_m``, ``collision``.
+
+    ## Arguments
+    ``world`` as :class:`PSlamEnv` (not ``"random"`` with ``prediction_factor`` changes);
+    ``config``: overrides of :data:`EXPLORE_CONFIG`; ``render_mode``: ``"rgb_array"`` or None.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, world="office", config: dict | None = None, render_mode: str | None = None):
+        super().__init__()
+        self.cfg = cfg = merge_config(EXPLORE_CONFIG, config)
+        if cfg["reward"] not in ("prediction", "coverage"):
+            raise ValueError(f"config.reward: expected 'prediction' or 'coverage', got {cfg['reward']!r}")
+        if not (0 < cfg["coverage_goal"] <= 1):
+            raise ValueError(f"config.coverage_goal: must be in (0, 1], got {cfg['coverage_goal']!r}")
+        if int(cfg["crop_size"]) < 36:
+            raise ValueError("config.crop_size: must be >= 36 pixels (SB3's CNN needs 36x36)")
+        if cfg["sim"].get("action_mode", "velocity") != "velocity":
+            raise ValueError("config.sim.action_mode: the exploration envs take normalised (v, ω) only")
+        self.render_mode = render_mode
+        self.sim = PSlamEnv(world, config=cfg["sim"], render_mode=render_mode)
+        s = int(cfg["crop_size"])
+        self.action_space = self.sim.action_space
+        self.observation_space = spaces.Dict({
+            "map": spaces.Box(0, 255, (len(MAP_CHANNELS), s, s), np.uint8),
+            "state": spaces.Box(-50.0, 50.0, (len(STATE_FIELDS),), np.float32),
+        })
+        self.agent = None
+
+    # ------------------------------------------------------------------ setup
+    def _build_agent(self, start_pose):
+        from pslam.agent.prediction.structure_likelihood import S2Config
+        from pslam.agent.slam.motion_model import WheelParams
+        from pslam.agent.prediction.predictor import PredictorConfig
+        from pslam.agent.agent import AgentConfig, PSlamAgent
+
+        cfg, sim = self.cfg, self.sim
+        rp = sim.robot_params
+        try:
+            predictor = PredictorConfig(**{**EXPLORE_PREDICTOR, **cfg["predictor"]})
+        except TypeError as e:
+            raise ValueError(f"config.predictor: {e}") from None
+        agent_cfg = AgentConfig(particles=int(cfg["particles"]), prediction=bool(cfg["prediction"]),
+                                predict_every=int(cfg["predict_every"]),
+                                prediction_factor=int(cfg["prediction_factor"]), predictor=predictor,
+                                s2=S2Config(weight=float(cfg["s2_weight"])))
+        m = float(cfg["map_margin"])
+        xmin, ymin, xmax, ymax = sim.world.bounds
+        self.agent = PSlamAgent(WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev),
+                                sim.lidar.config.angles(), sim.lidar.config.range_max, sim.control_period,
+                                start_pose, bounds=(xmin - m, ymin - m, xmax + m, ymax + m),
+                                config=agent_cfg, rng=self.np_random)
+
+    def _build_truth(self, spec: GridSpec, start_pose) -> None:
+        """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1)."""
+        world = self.sim.world
+        occ, _ = world.occupancy_raster(spec=spec)
+        n, labels = cv2.connectedComponents((~occ).astype(np.uint8), connectivity=4)
+        border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+        outside = np.isin(labels, border[border > 0])
+        truth = np.where(occ, 1, np.where(outside, -1, 0)).astype(np.int8)
+        if (truth == 0).sum() == 0:                      # no closed building: all non-wall cells count
+            truth = np.where(occ, 1, 0).astype(np.int8)
+        self.truth = truth
+        self.evaluated = truth >= 0
+        self.reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
+                                                  start=Pose2D.from_array(start_pose))
+        self.eval_spec = spec
+        self.cell_area = spec.cell_area
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        sim_seed = int(self.np_random.integers(2 ** 31 - 1))
+        obs, info = self.sim.reset(seed=sim_seed)
+        self._build_agent(info["pose"])
+        self.agent.observe(obs)
+        observed, predicted, spec = self.agent.combined()
+        self._build_truth(spec, info["pose"])
+        shape = spec.shape
+        self._correct = np.zeros(shape, bool)
+        self._wrong = np.zeros(shape, bool)
+        self._first_pred = np.full(shape, -1, np.int8)
+        self._scored = np.zeros(shape, bool)
+        self._hits = 0
+        self._scored_n = 0
+        self._prev_odom = self.agent.odometry_pose
+        self._estimates = [self.agent.pose.copy()]
+        terms, cov = self._score(observed, predicted, collision=False)
+        return self._observation(obs, observed, predicted, self.agent.odometry_pose), \
+            self._info(info, terms, cov, observed, predicted)
+
+    def step(self, action):
+        obs, _, _, truncated, info = self.sim.step(action)
+        self.agent.observe(obs)
+        observed, predicted, _ = self.agent.combined()
+        terms, cov = self._score(observed, predicted, info["collision"])
+        odom = self.agent.odometry_pose
+        self._estimates.append(self.agent.pose.copy())
+        out = self._observation(obs, observed, predicted, odom)
+        self._prev_odom = odom
+        reward = float(sum(terms.values()))
+        terminated = bool(cov[0] >= self.cfg["coverage_goal"])
+        return out, reward, terminated, truncated, self._info(info, terms, cov, observed, predicted)
+
+    # ------------------------------------------------------------------ reward
+    def _score(self, observed, predicted, collision: bool):
+        cfg = self.cfg
+        ev = self.evaluated
+        state = np.where(observed >= 0, observed, predicted)      # the combined map
+        if cfg["reward"] == "prediction":
+            correct = ev & (state == self.truth)
+            wrong = ev & (state >= 0) & (state != self.truth)
+        else:
+            correct = ev & (observed >= 0)
+            wrong = np.zeros_like(correct)
+        new_correct = int(np.count_nonzero(correct & ~self._correct))
+        new_wrong = int(np.count_nonzero(wrong & ~self._wrong))
+        self._correct, self._wrong = correct, wrong
+        # cell hit rate: the first predicted state of a cell, scored when the cell is first observed
+        fresh = (predicted >= 0) & (self._first_pred < 0) & (observed < 0)
+        self._first_pred[fresh] = predicted[fresh]
+        now = (observed >= 0) & (self._first_pred >= 0) & ~self._scored
+        if now.any():
+            self._hits += int(np.count_nonzero(observed[now] == self._first_pred[now]))
+            self._scored_n += int(np.count_nonzero(now))
+            self._scored |= now
+        n_reach = max(1, int(self.reachable.sum()))
+        cov = (float(np.count_nonzero((state >= 0) & self.reachable)) / n_reach,
+               float(np.count_nonzero((observed >= 0) & self.reachable)) / n_reach,
+               float(np.count_nonzero((state == self.truth) & self.reachable)) / n_reach)
+        terms = {
+            "correct": self.cell_area * new_correct,
+            "wrong": -cfg["wrong_weight"] * self.cell_area * new_wrong,
+            "collision": -cfg["collision_penalty"] if collision else 0.0,
+            "time": -cfg["time_penalty"],
+        }
+        return terms, cov
+
+    # ------------------------------------------------------------------ observation
+    def _observation(self, obs, observed, predicted, odom) -> dict:
+        s = int(self.cfg["crop_size"])
+        layers = np.stack([observed == 1, (observed < 0) & (predicted < 0),
+                           (observed < 0) & (predicted == 1), (observed < 0) & (predicted == 0)], -1)
+        img = layers.astype(np.uint8) * 255
+        x, y, th = (float(v) for v in self.agent.pose)
+        spec = self.eval_spec
+        res_c, res_m = float(self.cfg["crop_resolution"]), spec.resolution
+        c, sn = math.cos(th), math.sin(th)
+        k = res_c / res_m
+        cu = cv = (s - 1) / 2.0
+        # output pixel (u, v) -> robot frame (forward = up, left = -u) -> world -> map pixel (col, row)
+        # x_r = (cv - v)·res_c, y_r = (cu - u)·res_c ; X = x + c·x_r - sn·y_r ; Y = y + sn·x_r + c·y_r
+        a_u, a_v = sn * k, -c * k            # d col / du, d col / dv
+        b_u, b_v = -c * k, -sn * k           # d row / du, d row / dv
+        col_r, row_r = spec.world_to_pixel(np.array([x, y]))   # the robot's pixel in the map image
+        col0 = col_r - a_u * cu - a_v * cv
+        row0 = row_r - b_u * cu - b_v * cv
+        M = np.array([[a_u, a_v, col0], [b_u, b_v, row0]], np.float64)
+        crop = cv2.warpAffine(img, M, (s, s), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 255, 0, 0))
+        dx, dy = odom[0] - self._prev_odom[0], odom[1] - self._prev_odom[1]
+        dt = self.sim.control_period
+        ds = dx * math.cos(self._prev_odom[2]) + dy * math.sin(self._prev_odom[2])
+        dth = (odom[2] - self._prev_odom[2] + math.pi) % (2 * math.pi) - math.pi
+        ev = max(1, int(self.evaluated.sum()))
+        state = np.array([ds / dt, dth / dt, float(np.mean(obs["gyro"])),
+                          np.count_nonzero((observed >= 0) & self.evaluated) / ev,
+                          np.count_nonzero((observed < 0) & (predicted >= 0) & self.evaluated) / ev],
+                         np.float32)
+        return {"map": np.ascontiguousarray(crop.transpose(2, 0, 1)), "state": np.clip(state, -50, 50)}
+
+    def _info(self, sim_info, terms, cov, observed, predicted) -> dict:
+        counts = self.agent.predictor.layer.counts() if self.agent.predictor is not None else \
+            {"active": 0, "confirmed": 0, "retired": 0}
+        decided = counts.get("confirmed", 0) + counts.get("retired", 0)
+        est = self.agent.pose
+        a = self.cell_area
+        return {
+            "reward_terms": terms,
+            "coverage": cov[0], "coverage_observed": cov[1], "coverage_correct": cov[2],
+            "explored_area_m2": a * float(np.count_nonzero(observed >= 0)),
+            "predicted_area_m2": a * float(np.count_nonzero((observed < 0) & (predicted >= 0))),
+            "cell_hit_rate": self._hits / self._scored_n if self._scored_n else None,
+            "cells_scored": self._scored_n,
+            "hypotheses": counts,
+            "hypothesis_hit_rate": counts.get("confirmed", 0) / decided if decided else None,
+            "pose": sim_info["pose"], "pose_estimate": est,
+            "pose_error_m": float(np.hypot(*(est[:2] - sim_info["pose"][:2]))),
+            "collision": sim_info["collision"],
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def map_image(self, height: int) -> np.ndarray:
+        """The agent's combined map (RGB, north up, ``height`` pixels tall) with its estimated
+        trajectory; colours as :func:`pslam.eval.visualize.map_image`."""
+        from pslam.eval.visualize import map_image
+
+        observed, predicted, spec = self.agent.combined()
+        traj = np.asarray(self._estimates)[:, :2]
+        return map_image(observed, predicted, spec, scale=height / observed.shape[0],
+                         trajectories={"estimate": (traj, (40, 90, 220))})
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        left = self.sim.render()
+        return np.hstack([left, self.map_image(left.shape[0])])
+
+    def close(self):
+        self.sim.close()

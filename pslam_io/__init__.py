@@ -1,1 +1,0 @@
-"""File formats: ROS map_server maps, CARMEN logs, TUM trajectories."""
