@@ -13,7 +13,6 @@ import functools
 import time
 
 import gymnasium as gym
-import numpy as np
 
 import pslam  # noqa: F401  (registers the environments)
 from pslam.agent.navigation.exploration import FrontierExplorer

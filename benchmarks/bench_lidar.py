@@ -23,8 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pslam.core.geometry import Pose2D, point_segment_distance  # noqa: E402
-from pslam.sim.lidar import (Lidar, LidarConfig, RayCaster, pymunk_reference_scan,  # noqa: E402
-                                 pymunk_space_from_segments)
+from pslam.sim.lidar import Lidar, LidarConfig, RayCaster, pymunk_reference_scan, pymunk_space_from_segments  # noqa: E402
 
 W, H = 30.0, 20.0
 

@@ -22,8 +22,8 @@ import time
 
 import numpy as np
 
-from pslam.eval.hitrate import EvalConfig, carmen_run, evaluate_run, exactness_study, simulate_run
 from pslam.agent.prediction.predictor import PredictorConfig
+from pslam.eval.hitrate import EvalConfig, carmen_run, evaluate_run, exactness_study, simulate_run
 
 
 def _report(name, res, every):

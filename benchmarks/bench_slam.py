@@ -41,11 +41,10 @@ def _rss_mb() -> float:
 
 
 def run_one(log_name: str, particles: int, seed: int, grow: bool, side: float = 60.0) -> dict:
-    import numpy as np
 
-    from pslam.eval.metrics import trajectory_scores
     from pslam.agent.slam.occupancy_grid import GridConfig
     from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+    from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum

@@ -16,7 +16,7 @@ class SegmentWorld:
         self.seg = np.asarray(segments, np.float64).reshape(-1, 4)
 
     @classmethod
-    def box_rooms(cls) -> "SegmentWorld":
+    def box_rooms(cls) -> SegmentWorld:
         """A 12 m x 8 m hall split by a wall with a door, plus a few boxes and a pillar: enough
         structure for scan matching along a loop."""
         segs = []

@@ -22,9 +22,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
 from pslam.agent.prediction.structure_likelihood import HypothesisMeasurementModel, S2Config
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
-from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
 from pslam.core.geometry import GridSpec
 

@@ -14,12 +14,11 @@ every episode of both explorers reached the level).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from pslam.cli.main import predictor_overrides, write_outputs
-
 import numpy as np
+
+from pslam.cli.main import predictor_overrides, write_outputs
 
 
 def register(sub) -> None:
@@ -77,8 +76,8 @@ def run_compare_explorers(args) -> int:
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
-    from pslam.eval.episodes import run_exploration, summarize
     from pslam.cli.main import CommandError
+    from pslam.eval.episodes import run_exploration, summarize
 
     overrides = predictor_overrides(args.predictor)
     out = Path(args.out)

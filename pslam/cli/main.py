@@ -93,8 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from gymnasium.error import Error as GymError
 
-    from pslam.sim.world.world import WorldFileError
     from pslam.io.rosmap import MapFileError
+    from pslam.sim.world.world import WorldFileError
 
     try:
         return int(args.handler(args) or 0)

@@ -25,13 +25,12 @@ LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
 
 
 def _dataset(name: str) -> Path:
-    here = Path(__file__).resolve().parents[1]
-    for base in (Path.cwd() / ".." / "shared", here / ".." / "shared", Path("/work/shared")):
-        p = base / "datasets" / "carmen" / name
-        if p.is_file():
-            return p
     from pslam.cli.main import CommandError
-    raise CommandError(f"data set {name} not found under ../shared/datasets/carmen")
+    from pslam.io.datasets import find_dataset
+    try:
+        return find_dataset(name)
+    except FileNotFoundError as e:
+        raise CommandError(str(e)) from None
 
 
 def expand_sources(spec: str) -> list[str]:
@@ -64,8 +63,8 @@ def is_log(source: str) -> bool:
 
 def load_source(source: str, args, progress=None):
     """:class:`~pslam.eval.hitrate.RunData` for one source (see the module docstring)."""
-    from pslam.eval.hitrate import carmen_run, simulate_run
     from pslam.cli.main import CommandError
+    from pslam.eval.hitrate import carmen_run, simulate_run
 
     if is_log(source):
         path = _dataset("intel-corrected.log.gz") if source == "intel" else Path(source)
@@ -83,9 +82,9 @@ def load_source(source: str, args, progress=None):
 
 
 def _eval_config(args, log: bool, psi: float | None = None):
-    from pslam.eval.hitrate import EvalConfig
     from pslam.agent.prediction.predictor import PredictorConfig
     from pslam.cli.main import CommandError, predictor_overrides
+    from pslam.eval.hitrate import EvalConfig
 
     pc = PredictorConfig()
     over = {}
@@ -196,6 +195,7 @@ def _clean(o):
 
 def run_predict(args) -> int:
     import cv2
+
     from pslam.eval.hitrate import render_overlay, table_header, table_row
 
     res = _evaluate(args.source, args)
@@ -238,8 +238,8 @@ def run_eval_hitrate(args) -> int:
 
 
 def run_eval_threshold(args) -> int:
-    from pslam.eval.hitrate import pooled, table_header, table_row
     from pslam.cli.main import CommandError
+    from pslam.eval.hitrate import pooled, table_header, table_row
 
     try:
         values = [float(v) for v in args.values.split(",") if v.strip()]
@@ -265,8 +265,8 @@ def run_eval_threshold(args) -> int:
 def run_eval_exactness(args) -> int:
     from tqdm import tqdm
 
-    from pslam.eval.hitrate import exactness_study
     from pslam.cli.main import CommandError
+    from pslam.eval.hitrate import exactness_study
 
     if args.targets < 1 or args.subcell < 1 or not args.rot_step > 0:
         raise CommandError("--targets and --subcell must be >= 1 and --rot-step > 0")

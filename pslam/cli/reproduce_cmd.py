@@ -56,10 +56,10 @@ def run_reproduce(args) -> int:
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
+    from pslam.cli.main import CommandError, predictor_overrides
     from pslam.eval.episodes import run_exploration
     from pslam.eval.metrics import ate
     from pslam.eval.visualize import PRED_FREE, PRED_OCC, legend, map_image
-    from pslam.cli.main import CommandError, predictor_overrides
     from pslam.io.rosmap import write_ros_map
     from pslam.io.tum import write_tum
 

@@ -30,8 +30,8 @@ def register(sub) -> None:
 def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> int:
     """Number of estimate timestamps associated with the reference; a :class:`CommandError` when
     fewer than half are (a reference of another log, or another clock)."""
-    from pslam.eval.metrics import associate
     from pslam.cli.main import CommandError
+    from pslam.eval.metrics import associate
 
     n_ok = len(associate(t_est, t_ref, max_dt)[0])
     if n_ok < 0.5 * len(t_est):
@@ -41,8 +41,8 @@ def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_
 
 
 def run_score(args) -> int:
-    from pslam.eval.metrics import trajectory_scores
     from pslam.cli.main import CommandError
+    from pslam.eval.metrics import trajectory_scores
     from pslam.io.tum import read_tum
 
     if not args.delta > 0:

@@ -41,7 +41,7 @@ class Pose2D:
         object.__setattr__(self, "theta", float(wrap_angle(self.theta)))
 
     @classmethod
-    def from_array(cls, a) -> "Pose2D":
+    def from_array(cls, a) -> Pose2D:
         """Build from a length-3 sequence ``(x, y, theta)``."""
         x, y, th = (float(v) for v in a)
         return cls(x, y, th)
@@ -50,19 +50,19 @@ class Pose2D:
         """``np.array([x, y, theta])`` (float64)."""
         return np.array([self.x, self.y, self.theta])
 
-    def compose(self, other: "Pose2D") -> "Pose2D":
+    def compose(self, other: Pose2D) -> Pose2D:
         """SE(2) product ``self ⊕ other``."""
         c, s = np.cos(self.theta), np.sin(self.theta)
         return Pose2D(self.x + c * other.x - s * other.y,
                       self.y + s * other.x + c * other.y,
                       self.theta + other.theta)
 
-    def inverse(self) -> "Pose2D":
+    def inverse(self) -> Pose2D:
         """SE(2) inverse, so that ``p.compose(p.inverse())`` is the identity."""
         c, s = np.cos(self.theta), np.sin(self.theta)
         return Pose2D(-c * self.x - s * self.y, s * self.x - c * self.y, -self.theta)
 
-    def relative_to(self, base: "Pose2D") -> "Pose2D":
+    def relative_to(self, base: Pose2D) -> Pose2D:
         """This pose expressed in ``base``'s frame (``base⁻¹ ⊕ self``)."""
         return base.inverse().compose(self)
 
@@ -75,7 +75,7 @@ class Pose2D:
         out[..., 1] = self.y + s * p[..., 0] + c * p[..., 1]
         return out
 
-    def distance_to(self, other: "Pose2D") -> float:
+    def distance_to(self, other: Pose2D) -> float:
         """Euclidean distance between the two positions (metres)."""
         return float(np.hypot(self.x - other.x, self.y - other.y))
 
@@ -112,7 +112,7 @@ class GridSpec:
 
     @classmethod
     def covering(cls, xmin: float, ymin: float, xmax: float, ymax: float,
-                 resolution: float, margin: float = 0.0) -> "GridSpec":
+                 resolution: float, margin: float = 0.0) -> GridSpec:
         """The smallest grid of ``resolution`` cells covering the box plus ``margin`` metres."""
         if not resolution > 0:
             raise ValueError(f"resolution must be > 0 m, got {resolution!r}")

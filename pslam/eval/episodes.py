@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pslam.agent.navigation.exploration import ExplorerConfig, FrontierExplorer, trusted_prediction_mask
-from pslam.eval.metrics import ate
 from pslam.agent.navigation.planning import PathFollower, PlannerConfig
+from pslam.eval.metrics import ate
 
 EXPLORERS = ("frontier", "prediction-aware", "route")
 

@@ -27,17 +27,16 @@ Metrics (:func:`score`), all on the prediction raster:
 """
 from __future__ import annotations
 
-import gzip
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from pslam.core.geometry import GridSpec
 from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam.core.geometry import GridSpec
 
 
 # ====================================================================== runs

@@ -93,11 +93,10 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     The map frame is the true start pose (both SLAM and dead reckoning start there), so no
     alignment is needed for the metrics.
     """
+    from pslam.agent.agent import AgentConfig, PSlamAgent
+    from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
     from pslam.sim.drivers import WaypointFollower
     from pslam.sim.slam_env import PSlamEnv
-
-    from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
-    from pslam.agent.agent import AgentConfig, PSlamAgent
 
     env = PSlamEnv(world, config=sim_config or {})
     obs, info = env.reset(seed=seed)

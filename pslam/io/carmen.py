@@ -179,7 +179,7 @@ def _open_text(path: Path):
         magic = f.read(2)
     if magic == b"\x1f\x8b":
         return gzip.open(path, "rt", errors="replace")
-    return open(path, "rt", errors="replace")
+    return open(path, errors="replace")
 
 
 def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None,

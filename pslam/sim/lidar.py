@@ -395,7 +395,7 @@ class RayCaster:
         self._cell_seg = cell_seg.reshape(-1)  # flat [x1, y1, ex, ey] * K: cheaper indexing in the kernel
 
     @classmethod
-    def from_world(cls, world, cell_size: float | None = None) -> "RayCaster":
+    def from_world(cls, world, cell_size: float | None = None) -> RayCaster:
         """A caster over ``world.segments()`` with ``world.segment_colors()``."""
         return cls(world.segments(), world.segment_colors(), cell_size=cell_size)
 

@@ -10,13 +10,13 @@ import numpy as np
 from gymnasium import spaces
 
 from pslam.core.geometry import Pose2D
-from pslam.sim.render import TopDownRenderer
 from pslam.sim.coverage import CoverageMap
 from pslam.sim.lidar import Lidar, LidarConfig, RayCaster
+from pslam.sim.render import TopDownRenderer
 from pslam.sim.robot import DiffDriveRobot, RobotParams, build_space
 from pslam.sim.sensors import EncoderParams, Gyro, GyroParams, WheelEncoders
-from pslam.sim.world.world import World, WorldFileError
 from pslam.sim.world.loading import load_world
+from pslam.sim.world.world import World, WorldFileError
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamEnv`).
 DEFAULT_CONFIG: dict[str, Any] = {

@@ -3,7 +3,6 @@ accuracy of its combined (observed ∪ predicted) map."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any
 
 import cv2
@@ -11,8 +10,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pslam.sim.slam_env import PSlamEnv, merge_config
 from pslam.core.geometry import GridSpec, Pose2D
+from pslam.sim.slam_env import PSlamEnv, merge_config
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
 EXPLORE_CONFIG: dict[str, Any] = {
@@ -126,10 +125,10 @@ class PSlamExploreEnv(gym.Env):
 
     # ------------------------------------------------------------------ setup
     def _build_agent(self, start_pose):
+        from pslam.agent.agent import AgentConfig, PSlamAgent
+        from pslam.agent.prediction.predictor import PredictorConfig
         from pslam.agent.prediction.structure_likelihood import S2Config
         from pslam.agent.slam.motion_model import WheelParams
-        from pslam.agent.prediction.predictor import PredictorConfig
-        from pslam.agent.agent import AgentConfig, PSlamAgent
 
         cfg, sim = self.cfg, self.sim
         rp = sim.robot_params

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pslam.agent.prediction.frontier import find_frontiers
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam.agent.prediction.frontier import find_frontiers
 from pslam.core.geometry import GridSpec
 
 

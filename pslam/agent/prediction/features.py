@@ -98,7 +98,7 @@ class Lines:
         return len(self.angle)
 
     @classmethod
-    def empty(cls) -> "Lines":
+    def empty(cls) -> Lines:
         z = np.zeros((0, 2))
         return cls(z, z.copy(), np.zeros(0), np.zeros(0), np.zeros(0, np.int64))
 
@@ -126,10 +126,10 @@ class Corners:
         return len(self.opening)
 
     @classmethod
-    def empty(cls) -> "Corners":
+    def empty(cls) -> Corners:
         return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2), np.int64))
 
-    def subset(self, mask) -> "Corners":
+    def subset(self, mask) -> Corners:
         return Corners(self.xy[mask], self.phi[mask], self.opening[mask], self.lines[mask])
 
 

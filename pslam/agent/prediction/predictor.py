@@ -38,12 +38,12 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from pslam.core.geometry import GridSpec
 from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
 from pslam.agent.prediction.similarity import crop_window, near_occupied, sample_transformed
+from pslam.core.geometry import GridSpec
 
 
 def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: tuple[int, int] = (0, 0)):

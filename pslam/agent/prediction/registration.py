@@ -35,10 +35,19 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pslam.core.geometry import GridSpec
 from pslam.agent.prediction.features import Corners
-from pslam.agent.prediction.similarity import (GAIN_, JC_, JS_, OVERLAP_, crop_window, near_occupied, psi_from_counts,
-                         psi_tolerant_from_counts, score_transforms)
+from pslam.agent.prediction.similarity import (
+    GAIN_,
+    JC_,
+    JS_,
+    OVERLAP_,
+    crop_window,
+    near_occupied,
+    psi_from_counts,
+    psi_tolerant_from_counts,
+    score_transforms,
+)
+from pslam.core.geometry import GridSpec
 
 
 @dataclass(frozen=True)
@@ -62,7 +71,7 @@ class RigidTransform:
         return np.stack([c * xy[..., 0] - s * xy[..., 1] + self.tx,
                          s * xy[..., 0] + c * xy[..., 1] + self.ty], -1)
 
-    def inverse(self) -> "RigidTransform":
+    def inverse(self) -> RigidTransform:
         c, s = math.cos(self.theta), math.sin(self.theta)
         return RigidTransform(-self.theta, -(c * self.tx + s * self.ty), -(-s * self.tx + c * self.ty))
 

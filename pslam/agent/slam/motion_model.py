@@ -64,7 +64,7 @@ def odometry_increment(prev, cur) -> tuple[float, float, float]:
     return rot1, trans, rot2
 
 
-def noise_sds(rot1: float, trans: float, rot2: float, cfg: "MotionConfig") -> tuple[float, float, float]:
+def noise_sds(rot1: float, trans: float, rot2: float, cfg: MotionConfig) -> tuple[float, float, float]:
     """Standard deviations of (rot1, trans, rot2). For a translation below ``min_trans_for_rot1``
     the direction of motion is meaningless, so the whole turn is counted as ``rot2`` (else a jitter
     of a few mm would produce huge rot1/rot2 noise)."""

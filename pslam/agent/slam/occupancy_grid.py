@@ -481,7 +481,7 @@ class MapStore:
             self.free_stack[top:top + len(dead)] = dead
             self.free_top[0] = top + len(dead)
 
-    def new_grid(self) -> "OccupancyGrid":
+    def new_grid(self) -> OccupancyGrid:
         return OccupancyGrid(self)
 
 
@@ -524,7 +524,7 @@ class OccupancyGrid:
             self._table, self._off = nt, (s.off_r, s.off_c)
         return self._table
 
-    def copy(self) -> "OccupancyGrid":
+    def copy(self) -> OccupancyGrid:
         """A copy sharing every tile with this grid until either is written."""
         t = self.table.copy()
         self.store._retain(t)

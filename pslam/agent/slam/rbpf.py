@@ -46,19 +46,24 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from pslam.core.geometry import wrap_angle
-
 from pslam.agent.slam.measurement_model import LikelihoodField, MeasurementConfig, scan_points
-from pslam.agent.slam.motion_model import (MotionConfig, _relative, apply_increment, motion_covariance, odometry_increment,
-                           sample_motion)
+from pslam.agent.slam.motion_model import (
+    MotionConfig,
+    _relative,
+    apply_increment,
+    motion_covariance,
+    odometry_increment,
+    sample_motion,
+)
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
 from pslam.agent.slam.resampling import RESAMPLERS, effective_sample_size, normalize_log_weights
 from pslam.agent.slam.scan_matching import MatcherConfig, ScanMatcher
 from pslam.agent.slam.texture import TextureMap
+from pslam.core.geometry import wrap_angle
 
 
 @dataclass(frozen=True)

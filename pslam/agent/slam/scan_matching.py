@@ -16,7 +16,6 @@ and rotations, scored with the log-likelihood) restarts LM from the best cell.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

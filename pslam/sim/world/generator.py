@@ -29,15 +29,15 @@ import argparse
 import colorsys
 import math
 import textwrap
-from dataclasses import dataclass, field, fields
+from collections.abc import Callable
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
 from pslam.core.geometry import Pose2D, point_segment_distance
-from pslam.sim.world.world import Wall, World, segment_segment_distance
 from pslam.sim.world.loading import WORLDS_DIR
+from pslam.sim.world.world import Wall, World, segment_segment_distance
 
 CORRIDOR_COLOR = (128, 128, 128)
 EXTERIOR_COLOR = (90, 90, 90)
@@ -437,7 +437,7 @@ def _room_visit(room: Space, door, segs: np.ndarray, step: float = 0.1) -> list[
     return pts
 
 
-def tour_route(layout: "OfficeLayout", start=None) -> np.ndarray:
+def tour_route(layout: OfficeLayout, start=None) -> np.ndarray:
     """A closed route ``(W, 2)`` from ``start`` (default: the world's) through every reachable room.
 
     It follows the centre line of the start's corridor in increasing along-corridor order of
@@ -559,7 +559,7 @@ class OfficeParams:
                 setattr(self, f.name, (v, v))  # a single value fixes the range
         self.validate()
 
-    def validate(self) -> "OfficeParams":
+    def validate(self) -> OfficeParams:
         """Raise ``ValueError`` naming the offending field."""
         def fail(name, msg):
             raise ValueError(f"OfficeParams.{name}: {msg}, got {getattr(self, name)!r}")

@@ -188,7 +188,7 @@ class World:
         return floor & (dist <= radius * math.sqrt(2.0) + spec.resolution), spec
 
     # ------------------------------------------------------------------ validation
-    def validate(self, clearance: float = DEFAULT_CLEARANCE) -> "World":
+    def validate(self, clearance: float = DEFAULT_CLEARANCE) -> World:
         """Check the world's consistency; raise :class:`WorldFileError` naming the field.
 
         Checks: bounds ordered and finite; every wall has ≥ 2 finite points and no zero-length

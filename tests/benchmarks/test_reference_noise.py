@@ -8,7 +8,7 @@ import pytest
 
 from synthetic import SegmentWorld
 
-_path = Path(__file__).resolve().parents[1] / "benchmarks" / "reference_noise.py"
+_path = Path(__file__).resolve().parents[2] / "benchmarks" / "reference_noise.py"
 _spec = importlib.util.spec_from_file_location("reference_noise", _path)
 rn = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(rn)

@@ -4,8 +4,14 @@ import math
 import numpy as np
 import pytest
 
-from pslam.agent.slam.motion_model import (EncoderGyroOdometry, MotionConfig, WheelParams, motion_covariance,
-                                      odometry_increment, sample_motion)
+from pslam.agent.slam.motion_model import (
+    EncoderGyroOdometry,
+    MotionConfig,
+    WheelParams,
+    motion_covariance,
+    odometry_increment,
+    sample_motion,
+)
 
 NOISELESS = MotionConfig(alphas=(0.0, 0.0, 0.0, 0.0), min_sd_xy=0.0, min_sd_theta=0.0)
 

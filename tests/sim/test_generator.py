@@ -2,8 +2,7 @@
 import numpy as np
 import pytest
 
-from pslam.sim.world.generator import (CORRIDOR_COLOR, OfficeParams, generate_office, generate_office_layout,
-                                       main)
+from pslam.sim.world.generator import CORRIDOR_COLOR, OfficeParams, generate_office, generate_office_layout, main
 from pslam.sim.world.loading import load_world
 
 CLEARANCE = 0.27

@@ -4,10 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from pslam.eval.hitrate import HitRecorder, pooled, score, table_row
 from pslam.agent.prediction.hypothesis import HypothesisLayer
 from pslam.agent.prediction.registration import RigidTransform
 from pslam.core.geometry import GridSpec
+from pslam.eval.hitrate import HitRecorder, pooled, score, table_row
 
 SPEC = GridSpec(0.1, 0.0, 0.0, 10, 10)
 

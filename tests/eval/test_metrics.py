@@ -1,13 +1,10 @@
 """Trajectory / map metrics; the dead-reckoning table of the data sets' README."""
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pslam.eval.metrics import associate, ate, map_scores, rpe, trajectory_scores
 from pslam.core.geometry import GridSpec
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
+from pslam.eval.metrics import associate, ate, map_scores, rpe, trajectory_scores
 
 
 def test_ate_rpe_on_known_errors():
@@ -49,13 +46,12 @@ def test_map_scores():
     assert map_scores(est_f, fine, gt, spec).iou == 1.0
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
 @pytest.mark.parametrize("name,expect", [("intel", (9.24, 0.047, 2.28)),
                                          ("freiburg-079", (21.98, 0.044, 3.38))])
-def test_dead_reckoning_matches_readme(name, expect):
+def test_dead_reckoning_matches_readme(name, expect, carmen_dir):
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum
-    log = read_carmen(SHARED / f"{name}-noisy.log.gz")
-    ref = read_tum(SHARED / f"{name}-ref.tum")
+    log = read_carmen(carmen_dir / f"{name}-noisy.log.gz")
+    ref = read_tum(carmen_dir / f"{name}-ref.tum")
     s = trajectory_scores(log.scan_timestamps(), log.scan_odometry(), ref.timestamps, ref.poses)
     assert (round(s.ate_m, 2), round(s.rpe_trans_m, 3), round(s.rpe_rot_deg, 2)) == expect

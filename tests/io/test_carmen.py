@@ -2,7 +2,6 @@
 import gzip
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,12 +101,10 @@ def test_tum_round_trip(tmp_path):
         read_tum(tmp_path / "bad.tum")
 
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
-def test_real_logs_parse():
-    log = read_carmen(SHARED / "intel-noisy.log.gz")
+def test_real_logs_parse(carmen_dir):
+    log = read_carmen(carmen_dir / "intel-noisy.log.gz")
     assert len(log.scans) == 910 and len(log.scans[0].ranges) == 180 and not log.malformed
-    ref = read_tum(SHARED / "intel-ref.tum")
+    ref = read_tum(carmen_dir / "intel-ref.tum")
     assert np.array_equal(log.scan_timestamps(), ref.timestamps)

@@ -6,10 +6,22 @@ import numpy as np
 import pytest
 
 from pslam.agent.prediction.features import extract_features
-from pslam.agent.prediction.registration import (RegistrationConfig, RigidTransform, brute_force_search,
-                                      candidate_transforms, register, window_centre)
-from pslam.agent.prediction.similarity import (crop_window, dice, dice_counts, psi_from_counts, sample_transformed,
-                                    score_transforms)
+from pslam.agent.prediction.registration import (
+    RegistrationConfig,
+    RigidTransform,
+    brute_force_search,
+    candidate_transforms,
+    register,
+    window_centre,
+)
+from pslam.agent.prediction.similarity import (
+    crop_window,
+    dice,
+    dice_counts,
+    psi_from_counts,
+    sample_transformed,
+    score_transforms,
+)
 from pslam.core.geometry import GridSpec
 
 # a room with a door and an inner partition (cell coordinates)

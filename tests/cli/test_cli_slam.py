@@ -1,11 +1,8 @@
 """``pslam slam`` end to end (short runs) and the simulator mode."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
 
 
 def _main(argv):
@@ -13,11 +10,10 @@ def _main(argv):
     return main(argv)
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
-def test_slam_cli_on_log(tmp_path):
+def test_slam_cli_on_log(tmp_path, carmen_dir):
     out = tmp_path / "o"
-    rc = _main(["slam", str(SHARED / "intel-noisy.log.gz"), "--particles", "5", "--out", str(out),
-                "--ref", str(SHARED / "intel-ref.tum"), "--max-scans", "40", "--seed", "2"])
+    rc = _main(["slam", str(carmen_dir / "intel-noisy.log.gz"), "--particles", "5", "--out", str(out),
+                "--ref", str(carmen_dir / "intel-ref.tum"), "--max-scans", "40", "--seed", "2"])
     assert rc == 0
     for f in ("trajectory.tum", "trajectory_online.tum", "odometry.tum", "map.png", "map.yaml",
               "map.pgm", "trajectory.png", "metrics.json"):
@@ -33,25 +29,23 @@ def test_slam_cli_on_log(tmp_path):
     assert len(read_tum(out / "trajectory.tum")) == 40
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
-def test_slam_cli_refuses_the_reference_of_another_log(tmp_path, capsys):
-    rc = _main(["slam", str(SHARED / "intel-noisy.log.gz"), "--out", str(tmp_path / "o"), "--max-scans", "20",
-                "--ref", str(SHARED / "freiburg-079-ref.tum")])
+def test_slam_cli_refuses_the_reference_of_another_log(tmp_path, capsys, carmen_dir):
+    rc = _main(["slam", str(carmen_dir / "intel-noisy.log.gz"), "--out", str(tmp_path / "o"), "--max-scans", "20",
+                "--ref", str(carmen_dir / "freiburg-079-ref.tum")])
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "reference of another log" in err[0]
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
-def test_score_reproduces_the_data_sets_dead_reckoning_row(capsys):
+def test_score_reproduces_the_data_sets_dead_reckoning_row(capsys, carmen_dir):
     """``pslam score LOG REF`` scores the log's odometry: the data sets' README gives intel-noisy
     dead reckoning ATE 9.24 m, RPE 0.047 m / 2.28 deg."""
-    assert _main(["score", str(SHARED / "intel-noisy.log.gz"), str(SHARED / "intel-ref.tum")]) == 0
+    assert _main(["score", str(carmen_dir / "intel-noisy.log.gz"), str(carmen_dir / "intel-ref.tum")]) == 0
     m = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert m["kind"] == "log odometry" and m["pairs"] == 902
     assert (round(m["ate_m"], 2), round(m["rpe_trans_m"], 3), round(m["rpe_rot_deg"], 2)) == (9.24, 0.047, 2.28)
-    assert _main(["score", str(SHARED / "intel-noisy.log.gz"), str(SHARED / "freiburg-079-ref.tum")]) == 2
+    assert _main(["score", str(carmen_dir / "intel-noisy.log.gz"), str(carmen_dir / "freiburg-079-ref.tum")]) == 2
     assert "reference of another log" in capsys.readouterr().err
 
 
@@ -69,8 +63,8 @@ def test_sim_slam_beats_dead_reckoning():
     """Simulated office route (1000 steps = 100 s, a stronger gyro bias and wheel-scale error than
     the defaults so that the drift is clear in a short run). Measured: ATE 0.04 m vs 0.45 m."""
     pytest.importorskip("pslam.sim.slam_env")
-    from pslam.eval.metrics import map_scores, trajectory_scores
     from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.metrics import map_scores, trajectory_scores
     from pslam.eval.runs import run_sim
     sim = {"gyro": {"initial_bias_std": 0.003}, "encoder": {"scale_error_std": 0.01}}
     r = run_sim("office", RBPFConfig(n_particles=10), seed=0, max_steps=1000, sim_config=sim)

@@ -1,10 +1,9 @@
 """Planner and path follower on ground-truth rasters."""
 import numpy as np
-import pytest
 
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
-from pslam.sim.slam_env import PSlamEnv
 from pslam.core.geometry import GridSpec
+from pslam.sim.slam_env import PSlamEnv
 from pslam.sim.world.loading import load_world
 
 

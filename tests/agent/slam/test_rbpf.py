@@ -1,15 +1,11 @@
 """End-to-end SLAM: synthetic world (beats dead reckoning, map matches), determinism, intel excerpt."""
-from pathlib import Path
 
 import numpy as np
-import pytest
 
-from pslam.eval.metrics import map_scores, trajectory_scores
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
-from synthetic import SegmentWorld, loop_route
 from pslam.core.geometry import Pose2D
-
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "carmen"
+from pslam.eval.metrics import map_scores, trajectory_scores
+from synthetic import SegmentWorld, loop_route
 
 
 def _synthetic_run(seed=0, n_steps=300):
@@ -75,15 +71,14 @@ def test_resampling_shares_maps():
     assert np.allclose(slam.poses, slam.poses[0])
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason=f"data sets not found at {SHARED}")
-def test_intel_excerpt_bounded_error():
+def test_intel_excerpt_bounded_error(carmen_dir):
     """First 250 scans of intel-noisy, 30 particles (measured with seed 0: ATE 0.095 m, RPE 0.020 m /
     0.36 deg; dead reckoning: ATE ~6 m, RPE 0.04 m / 2.2 deg)."""
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum
-    log = read_carmen(SHARED / "intel-noisy.log.gz", max_scans=250)
-    ref = read_tum(SHARED / "intel-ref.tum")
+    log = read_carmen(carmen_dir / "intel-noisy.log.gz", max_scans=250)
+    ref = read_tum(carmen_dir / "intel-ref.tum")
     r = run_log(log, RBPFConfig(n_particles=30), seed=0)
     s = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
     assert s.pairs == 250

@@ -5,7 +5,13 @@ import cv2
 import numpy as np
 import pytest
 
-from pslam.agent.prediction.features import FeatureParams, cells_to_world, extract_corners, extract_features, extract_lines
+from pslam.agent.prediction.features import (
+    FeatureParams,
+    cells_to_world,
+    extract_corners,
+    extract_features,
+    extract_lines,
+)
 from pslam.core.geometry import GridSpec
 
 

@@ -1,7 +1,6 @@
 """Frontier exploration on a map built with known poses (the SLAM-driven version lives in the
 exploration environment)."""
 import numpy as np
-import pytest
 
 from pslam.agent.navigation.exploration import FrontierExplorer
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore

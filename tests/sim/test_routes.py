@@ -6,10 +6,9 @@ import yaml
 
 from pslam.sim.drivers import WaypointFollower
 from pslam.sim.slam_env import PSlamEnv
-from pslam.sim.world.generator import (ROUTE_CLEARANCE, generate_office_layout, l_corridor_layout,
-                                       office_layout)
-from pslam.sim.world.world import WorldFileError, segment_segment_distance, world_from_dict
+from pslam.sim.world.generator import ROUTE_CLEARANCE, generate_office_layout, l_corridor_layout, office_layout
 from pslam.sim.world.loading import load_world
+from pslam.sim.world.world import WorldFileError, segment_segment_distance, world_from_dict
 
 # a 10 m x 6 m box with a wall x = 5 from the floor up to y = 4 (pass above it)
 BOX = {

@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from pslam.core.geometry import Pose2D
-from pslam.sim.lidar import (U_EPS, Lidar, LidarConfig, LidarScan, RayCaster, pymunk_reference_scan,
-                                 pymunk_space_from_segments)
+from pslam.sim.lidar import (
+    U_EPS,
+    Lidar,
+    LidarConfig,
+    LidarScan,
+    RayCaster,
+    pymunk_reference_scan,
+    pymunk_space_from_segments,
+)
 from pslam.sim.world.world import world_from_dict
 
 ROOM_W, ROOM_H = 10.0, 6.0

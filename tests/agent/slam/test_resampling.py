@@ -2,8 +2,12 @@
 import numpy as np
 import pytest
 
-from pslam.agent.slam.resampling import (effective_sample_size, normalize_log_weights,
-                                    stratified_resample, systematic_resample)
+from pslam.agent.slam.resampling import (
+    effective_sample_size,
+    normalize_log_weights,
+    stratified_resample,
+    systematic_resample,
+)
 
 
 def test_normalize_log_weights_and_neff():

@@ -1,5 +1,4 @@
 """The predictor on synthetic maps: a repeated room is predicted, a unique one is not."""
-import math
 
 import cv2
 import numpy as np
