@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pslam.cli.main import predictor_overrides, write_outputs
+from pslam.cli.common import predictor_overrides, write_outputs
 
 
 def register(sub) -> None:
@@ -76,7 +76,7 @@ def run_compare_explorers(args) -> int:
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.episodes import run_exploration, summarize
 
     overrides = predictor_overrides(args.predictor)

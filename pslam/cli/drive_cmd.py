@@ -34,7 +34,7 @@ def run_drive(args) -> int:
     import cv2
     from tqdm import tqdm
 
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.sim.drivers import RandomWalk, WallFollower, WaypointFollower
     from pslam.sim.slam_env import PSlamEnv
 

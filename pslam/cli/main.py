@@ -18,58 +18,11 @@ import argparse
 import importlib
 import sys
 
+from pslam.cli.common import CommandError
+
 #: Modules that contribute subcommands through ``register(subparsers)``.
 SUBCOMMAND_MODULES = ("pslam.cli.drive_cmd", "pslam.cli.slam_cmd", "pslam.cli.predict_cmd", "pslam.cli.reproduce_cmd",
                       "pslam.cli.compare_cmd", "pslam.cli.score_cmd")
-
-
-class CommandError(Exception):
-    """Raised by a subcommand for a user error; printed as one line."""
-
-
-def write_outputs(out, md_stem: str, table: str, json_stem: str, data) -> None:
-    """Write ``table`` as ``out/<md_stem>.md`` beside ``out/<json_stem>.json`` (``data``)."""
-    import json
-    from pathlib import Path
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / f"{md_stem}.md").write_text(table)
-    (out / f"{json_stem}.json").write_text(json.dumps(data, indent=1))
-    print(f"wrote {out / (md_stem + '.md')}, {out / (json_stem + '.json')}")
-
-
-def predictor_overrides(items: list[str]) -> dict:
-    """``["chain=true", "max_targets=6"]`` → ``{"chain": True, "max_targets": 6}``, checked
-    against :class:`~pslam.agent.prediction.predictor.PredictorConfig`."""
-    from dataclasses import fields
-
-    from pslam.agent.prediction.predictor import PredictorConfig
-
-    known = {f.name: f for f in fields(PredictorConfig)}
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or key not in known:
-            scalar = sorted(k for k, f in known.items() if f.type in ("bool", "int", "float", "str"))
-            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of {', '.join(scalar)}")
-        kind = known[key].type
-        try:
-            if kind == "bool":
-                if text.lower() not in ("true", "false", "on", "off", "1", "0"):
-                    raise ValueError(text)
-                out[key] = text.lower() in ("true", "on", "1")
-            elif kind in ("int", "float", "str"):
-                out[key] = {"int": int, "float": float, "str": str}[kind](text)
-            else:
-                raise CommandError(f"--predictor {key}: only scalar fields can be set here")
-        except ValueError:
-            raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
-    try:
-        PredictorConfig(**out)
-    except (TypeError, ValueError) as e:
-        raise CommandError(f"--predictor: {e}") from None
-    return out
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pslam.cli.main import write_outputs
+from pslam.cli.common import write_outputs
 
 LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
 
 
 def _dataset(name: str) -> Path:
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.io.datasets import find_dataset
     try:
         return find_dataset(name)
@@ -35,7 +35,7 @@ def _dataset(name: str) -> Path:
 
 def expand_sources(spec: str) -> list[str]:
     """Split a comma list and expand ``gen:A-B`` ranges."""
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
 
     out = []
     for item in (s.strip() for s in spec.split(",")):
@@ -63,7 +63,7 @@ def is_log(source: str) -> bool:
 
 def load_source(source: str, args, progress=None):
     """:class:`~pslam.eval.hitrate.RunData` for one source (see the module docstring)."""
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.hitrate import carmen_run, simulate_run
 
     if is_log(source):
@@ -83,7 +83,7 @@ def load_source(source: str, args, progress=None):
 
 def _eval_config(args, log: bool, psi: float | None = None):
     from pslam.agent.prediction.predictor import PredictorConfig
-    from pslam.cli.main import CommandError, predictor_overrides
+    from pslam.cli.common import CommandError, predictor_overrides
     from pslam.eval.hitrate import EvalConfig
 
     pc = PredictorConfig()
@@ -238,7 +238,7 @@ def run_eval_hitrate(args) -> int:
 
 
 def run_eval_threshold(args) -> int:
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.hitrate import pooled, table_header, table_row
 
     try:
@@ -265,7 +265,7 @@ def run_eval_threshold(args) -> int:
 def run_eval_exactness(args) -> int:
     from tqdm import tqdm
 
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.hitrate import exactness_study
 
     if args.targets < 1 or args.subcell < 1 or not args.rot_step > 0:

@@ -56,7 +56,7 @@ def run_reproduce(args) -> int:
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
-    from pslam.cli.main import CommandError, predictor_overrides
+    from pslam.cli.common import CommandError, predictor_overrides
     from pslam.eval.episodes import run_exploration
     from pslam.eval.metrics import ate
     from pslam.eval.visualize import PRED_FREE, PRED_OCC, legend, map_image

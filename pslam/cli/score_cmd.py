@@ -30,7 +30,7 @@ def register(sub) -> None:
 def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> int:
     """Number of estimate timestamps associated with the reference; a :class:`CommandError` when
     fewer than half are (a reference of another log, or another clock)."""
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.metrics import associate
 
     n_ok = len(associate(t_est, t_ref, max_dt)[0])
@@ -41,7 +41,7 @@ def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_
 
 
 def run_score(args) -> int:
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
     from pslam.eval.metrics import trajectory_scores
     from pslam.io.tum import read_tum
 

@@ -56,7 +56,7 @@ def run_slam(args) -> int:
     from tqdm import tqdm
 
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.cli.main import CommandError
+    from pslam.cli.common import CommandError
 
     if args.particles < 1:
         raise CommandError(f"--particles must be >= 1, got {args.particles}")

@@ -113,7 +113,7 @@ def test_reproduce_takes_a_short_range_lidar_and_predictor_overrides(tmp_path):
 
 
 def test_predictor_overrides_parse_and_reject():
-    from pslam.cli.main import CommandError, predictor_overrides
+    from pslam.cli.common import CommandError, predictor_overrides
 
     assert predictor_overrides(["chain=true", "max_targets=6", "psi_threshold=0.7", "target_strategy=nearest"]) == {
         "chain": True, "max_targets": 6, "psi_threshold": 0.7, "target_strategy": "nearest"}
