@@ -59,6 +59,7 @@ def test_slam_cli_bad_input(tmp_path, capsys):
     assert _main(["slam", "no_such_world_xyz", "--out", str(tmp_path / "o")]) == 2
 
 
+@pytest.mark.slow
 def test_sim_slam_beats_dead_reckoning():
     """Simulated office route (1000 steps = 100 s, a stronger gyro bias and wheel-scale error than
     the defaults so that the drift is clear in a short run). Measured: ATE 0.04 m vs 0.45 m."""
@@ -82,9 +83,18 @@ def test_slam_cli_sim_writes_texture(tmp_path):
     pytest.importorskip("pslam.sim.slam_env")
     out = tmp_path / "s"
     assert _main(["slam", "office", "--particles", "3", "--out", str(out), "--max-scans", "150"]) == 0
-    assert (out / "texture.png").is_file()
+    import cv2
+
+    tex, occ = cv2.imread(str(out / "texture.png")), cv2.imread(str(out / "map.png"), cv2.IMREAD_GRAYSCALE)
+    assert tex is not None and tex.shape[:2] == occ.shape            # same crop as the map
+    # the office's walls are coloured: the texture holds saturated (non-grey) pixels where walls were seen
+    sat = cv2.cvtColor(tex, cv2.COLOR_BGR2HSV)[..., 1]
+    assert (sat > 80).sum() > 200
     m = json.loads((out / "metrics.json").read_text())
     assert {"ate_m", "dead_reckoning_ate_m", "occupied_iou"} <= set(m["summary"])
+    assert m["run"]["steps"] == 150 and 0 < m["summary"]["ate_m"] < m["summary"]["dead_reckoning_ate_m"] + 0.05
+    from pslam.io.tum import read_tum
+    assert len(read_tum(out / "trajectory.tum")) == 150
 
 
 def test_reproduce_office_writes_its_outputs(tmp_path):
@@ -97,6 +107,19 @@ def test_reproduce_office_writes_its_outputs(tmp_path):
         assert (out / f).is_file(), f
     m = json.loads((out / "metrics.json").read_text())
     assert m["steps"] == 40 and m["world"] == "office" and m["particles"] == 3
+    import cv2
+
+    from pslam.io.rosmap import read_ros_map
+    from pslam.io.tum import read_tum
+    est, true = read_tum(out / "trajectory_est.tum"), read_tum(out / "trajectory_true.tum")
+    assert len(est) == len(true) == 41                 # the start pose and one per step
+    assert np.array_equal(est.timestamps, true.timestamps)
+    assert np.sqrt(np.mean(np.sum((est.poses[:, :2] - true.poses[:, :2]) ** 2, 1))) == pytest.approx(m["ate_m"],
+                                                                                                      abs=1e-3)
+    rm = read_ros_map(out / "map.yaml")
+    assert (rm.state == 0).sum() > 1000 and (rm.state == 1).sum() > 100   # the first scans mapped the corridor
+    video = cv2.VideoCapture(str(out / "run.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 4                   # 40 steps, every 10th frame
     assert m["unreachable_floor_m2"] > 150          # the wing behind the posts (7 rooms + corridor)
     assert "unreachable floor predicted" in (out / "metrics.md").read_text()
 
