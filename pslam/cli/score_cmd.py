@@ -27,19 +27,6 @@ def register(sub) -> None:
     p.set_defaults(handler=run_score)
 
 
-def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> int:
-    """Number of estimate timestamps associated with the reference; a :class:`CommandError` when
-    fewer than half are (a reference of another log, or another clock)."""
-    from pslam.cli.common import CommandError
-    from pslam.eval.metrics import associate
-
-    n_ok = len(associate(t_est, t_ref, max_dt)[0])
-    if n_ok < 0.5 * len(t_est):
-        raise CommandError(f"{ref_name}: only {n_ok} of the {len(t_est)} poses of {est_name} have a reference "
-                           f"pose within {max_dt:g} s; is it the reference of another log?")
-    return n_ok
-
-
 def run_score(args) -> int:
     from pslam.cli.common import CommandError
     from pslam.eval.metrics import trajectory_scores
@@ -61,6 +48,7 @@ def run_score(args) -> int:
         from pslam.io.carmen import read_carmen
         log = read_carmen(name)
         t, poses, kind = log.scan_timestamps(), log.scan_odometry(), "log odometry"
+    from pslam.eval.slam_report import require_matching_timestamps
     require_matching_timestamps(t, ref.timestamps, name, args.reference, args.max_dt)
     s = trajectory_scores(t, poses, ref.timestamps, ref.poses, delta=args.delta, max_dt=args.max_dt)
     out = {"estimate": name, "kind": kind, "reference": args.reference, **s.as_dict()}
