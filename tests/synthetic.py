@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pslam.core.geometry import GridSpec
+from pslam.core.geometry import GridSpec, wrap_angle
 
 
 class SegmentWorld:
@@ -82,4 +82,4 @@ def loop_route(n_steps: int = 400, speed: float = 0.05) -> np.ndarray:
     xy = np.stack([np.convolve(pad[:, 0], ker, "valid"), np.convolve(pad[:, 1], ker, "valid")], 1)
     d = np.gradient(xy, axis=0)
     th = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
-    return np.column_stack([xy, (th + np.pi) % (2 * np.pi) - np.pi])
+    return np.column_stack([xy, wrap_angle(th)])

@@ -7,7 +7,8 @@ Per control step (:meth:`PSlamAgent.observe`):
 2. run one RBPF step with that odometry and the scan (:class:`~pslam.agent.slam.rbpf.RBPF`);
 3. every ``predict_every`` steps, coarsen the best particle's map to the prediction resolution
    and run the structure predictor on it (:class:`~pslam.agent.prediction.predictor.StructurePredictor`):
-   it verifies the live hypotheses and adds new ones (seed 000's H(m^(best), x^(best), ...)).
+   it verifies the live hypotheses and adds new ones (the H(m^(best), x^(best), ...) of Chang et
+   al., IEEE T-RO 2007).
    The hypotheses then feed the particle weights through S2
    (:mod:`pslam.agent.prediction.structure_likelihood`; ``s2.weight = 0`` gives back plain RBPF exactly).
 
@@ -29,13 +30,13 @@ from pslam.agent.slam.rbpf import RBPF, RBPFConfig
 from pslam.core.geometry import GridSpec
 
 
-@dataclass
+@dataclass(frozen=True)
 class AgentConfig:
     """``particles``: RBPF particles. ``rbpf``: filter parameters (``n_particles`` is overridden).
     ``prediction``: run the structure predictor. ``predict_every``: steps between predictor calls.
     ``prediction_factor``: the prediction raster is the SLAM grid coarsened by this integer factor
     (0.05 m × 2 = 0.1 m by default). ``predictor``: its parameters. ``use_gyro``: yaw from the gyro
-    (seed 001) rather than from the wheel difference. ``s2``: the hypotheses' sensor model in the
+    rather than from the wheel difference. ``s2``: the hypotheses' sensor model in the
     particle weights (``weight = 0``: plain RBPF). ``trust_bumper``: on a step with the bumper
     pressed, drop the encoders' translation (they over-count while the wheels slip against the
     wall), keep the gyro's rotation and widen the motion prior by ``slip_sd`` m, so that scan

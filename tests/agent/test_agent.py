@@ -1,6 +1,7 @@
 """P-SLAM's S2 term: the hypotheses' sensor model and its place in the particle weights."""
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import pslam  # noqa: F401  (registers the environments)
 from pslam.agent.prediction.structure_likelihood import HypothesisMeasurementModel, S2Config
@@ -41,6 +42,7 @@ def _estimates(**config):
     return np.array(est), hyps
 
 
+@pytest.mark.slow
 def test_s2_weight_zero_reproduces_plain_rbpf_exactly():
     plain, _ = _estimates(prediction=False)
     zero, hyps = _estimates(s2_weight=0.0)

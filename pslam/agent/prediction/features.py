@@ -1,7 +1,8 @@
 """Line and corner features of an occupancy raster (step 2 of the P-SLAM predictor).
 
 Walls, corridors and rooms are made of straight wall pieces (lines) that meet at corners; these
-are the features the predictor registers (seed 000, "feature extraction").
+are the features the predictor registers (the "feature extraction" of P-SLAM's prediction, Chang et
+al., IEEE T-RO 2007).
 
 Frames and units
 ----------------
@@ -38,7 +39,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pslam.core.geometry import GridSpec
+from pslam.core.geometry import GridSpec, wrap_angle
+from pslam.core.tristate import OCCUPIED, check_tristate
 
 
 @dataclass(frozen=True)
@@ -151,14 +153,11 @@ def cells_to_world(xy, spec: GridSpec) -> np.ndarray:
 
 
 def _as_occupied(occ) -> np.ndarray:
+    """A 2-D boolean occupied mask as is, or the occupied cells of a tri-state raster."""
     a = np.asarray(occ)
-    if a.ndim != 2:
-        raise ValueError(f"expected a 2-D raster, got shape {a.shape}")
-    if a.dtype == np.bool_:
+    if a.ndim == 2 and a.dtype == np.bool_:
         return a
-    if a.dtype.kind not in "iu":
-        raise ValueError(f"expected a boolean occupied mask or an int8 tri-state raster, got dtype {a.dtype}")
-    return a == 1
+    return check_tristate(a, "occupied") == OCCUPIED
 
 
 def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
@@ -313,7 +312,7 @@ def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corner
                 continue
             a = ang_i[m] + (0.0 if sgi > 0 else np.pi)
             b = ang_j[m] + (0.0 if sgj > 0 else np.pi)
-            delta = np.mod(b - a + np.pi, 2 * np.pi) - np.pi
+            delta = wrap_angle(b - a)
             first = np.where(delta > 0, a, b)
             op = np.abs(delta)
             xy.append(x[m])
@@ -323,7 +322,7 @@ def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corner
     if not xy:
         return Corners.empty()
     phi = np.concatenate(phi)
-    phi = np.mod(phi + np.pi, 2 * np.pi) - np.pi
+    phi = wrap_angle(phi)
     return Corners(np.concatenate(xy), phi, np.concatenate(opening), np.concatenate(pairs))
 
 

@@ -19,19 +19,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pslam.core.tristate import FREE, OCCUPIED, check_tristate
+
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-
-
-def _check(tri) -> np.ndarray:
-    tri = np.asarray(tri)
-    if tri.ndim != 2 or tri.dtype.kind not in "iu":
-        raise ValueError(f"expected a 2-D integer tri-state raster (1/0/-1), got {tri.dtype} {tri.shape}")
-    return tri
 
 
 def predictable_unknown(tri, min_area: int = 50, open_size: int = 3) -> np.ndarray:
     """Bool mask of the unknown cells a prediction may fill (see module docstring)."""
-    tri = _check(tri)
+    tri = check_tristate(tri, "tri")
     unk = (tri < 0).astype(np.uint8)
     if open_size > 1:
         k = np.ones((int(open_size), int(open_size)), np.uint8)
@@ -47,10 +42,10 @@ def predictable_unknown(tri, min_area: int = 50, open_size: int = 3) -> np.ndarr
 def frontier_mask(tri, predictable=None, include_occupied: bool = False) -> np.ndarray:
     """Bool mask of frontier cells: free (or, optionally, occupied) cells with a 4-neighbour in
     ``predictable`` (default: any unknown cell)."""
-    tri = _check(tri)
+    tri = check_tristate(tri, "tri")
     unk = (tri < 0) if predictable is None else np.asarray(predictable, bool)
     near = cv2.dilate(unk.astype(np.uint8), _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
-    known = (tri == 0) | (include_occupied & (tri == 1))
+    known = (tri == FREE) | (include_occupied & (tri == OCCUPIED))
     return near & known
 
 

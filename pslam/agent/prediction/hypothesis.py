@@ -2,7 +2,7 @@
 
 A hypothesis ``h_k`` is a set of unknown cells with a predicted state (``1`` occupied, ``0`` free),
 copied from a reference region by a rigid transform, with its similarity Ψ; ``H_k = {H_{k-1}, h_k}``
-(seed 000). The :class:`HypothesisLayer` holds them on the prediction raster:
+(Chang et al., IEEE T-RO 2007). The :class:`HypothesisLayer` holds them on the prediction raster:
 
 * it **never overwrites observed cells**: :meth:`HypothesisLayer.add` only takes cells that are
   unknown in the map at that time and not yet claimed by another live hypothesis (first come, first
@@ -27,12 +27,13 @@ Cells are ``(row, col)`` of the prediction raster (:class:`~pslam.core.geometry.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from pslam.agent.prediction.registration import RigidTransform
+from pslam.core.tristate import FREE, OCCUPIED, check_tristate
 
 ACTIVE, CONFIRMED, RETIRED = "active", "confirmed", "retired"
 
@@ -71,6 +72,13 @@ class Hypothesis:
     (scan index) of creation; ``status``: active / confirmed / retired; ``n_observed``,
     ``n_agree``: verification counts over all its cells, ``n_observed_occ``, ``n_agree_occ``: over
     its predicted-occupied cells; ``resolved``: step of confirmation / retirement.
+
+    Provenance (set by the predictor, not used by the layer): ``chained``: the target window or the
+    copied reference used predicted cells (a hypothesis extending hypotheses, see
+    :class:`~pslam.agent.prediction.predictor.PredictorConfig` ``chain``); ``target``: the frontier
+    target cell ``(row, col)``; ``frontier_cells``: that frontier cluster's size; ``counts``: the
+    registration's :data:`~pslam.agent.prediction.similarity.COUNT_FIELDS` counts of the accepted
+    transform.
     """
 
     id: int
@@ -88,7 +96,10 @@ class Hypothesis:
     n_observed_occ: int = 0
     n_agree_occ: int = 0
     resolved: int | None = None
-    meta: dict = field(default_factory=dict)
+    chained: bool = False
+    target: tuple[int, int] | None = None
+    frontier_cells: int = 0
+    counts: tuple[int, ...] = ()
 
     @property
     def n_cells(self) -> int:
@@ -118,18 +129,14 @@ class HypothesisLayer:
         self.owner = np.full(self.shape, -1, np.int32)    # hypothesis id, -1 = none
         self.hypotheses: list[Hypothesis] = []
 
-    def _check(self, tri) -> np.ndarray:
-        tri = np.asarray(tri)
-        if tri.shape != self.shape:
-            raise ValueError(f"map shape {tri.shape} does not match the hypothesis layer {self.shape}")
-        return tri
-
     # ------------------------------------------------------------------ content
     def add(self, tri, rows, cols, states, psi: float, transform: RigidTransform, window,
-            source_centre, step: int = 0, meta: dict | None = None) -> Hypothesis | None:
+            source_centre, step: int = 0, *, chained: bool = False, target=None, frontier_cells: int = 0,
+            counts=()) -> Hypothesis | None:
         """Add ``h_k`` with the given cells; cells observed in ``tri`` or owned by a live hypothesis
-        are dropped. Returns the hypothesis, or None if fewer than ``min_cells`` cells remain."""
-        tri = self._check(tri)
+        are dropped. Returns the hypothesis, or None if fewer than ``min_cells`` cells remain.
+        ``chained`` / ``target`` / ``frontier_cells`` / ``counts``: provenance (:class:`Hypothesis`)."""
+        tri = check_tristate(tri, "map", self.shape)
         rows = np.asarray(rows, np.int64).ravel()
         cols = np.asarray(cols, np.int64).ravel()
         states = np.asarray(states, np.int8).ravel()
@@ -146,7 +153,9 @@ class HypothesisLayer:
             return None
         h = Hypothesis(len(self.hypotheses), rows.astype(np.int32), cols.astype(np.int32), states,
                        float(psi), transform, tuple(int(v) for v in window),
-                       tuple(float(v) for v in source_centre), int(step), meta=dict(meta or {}))
+                       tuple(float(v) for v in source_centre), int(step), chained=bool(chained),
+                       target=None if target is None else (int(target[0]), int(target[1])),
+                       frontier_cells=int(frontier_cells), counts=tuple(int(v) for v in counts))
         self.hypotheses.append(h)
         self.state[rows, cols] = states
         self.owner[rows, cols] = h.id
@@ -154,7 +163,7 @@ class HypothesisLayer:
 
     def view(self, tri) -> np.ndarray:
         """The map with predictions in its unknown cells (int8 tri-state); observed cells unchanged."""
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.shape)
         out = tri.astype(np.int8, copy=True)
         m = (tri < 0) & (self.state >= 0)
         out[m] = self.state[m]
@@ -162,7 +171,7 @@ class HypothesisLayer:
 
     def predicted_mask(self, tri) -> np.ndarray:
         """Cells unknown in ``tri`` that carry a live prediction."""
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.shape)
         return (tri < 0) & (self.state >= 0)
 
     def live(self) -> list[Hypothesis]:
@@ -172,10 +181,10 @@ class HypothesisLayer:
     def agreement_masks(self, tri) -> tuple[np.ndarray, np.ndarray]:
         """``(observed, agrees)`` bool rasters for every layer cell, with the rules of the module
         docstring (``agrees`` is only meaningful where ``observed``)."""
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.shape)
         tol = int(self.config.tolerance)
-        occ = (tri == 1).astype(np.uint8)
-        pocc = (self.state == 1).astype(np.uint8)
+        occ = (tri == OCCUPIED).astype(np.uint8)
+        pocc = (self.state == OCCUPIED).astype(np.uint8)
         if tol > 0:
             k = np.ones((2 * tol + 1, 2 * tol + 1), np.uint8)
             occ_near = cv2.dilate(occ, k).astype(bool)
@@ -183,8 +192,8 @@ class HypothesisLayer:
         else:
             occ_near, pocc_near = occ.astype(bool), pocc.astype(bool)
         observed = tri >= 0
-        agrees = np.where(self.state == 1, occ_near,
-                          (tri == 0) | ((tri == 1) & pocc_near))
+        agrees = np.where(self.state == OCCUPIED, occ_near,
+                          (tri == FREE) | ((tri == OCCUPIED) & pocc_near))
         return observed, agrees
 
     def verify(self, tri, step: int = 0) -> tuple[list[int], list[int]]:
@@ -192,7 +201,7 @@ class HypothesisLayer:
 
         Returns ``(confirmed_ids, retired_ids)`` of this call.
         """
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.shape)
         cfg = self.config
         act = [h for h in self.hypotheses if h.status == ACTIVE]
         if not act:
@@ -245,7 +254,7 @@ class HypothesisLayer:
         unknown cells farther than ``wall_cells`` (8-neighbour steps through predicted walls) from
         the remaining passable space.
         """
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.shape)
         unk = tri < 0
         pfree = unk & (self.state == 0)
         passable = ((tri == 0) | pfree).astype(np.uint8)

@@ -1,4 +1,6 @@
-"""Environmental-structure predictor: the four P-SLAM steps on a tri-state raster (seed 000).
+"""Environmental-structure predictor: the four P-SLAM steps on a tri-state raster.
+
+The prediction of P-SLAM (Chang, Lee, Lu, Hu, IEEE T-RO 2007), on a tri-state map.
 
 Input: a **tri-state int8 raster** ``[row, col]`` (``1`` occupied, ``0`` free, ``-1`` unknown; row
 0 = lowest y) and its :class:`~pslam.core.geometry.GridSpec` — independent of how a SLAM grid stores
@@ -10,8 +12,9 @@ cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction res
 1. **targets**: frontier clusters next to predictable unknown space that no live hypothesis covers
    (:mod:`pslam.agent.prediction.frontier`), chosen by ``target_strategy``, at most ``max_targets``;
 2. **local structure** S_f: the ``window_m × window_m`` window of the map at the target (centred
-   on it, moved up to ``window_shift · window_m`` towards the unknown space; known cells only) and the corners inside it (:mod:`pslam.agent.prediction.features`; lines and corners of
-   the whole map are extracted once per call);
+   on it, moved up to ``window_shift · window_m`` towards the unknown space; known cells only) and
+   the corners inside it (:mod:`pslam.agent.prediction.features`; lines and corners of the whole
+   map are extracted once per call);
 3. **search**: registration of the window's corners against every corner of the map gives
    candidate rigid transforms Γ, scored by Ψ (:mod:`pslam.agent.prediction.registration`,
    :mod:`pslam.agent.prediction.similarity`);
@@ -20,9 +23,9 @@ cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction res
    ``h_k``; ``H_k = {H_{k-1}, h_k}``. With ``confine`` the prediction is limited to the space the
    frontier opens into: the free space (known or predicted) is cut at openings narrower than
    ``door_m`` (erosion into space cores, :meth:`StructurePredictor._confine`), the space holding the
-   frontier is kept, with the
-   predicted-occupied cells up to ``wall_cells`` cells from it (the walls that bound it) — so a match
-   of one room does not also paint the corridor or rooms behind the reference's doors.
+   frontier is kept, with the predicted-occupied cells up to ``wall_cells`` cells from it (the walls
+   that bound it) — so a match of one room does not also paint the corridor or rooms behind the
+   reference's doors.
    Otherwise the target gets no prediction and is retried only after ``retry_known_frac`` of its
    window has changed.
 
@@ -44,6 +47,7 @@ from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, Verif
 from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
 from pslam.agent.prediction.similarity import crop_window, near_occupied, sample_transformed
 from pslam.core.geometry import GridSpec
+from pslam.core.tristate import check_tristate
 
 
 def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: tuple[int, int] = (0, 0)):
@@ -54,9 +58,7 @@ def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: 
     phase of the coarse grid). Returns ``(coarse, coarse_spec)`` (``coarse_spec`` None if ``spec``
     is None). Trailing fine cells that do not fill a block are dropped.
     """
-    tri = np.asarray(tri)
-    if tri.ndim != 2 or tri.dtype.kind not in "iu":
-        raise ValueError(f"expected a 2-D integer tri-state raster, got {tri.dtype} {tri.shape}")
+    tri = check_tristate(tri, "tri")
     f = int(factor)
     if f < 1:
         raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
@@ -87,27 +89,31 @@ class PredictorConfig:
     the best Ψ reaches it; the default 0.8 is the lowest threshold whose pooled hit rates over the
     office and generated offices 0-4 (``pslam eval threshold``) keep the 1-cell-tolerance
     predicted-occupied precision ≥ 95 % and the hypothesis hit rate ≥ 90 %, i.e. the one that
-    predicts the most area under those two bounds. ``max_targets``: targets per call. ``target_strategy``: ``size``,
-    ``nearest`` or ``size_over_distance`` (:func:`~pslam.agent.prediction.frontier.select_targets`).
+    predicts the most area under those two bounds. ``max_targets``: targets per call.
+    ``target_strategy``: ``size``, ``nearest`` or ``size_over_distance``
+    (:func:`~pslam.agent.prediction.frontier.select_targets`).
     ``min_frontier_m``: smallest frontier cluster (m of frontier cells). ``min_unknown_m2``: smallest
     unknown region worth predicting. ``min_gain_m2``: smallest new predicted area per hypothesis.
     ``min_shift_frac``: the reference must be at least this × d_s away from the target (f' ≠ f).
     ``prune_disconnected``: drop predictions cut off from the observed free space at every call
-    (:meth:`~pslam.agent.prediction.hypothesis.HypothesisLayer.prune_disconnected`). ``walls_only``: predict as occupied only reference cells on extracted wall lines (not
-    clutter such as furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the unknown
-    (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see the module docstring (``door_m``: openings
-    up to this wide separate spaces). ``include_occupied_frontiers``: also
-    target walls next to unknown space. ``ends_fallback``: a window with no corner registers on its
-    free wall ends instead (door jambs: :func:`~pslam.agent.prediction.features.extract_ends`; a window with
-    corners still uses corners only) — so a row of doors seen along a corridor ahead, with no
-    corner in view, can still be matched to rooms already mapped. ``chain``: frontiers, local
-    structure and references are taken from the combined map (observed ∪ live predictions), so
-    hypotheses extend hypotheses — how a space the robot can never enter (the office's barred
-    wing) gets filled beyond the part it glimpsed; new cells are still only ever written into
-    cells unknown in the observed map. A hypothesis whose window or copied reference used
-    predicted cells has ``meta["chained"]`` True. ``retry_known_frac``: retry a failed target once
-    this share of its window changed. ``features`` / ``registration`` / ``verification``: sub-configs
-    (``registration.min_gain`` and ``min_shift`` are overridden from the metric values here).
+    (:meth:`~pslam.agent.prediction.hypothesis.HypothesisLayer.prune_disconnected`). ``walls_only``:
+    predict as occupied only reference cells on extracted wall lines (not clutter such as
+    furniture). ``window_shift``: the window moves up to this × d_s from the frontier towards the
+    unknown (:meth:`StructurePredictor.window_for`). ``confine`` / ``wall_cells`` / ``door_m``: see
+    the module docstring (``door_m``: openings up to this wide separate spaces).
+    ``include_occupied_frontiers``: also target walls next to unknown space. ``ends_fallback``: a
+    window with no corner registers on its free wall ends instead (door jambs:
+    :func:`~pslam.agent.prediction.features.extract_ends`; a window with corners still uses corners
+    only) — so a row of doors seen along a corridor ahead, with no corner in view, can still be
+    matched to rooms already mapped. ``chain``: frontiers, local structure and references are taken
+    from the combined map (observed ∪ live predictions), so hypotheses extend hypotheses — how a
+    space the robot can never enter (the office's barred wing) gets filled beyond the part it
+    glimpsed; new cells are still only ever written into cells unknown in the observed map. A
+    hypothesis whose window or copied reference used predicted cells has
+    :attr:`~pslam.agent.prediction.hypothesis.Hypothesis.chained` True. ``retry_known_frac``: retry
+    a failed target once this share of its window changed. ``features`` / ``registration`` /
+    ``verification``: sub-configs (``registration.min_gain`` and ``min_shift`` are overridden from
+    the metric values here).
     """
 
     window_m: float = 6.0
@@ -201,14 +207,6 @@ class StructurePredictor:
         self.attempts: list[TargetAttempt] = []
 
     # ------------------------------------------------------------------ helpers
-    def _check(self, tri) -> np.ndarray:
-        tri = np.asarray(tri)
-        if tri.shape != self.spec.shape:
-            raise ValueError(f"map shape {tri.shape} does not match the predictor's grid {self.spec.shape}")
-        if tri.dtype.kind not in "iu":
-            raise ValueError(f"expected an integer tri-state raster (1/0/-1), got dtype {tri.dtype}")
-        return tri.astype(np.int8, copy=False)
-
     def window_at(self, target) -> tuple[int, int, int, int]:
         """The ``(r0, c0, h, w)`` window of side d_s centred on cell ``target`` (row, col)."""
         d = self.window_cells
@@ -256,9 +254,9 @@ class StructurePredictor:
         geodesic Voronoi split: a room's corners are ``D/2`` Chebyshev steps from its core and are
         kept, while cells beyond a door are more than ``D/2`` steps away, so a stretch of corridor
         with no core of its own — cut by the window's edge — is not absorbed through the door).
-        The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the space's predicted-free cells
-        plus the predicted-occupied cells within ``wall_cells`` (geodesic 8-neighbour steps) of
-        them (its walls).
+        The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the
+        space's predicted-free cells plus the predicted-occupied cells within ``wall_cells``
+        (geodesic 8-neighbour steps) of them (its walls).
         """
         pfree = fill & (ref == 0)
         passable = (pfree | known_free).astype(np.uint8)
@@ -298,7 +296,7 @@ class StructurePredictor:
         """
         t0 = time.perf_counter()
         cfg = self.config
-        tri = self._check(tri)
+        tri = check_tristate(tri, "map", self.spec.shape).astype(np.int8, copy=False)
         ta = time.perf_counter()
         confirmed, retired = self.layer.verify(tri, step)
         if cfg.prune_disconnected:
@@ -351,7 +349,8 @@ class StructurePredictor:
         self.timing["total"] += dt
         return StepResult(new, confirmed, retired, attempts, dt)
 
-    def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown, step) -> tuple[TargetAttempt, Hypothesis | None]:
+    def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown,
+                        step) -> tuple[TargetAttempt, Hypothesis | None]:
         """One target on map ``tri`` (the observed map ``obs``, or with ``chain`` the combined one)."""
         cfg = self.config
         t0 = time.perf_counter()
@@ -404,8 +403,8 @@ class StructurePredictor:
                 chained = bool(crop_window(pm, win, 0).any()
                                or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
             hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
-                                 meta={"target": fr.target, "frontier_cells": fr.size,
-                                       "counts": res.counts.tolist(), "chained": chained})
+                                 chained=chained, target=fr.target, frontier_cells=fr.size,
+                                 counts=res.counts.tolist())
         t2 = time.perf_counter()
         self.timing["hypothesis"] += t2 - t1
         reason = "accepted" if hyp is not None else "too few cells after confinement"
@@ -415,7 +414,7 @@ class StructurePredictor:
     # ------------------------------------------------------------------ views
     def view(self, tri) -> np.ndarray:
         """The map with the live predictions filled in (int8 tri-state)."""
-        return self.layer.view(self._check(tri))
+        return self.layer.view(check_tristate(tri, "map", self.spec.shape).astype(np.int8, copy=False))
 
     @property
     def hypotheses(self) -> list[Hypothesis]:

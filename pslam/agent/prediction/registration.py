@@ -95,9 +95,9 @@ class RegistrationConfig:
 
     ``max_opening_diff_deg``: corners match when their opening angles differ by at most this.
     ``min_overlap`` / ``min_occupied`` / ``min_gain`` / ``min_shift`` / ``min_structure_frac``:
-    acceptance tests (module docstring). ``refine_top``: how many of the best distinct candidates are refined; each by all
-    shifts of ``±refine_shift`` cells × rotations of ``±refine_deg`` in ``refine_step_deg`` steps
-    about the window centre. ``max_candidates``: cap on corner pairs scored (the pairs of the
+    acceptance tests (module docstring). ``refine_top``: how many of the best distinct candidates
+    are refined; each by all shifts of ``±refine_shift`` cells × rotations of ``±refine_deg`` in
+    ``refine_step_deg`` steps about the window centre. ``max_candidates``: cap on corner pairs scored (the pairs of the
     target corners nearest the window centre are kept first).
     """
 
@@ -286,6 +286,11 @@ def _scatter_template(values: np.ndarray, oy: np.ndarray, ox: np.ndarray, shape)
     return t.reshape(shape).astype(np.float32)
 
 
+def _ccorr(img: np.ndarray, tpl: np.ndarray) -> np.ndarray:
+    """``cv2.matchTemplate(TM_CCORR)`` of an indicator image with a template, rounded to counts."""
+    return np.rint(cv2.matchTemplate(img, tpl, cv2.TM_CCORR)).astype(np.float64)
+
+
 def brute_force_search(grid, window, predictable=None, rotations_deg=None,
                        cfg: RegistrationConfig | None = None, subcell: int = 1) -> RegistrationResult:
     """Exhaustive search: every integer placement T of the window centre × every rotation.
@@ -340,30 +345,29 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
         F_occ = _scatter_template(s_occ, oy, ox, shape)
         F_known = _scatter_template(s_known, oy, ox, shape)
         F_pred = _scatter_template(s_pred, oy, ox, shape)
-        m = lambda img, tpl: np.rint(cv2.matchTemplate(img, tpl, cv2.TM_CCORR)).astype(np.float64)
-        I = m(g_occ, F_occ)
-        JS = m(g_known, F_occ)
-        JC = m(g_occ, F_known)
-        MM = m(g_known, F_known)
-        G = m(g_known, F_pred)
+        II = _ccorr(g_occ, F_occ)          # Σ I for every placement
+        JS = _ccorr(g_known, F_occ)
+        JC = _ccorr(g_occ, F_known)
+        MM = _ccorr(g_known, F_known)
+        G = _ccorr(g_known, F_pred)
         # result[yy, xx] <-> T = (xx - pad - omx, yy - pad - omy)
-        Ty = np.arange(I.shape[0]) - pad - omy
-        Tx = np.arange(I.shape[1]) - pad - omx
+        Ty = np.arange(II.shape[0]) - pad - omy
+        Tx = np.arange(II.shape[1]) - pad - omx
         shift = np.hypot(Tx[None, :] + dx - cx, Ty[:, None] + dy - cy)
         valid = ((MM >= cfg.min_overlap) & (JS >= need_js) & (JC >= cfg.min_occupied)
                  & (G >= cfg.min_gain) & (shift >= cfg.min_shift))
-        n_cand += I.size
+        n_cand += II.size
         n_valid += int(valid.sum())
         if not valid.any():
             continue
         den = JS + JC
-        psi = np.where(valid & (den > 0), 2.0 * I / np.maximum(den, 1.0), -1.0)
+        psi = np.where(valid & (den > 0), 2.0 * II / np.maximum(den, 1.0), -1.0)
         key = psi * 1e6 + np.where(valid, G, 0) * 1e-3
         k = int(np.argmax(key))
         if psi.flat[k] > best[0] or (psi.flat[k] == best[0] and best[1] is not None and key.flat[k] > best[2]):
-            yy, xx = divmod(k, I.shape[1])
+            yy, xx = divmod(k, II.shape[1])
             T = (float(Tx[xx]) + dx, float(Ty[yy]) + dy)
-            counts = np.array([I.flat[k], JS.flat[k], JC.flat[k], MM.flat[k], G.flat[k], 0, 0, 0], np.int64)
+            counts = np.array([II.flat[k], JS.flat[k], JC.flat[k], MM.flat[k], G.flat[k], 0, 0, 0], np.int64)
             best = (float(psi.flat[k]), (float(th), T, counts), float(key.flat[k]))
     dt = time.perf_counter() - t0
     if best[1] is None:

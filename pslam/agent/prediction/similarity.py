@@ -1,4 +1,6 @@
-"""Dice similarity Ψ between a target structure and a transformed reference region (seed 000).
+"""Dice similarity Ψ between a target structure and a transformed reference region.
+
+The structure-similarity measure of P-SLAM's prediction step (Chang et al., IEEE T-RO 2007).
 
 Tri-state rasters throughout: ``1`` occupied, ``0`` free, ``-1`` unknown (int8, ``[row, col]``,
 row 0 = lowest y). With ``S_f`` the target window and ``C̃_f'`` the reference region carried onto
@@ -26,24 +28,17 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from pslam.core.tristate import OCCUPIED, check_tristate
+
 #: Columns of the count matrix returned by :func:`score_transforms`.
 COUNT_FIELDS = ("I", "JS", "JC", "overlap", "gain", "gain_occ", "near_S", "near_C")
 I_, JS_, JC_, OVERLAP_, GAIN_, GAIN_OCC_, NEAR_S_, NEAR_C_ = range(8)
 
 
-def _check_tristate(a, name: str) -> np.ndarray:
-    a = np.asarray(a)
-    if a.ndim != 2:
-        raise ValueError(f"{name}: expected a 2-D tri-state raster, got shape {a.shape}")
-    if a.dtype.kind not in "iu":
-        raise ValueError(f"{name}: expected an integer tri-state raster (1/0/-1), got dtype {a.dtype}")
-    return a
-
-
 def dice_counts(S, C, known=None) -> tuple[int, int, int, int]:
     """``(Σ I, Σ J(S), Σ J(C), |M|)`` over ``M`` = cells known in both (and in ``known`` if given)."""
-    S = _check_tristate(S, "S")
-    C = _check_tristate(C, "C")
+    S = check_tristate(S, "S")
+    C = check_tristate(C, "C")
     if S.shape != C.shape:
         raise ValueError(f"S and C must have the same shape, got {S.shape} and {C.shape}")
     m = (S >= 0) & (C >= 0)
@@ -52,8 +47,8 @@ def dice_counts(S, C, known=None) -> tuple[int, int, int, int]:
         if known.shape != S.shape:
             raise ValueError(f"known must have shape {S.shape}, got {known.shape}")
         m &= known
-    s1 = (S == 1) & m
-    c1 = (C == 1) & m
+    s1 = (S == OCCUPIED) & m
+    c1 = (C == OCCUPIED) & m
     return int((s1 & c1).sum()), int(s1.sum()), int(c1.sum()), int(m.sum())
 
 
@@ -133,7 +128,7 @@ def _score_kernel(grid, near, r0, c0, h, w, predictable, cs, sn, tx, ty, out):
 def near_occupied(grid, tolerance: int = 1) -> np.ndarray:
     """uint8 raster: 1 where an occupied cell lies within ``tolerance`` cells (Chebyshev)."""
     import cv2
-    occ = (np.asarray(grid) == 1).astype(np.uint8)
+    occ = (np.asarray(grid) == OCCUPIED).astype(np.uint8)
     if tolerance <= 0:
         return occ
     return cv2.dilate(occ, np.ones((2 * tolerance + 1, 2 * tolerance + 1), np.uint8))
@@ -161,7 +156,7 @@ def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None) -
     known, ``gain_occ`` = those whose reference is occupied, ``near_S`` / ``near_C`` = target /
     reference occupied cells (in M) with an occupied cell of the other within one cell.
     """
-    grid = np.ascontiguousarray(_check_tristate(grid, "grid"), np.int8)
+    grid = np.ascontiguousarray(check_tristate(grid, "grid"), np.int8)
     r0, c0, h, w = (int(v) for v in window)
     if h <= 0 or w <= 0:
         raise ValueError(f"window must have positive size, got {window}")
@@ -187,7 +182,7 @@ def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None) -
 def sample_transformed(grid, window, theta: float, tx: float, ty: float) -> np.ndarray:
     """``C̃``: the reference carried onto the window by ``q = R(theta) p + t`` (int8 ``(h, w)``,
     nearest neighbour, unknown outside the map) — the same sampling as :func:`score_transforms`."""
-    grid = _check_tristate(grid, "grid")
+    grid = check_tristate(grid, "grid")
     r0, c0, h, w = (int(v) for v in window)
     yy, xx = np.mgrid[r0:r0 + h, c0:c0 + w].astype(np.float64)
     c, s = math.cos(theta), math.sin(theta)
@@ -198,15 +193,6 @@ def sample_transformed(grid, window, theta: float, tx: float, ty: float) -> np.n
     out = np.full((h, w), -1, np.int8)
     out[ok] = grid[qr[ok], qc[ok]]
     return out
-
-
-def window_of(grid_shape, window) -> np.ndarray:
-    """Index helper: ``(rows, cols)`` int arrays of a window's cells clipped to the grid (flat)."""
-    r0, c0, h, w = (int(v) for v in window)
-    H, W = grid_shape
-    rr, cc = np.mgrid[r0:r0 + h, c0:c0 + w]
-    ok = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
-    return rr[ok], cc[ok]
 
 
 def crop_window(grid, window, fill: int = -1) -> np.ndarray:

@@ -1,7 +1,9 @@
-"""S2: the sensor model for beams that end in predicted (unexplored) space (seed 000, RBPF P-SLAM).
+"""S2, the structure likelihood: P-SLAM's particle weighting by the predicted structure.
 
-P-SLAM's weight update is ``w_k = w_{k-1} · P(z^e | x, m_{k-1}) · P(z^u | h_k, x)``: beams whose
-endpoint lies in explored space are scored against the map (S1, the likelihood field of
+In P-SLAM (Chang, Lee, Lu, Hu, IEEE T-RO 2007) the particles are weighted not only by how well a
+scan fits the explored map but also by how well it fits the *predicted* structure: the weight
+update is ``w_k = w_{k-1} · P(z^e | x, m_{k-1}) · P(z^u | h_k, x)``. Beams whose endpoint lies in
+explored space are scored against the map (S1, the likelihood field of
 :mod:`pslam.agent.slam.measurement_model`), beams ending in space that only a hypothesis covers are
 scored against the hypothesis (S2). We use the same likelihood-field form for S2,
 
@@ -10,9 +12,10 @@ scored against the hypothesis (S2). We use the same likelihood-field form for S2
 with ``d_i`` the distance (m) from the endpoint (world frame, through the particle's pose) to the
 nearest *predicted-occupied* cell, read from a distance transform of the hypothesis raster, and
 ``log S2 = Σ_{i ∈ z^u} log p(z_i | h, x)``; ``z^u`` = endpoints in cells unknown in the best map
-and predicted by a live hypothesis. The filter adds ``weight · likelihood_gain · log S2``.
+and predicted by a live hypothesis. The filter adds ``weight · likelihood_gain · log S2``
+(:attr:`pslam.agent.slam.rbpf.RBPF.weight_hook`).
 
-Simplifications (documented deviations from the slides): the hypotheses are made on the best
+Simplifications (documented deviations from the paper): the hypotheses are made on the best
 particle's map in the world frame and shared by all particles (``H(m^best, x^best, x^n, T_k)``
 carried without per-particle re-registration; verification runs on the best map), and S1 is left
 on all beams — an endpoint in space every map still holds as unknown adds the same floor

@@ -181,7 +181,7 @@ def _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, m
                                     0.95, 0.05, True, H, g)
     e0 = x - mu[0]
     e1 = y - mu[1]
-    e2 = (th - mu[2] + math.pi) % (2.0 * math.pi) - math.pi
+    e2 = (th - mu[2] + math.pi) % (2.0 * math.pi) - math.pi      # wrap_angle, inlined for numba
     prior = 0.0
     for a in range(3):
         ea = e0 if a == 0 else (e1 if a == 1 else e2)
@@ -200,8 +200,9 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
              H_out, xy_tol=1e-3, rel_tol=1e-4):
     """Levenberg-Marquardt minimisation of ``scan_w * sum (1 - F)^2 + (x - mu)^T P (x - mu)`` from
     (x, y, th) (``P`` = 0 for pure scan matching). Stops after ``max_iter`` iterations, a step below
-    ``xy_tol`` m (``xy_tol / 2`` rad) or a relative cost decrease below ``rel_tol``. Returns (x, y, th, cost, n_good, iterations);
-    ``H_out`` receives the Gauss-Newton Hessian ``scan_w J^T J + P`` at the result."""
+    ``xy_tol`` m (``xy_tol / 2`` rad) or a relative cost decrease below ``rel_tol``. Returns
+    (x, y, th, cost, n_good, iterations); ``H_out`` receives the Gauss-Newton Hessian
+    ``scan_w J^T J + P`` at the result."""
     H = np.zeros((3, 3))
     g = np.zeros(3)
     Ht = np.zeros((3, 3))
@@ -211,8 +212,9 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
     cost, n_good = _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, mu, P,
                           H, g)
     lam = 0.1
-    it = 0
-    for it in range(max_iter):
+    n_iter = 0
+    for _ in range(max_iter):
+        n_iter += 1
         for a in range(3):
             for b in range(3):
                 A[a, b] = H[a, b]
@@ -243,8 +245,8 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
     for a in range(3):
         for b in range(3):
             H_out[a, b] = H[a, b]
-    th = (th + math.pi) % (2.0 * math.pi) - math.pi
-    return x, y, th, cost, n_good, it + 1
+    th = (th + math.pi) % (2.0 * math.pi) - math.pi      # wrap_angle, inlined for numba
+    return x, y, th, cost, n_good, n_iter
 
 
 @njit(cache=True)

@@ -1,9 +1,9 @@
 """Measurement model: a likelihood field read from each particle's own map.
 
-Seed 001 weights particles with ``mapCorrelation`` (the number of scan endpoints that land on
-occupied cells, over a small grid of shifts). We use the smooth version of the same idea, the
-*likelihood field* model of Probabilistic Robotics (sec. 6.4): each beam endpoint ``z_i`` is scored
-by how close it lands to an obstacle of the map,
+Instead of map correlation (counting the scan endpoints that land on occupied cells, the
+correlation-based measurement model of Probabilistic Robotics, sec. 6.5) we use its smooth
+counterpart, the *likelihood field* model of Probabilistic Robotics (sec. 6.4): each beam endpoint
+``z_i`` is scored by how close it lands to an obstacle of the map,
 
     p(z_i | x, m) = z_hit * F(T_x z_i) + z_rand,
 
@@ -17,7 +17,6 @@ filter compensates for with ``RBPFConfig.likelihood_gain`` (as GMapping's ``ogai
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,20 +48,12 @@ def scan_points(ranges, angles, max_range: float, cfg: MeasurementConfig) -> np.
 class LikelihoodField:
     """Scores scans against one :class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid`."""
 
-    def __init__(self, cfg: MeasurementConfig | None = None):
-        self.cfg = cfg or MeasurementConfig()
+    def __init__(self, config: MeasurementConfig | None = None):
+        self.config = config or MeasurementConfig()
 
     def log_likelihood(self, grid, pose, points: np.ndarray) -> tuple[float, int]:
         s = grid.store
         x, y, th = (float(v) for v in pose)
         return scan_log_likelihood(grid.table, s.pool_f, s.shift, s.origin_x, s.origin_y,
                                    s.resolution, 1.0 / s.field_line_peak, points, x, y, th,
-                                   self.cfg.z_hit, self.cfg.z_rand)
-
-    def map_correlation(self, grid, pose, points: np.ndarray) -> int:
-        """Seed 001's ``mapCorrelation`` at one pose: endpoints landing on occupied cells."""
-        p = np.asarray(pose, float)
-        c, s_ = math.cos(p[2]), math.sin(p[2])
-        w = np.stack([p[0] + c * points[:, 0] - s_ * points[:, 1],
-                      p[1] + s_ * points[:, 0] + c * points[:, 1]], 1)
-        return int(np.count_nonzero(grid.log_odds_at(w) > grid.config.occupied_logodds))
+                                   self.config.z_hit, self.config.z_rand)

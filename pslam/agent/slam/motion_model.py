@@ -2,8 +2,8 @@
 
 Odometry sources
 ----------------
-* :class:`EncoderGyroOdometry` integrates the simulator's (or seed 001's) sensors: the forward
-  displacement of a step is the mean of the two wheels' arc lengths,
+* :class:`EncoderGyroOdometry` integrates the simulator's wheel encoders and fibre-optic gyro
+  (FOG): the forward displacement of a step is the mean of the two wheels' arc lengths,
   ``(left + right) / 2`` with ``arc = ticks * 2 pi r / ticks_per_rev``, and the heading change comes
   from the FOG gyro (the yaw-rate samples times their spacing), not from the wheel difference. The
   step is integrated over the gyro samples (the displacement is spread evenly over them, each piece
@@ -21,11 +21,10 @@ perturbed with zero-mean Gaussian noise of standard deviation
     sd(trans) = a3 |trans| + a4 (|rot1| + |rot2|)
     sd(rot2)  = a1 |rot2| + a2 |trans|
 
-(the book writes variances ``a1 rot1^2 + a2 trans^2``; we use standard deviations, as
-``shared/tools/carmen_noise.py`` does, so the alphas read "rad per rad", "rad per m", ...), and the
-noisy increment is applied to each particle. Motion that is mostly backwards is decomposed with a
-negative translation and a small ``rot1`` (as in the noise tool), not a half turn. With all alphas
-zero the particle follows the odometry exactly.
+(the book writes variances ``a1 rot1^2 + a2 trans^2``; we use standard deviations, so the alphas
+read "rad per rad", "rad per m", ...), and the noisy increment is applied to each particle. Motion
+that is mostly backwards is decomposed with a negative translation and a small ``rot1``, not a half
+turn. With all alphas zero the particle follows the odometry exactly.
 """
 from __future__ import annotations
 
@@ -135,13 +134,6 @@ def motion_covariance(poses: np.ndarray, rot1: float, trans: float, rot2: float,
     return cov
 
 
-def sample_odometry_noise(prev, cur, cfg: MotionConfig, rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` noisy versions of the odometry increment from ``prev`` to ``cur``, each as a relative
-    pose ``(dx, dy, dtheta)`` in ``prev``'s frame."""
-    return sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0),
-                         _relative(prev, cur), cfg, rng)
-
-
 def _relative(a, b):
     x0, y0, t0 = (float(v) for v in a)
     x1, y1, t1 = (float(v) for v in b)
@@ -150,7 +142,7 @@ def _relative(a, b):
     return (c * dx + s * dy, -s * dx + c * dy, float(wrap_angle(t1 - t0)))
 
 
-@dataclass
+@dataclass(frozen=True)
 class WheelParams:
     """Wheel radius (m), wheel separation (m) and encoder ticks per wheel revolution."""
 
@@ -160,7 +152,7 @@ class WheelParams:
 
 
 class EncoderGyroOdometry:
-    """Dead-reckoning odometry pose from encoder ticks and FOG yaw-rate samples (seed 001)."""
+    """Dead-reckoning odometry pose from encoder ticks and FOG yaw-rate samples."""
 
     def __init__(self, params: WheelParams, pose=(0.0, 0.0, 0.0), use_gyro: bool = True):
         self.params = params

@@ -31,8 +31,8 @@ does not copy tiles. Pool capacity is reserved as lazily committed zero pages: u
 costs address space, not resident memory.
 
 Ray integration (:meth:`OccupancyGrid.integrate_scan`) is the inverse sensor model of Probabilistic
-Robotics (table 9.2) with a Bresenham ray (seed 001's ``bresenham2D``) per beam, in one numba
-kernel: cells the beam passes get ``l_free`` (except the last ``hit_margin_cells`` before a hit),
+Robotics (table 9.2) with a Bresenham ray per beam, in one numba kernel: cells the beam passes get
+``l_free`` (except the last ``hit_margin_cells`` before a hit),
 the endpoint cell gets ``l_occ``; beams at or beyond the max range ("no return") and beams longer
 than ``usable_range`` only clear free space, up to ``usable_range`` or the max range, whichever is
 shorter; beams shorter than ``min_range`` (0 = dropout) are ignored. A cell crossed by
@@ -66,12 +66,13 @@ class GridConfig:
     ``l_occ`` / ``l_free``: log-odds added at a hit / along a beam. ``l_min`` / ``l_max``: clamp.
     ``l_field``: cells above it count as obstacles for the likelihood field. ``occupied_logodds`` /
     ``free_logodds``: thresholds of the tri-state view. ``field_sigma``: Gaussian sigma of the
-    likelihood field in metres (kernel radius ``field_radius_sigmas * sigma + 1/2`` cells). ``max_hits``: hits after
-    which a cell's mean hit position is frozen (and its tile no longer copied for it). ``hit_margin_cells``: a beam with a
-    return does not clear the last k cells before its endpoint (the occupied band of the inverse
-    sensor model has a thickness; clearing right up to the hit erodes the near face of walls seen
-    obliquely, which biases scan matching by ~half a cell towards the sensor). ``bounds``: ``(xmin, ymin, xmax, ymax)``
-    fixed extent, or ``None`` to grow. ``usable_range``: beams are integrated up to this range.
+    likelihood field in metres (kernel radius ``field_radius_sigmas * sigma + 1/2`` cells).
+    ``max_hits``: hits after which a cell's mean hit position is frozen (and its tile no longer
+    copied for it). ``hit_margin_cells``: a beam with a return does not clear the last k cells
+    before its endpoint (the occupied band of the inverse sensor model has a thickness; clearing
+    right up to the hit erodes the near face of walls seen obliquely, which biases scan matching by
+    ~half a cell towards the sensor). ``bounds``: ``(xmin, ymin, xmax, ymax)`` fixed extent, or
+    ``None`` to grow. ``usable_range``: beams are integrated up to this range.
     """
 
     resolution: float = 0.05

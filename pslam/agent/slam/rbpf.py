@@ -172,13 +172,13 @@ class RBPF:
 
     def __init__(self, config: RBPFConfig | None = None, seed: int | None = 0,
                  rng: np.random.Generator | None = None, texture: bool = False):
-        self.cfg = config or RBPFConfig()
+        self.config = config or RBPFConfig()
         self.rng = rng if rng is not None else np.random.default_rng(seed)
-        self.store = MapStore(self.cfg.grid)
-        self.field_model = LikelihoodField(self.cfg.measurement)
-        self.matcher = ScanMatcher(self.cfg.matcher, self.cfg.measurement.z_hit,
-                                   self.cfg.measurement.z_rand)
-        n = self.cfg.n_particles
+        self.store = MapStore(self.config.grid)
+        self.field_model = LikelihoodField(self.config.measurement)
+        self.matcher = ScanMatcher(self.config.matcher, self.config.measurement.z_hit,
+                                   self.config.measurement.z_rand)
+        n = self.config.n_particles
         self.poses = np.zeros((n, 3))
         self.log_w = np.zeros(n)
         self.grids: list[OccupancyGrid] = []
@@ -203,7 +203,7 @@ class RBPF:
     # ------------------------------------------------------------------ estimates
     @property
     def n(self) -> int:
-        return self.cfg.n_particles
+        return self.config.n_particles
 
     @property
     def weights(self) -> np.ndarray:
@@ -264,7 +264,6 @@ class RBPF:
         The first call places every particle at ``odom_pose`` (the map frame is the odometry frame
         at the first scan, so SLAM and a reference that share the start pose need no alignment).
         """
-        cfg = self.cfg
         odom = np.asarray(odom_pose, np.float64).reshape(3)
         ranges = np.asarray(ranges, np.float64)
         angles = np.asarray(angles, np.float64)
@@ -273,8 +272,7 @@ class RBPF:
         if self.prev_odom is None:
             info = self._first(odom, ranges, angles, max_range)
         else:
-            self._extra_xy_sd = float(extra_xy_sd)
-            info = self._step(odom, ranges, angles, max_range)
+            info = self._step(odom, ranges, angles, max_range, float(extra_xy_sd))
         self.prev_odom = odom
         self.timestamps.append(ts)
         self.nodes = self.tree.add(self.poses, self.nodes, step)
@@ -283,7 +281,7 @@ class RBPF:
         self.mean_poses.append(self.mean_pose())
         if self.texture is not None and colors is not None and info.updated:
             self.texture.add_scan(self.store.spec, self.poses[b], ranges, angles, colors, max_range,
-                                  cfg.grid.min_range)
+                                  self.config.grid.min_range)
         self.peak_tiles = max(self.peak_tiles, self.store.tiles_in_use)
         if self.tree.n > 50 * self.n + 100000:
             self.nodes = self.tree.compact(self.nodes)
@@ -294,7 +292,7 @@ class RBPF:
     def _first(self, odom, ranges, angles, max_range) -> StepInfo:
         n = self.n
         self.poses = np.tile(odom, (n, 1))
-        sd = np.asarray(self.cfg.initial_pose_sd, float)
+        sd = np.asarray(self.config.initial_pose_sd, float)
         if np.any(sd > 0):
             self.poses[1:] += self.rng.standard_normal((n - 1, 3)) * sd
             self.poses[:, 2] = wrap_angle(self.poses[:, 2])
@@ -313,99 +311,130 @@ class RBPF:
         self.n_updates += 1
         return StepInfo(0, True, False, float(n), 0, 1.0)
 
-    def _step(self, odom, ranges, angles, max_range) -> StepInfo:
-        cfg = self.cfg
+    def _step(self, odom, ranges, angles, max_range, extra_xy_sd: float = 0.0) -> StepInfo:
+        """One step after the first: the five steps of the module docstring, in order."""
         step = self.step_count
-        # decide whether this scan is processed (GMapping's linearUpdate / angularUpdate)
-        lu, au = cfg.linear_update, cfg.angular_update
-        process = True
-        if lu > 0 or au > 0:
-            ref = self.last_update_odom
-            moved = math.hypot(odom[0] - ref[0], odom[1] - ref[1])
-            turned = abs(float(wrap_angle(odom[2] - ref[2])))
-            process = moved >= lu or turned >= au
-        if not process:
+        if not self._scan_due(odom):
             r1, tr, r2 = odometry_increment(self.prev_odom, odom)
             self.poses = apply_increment(self.poses, r1, tr, r2)
             return StepInfo(step, False, False, self.neff(), 0, float("nan"))
-
         t_start = time.perf_counter()
-        base = self.last_update_odom
-        n = self.n
-        # noise-free prediction (skipped steps already followed the odometry), and motion samples
-        r1, tr, r2 = odometry_increment(self.prev_odom, odom)
-        pred = apply_increment(self.poses, r1, tr, r2)
-        rel = _relative(base, odom)
-        noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, cfg.motion, self.rng)
-        sampled = _perturb(pred, noisy, np.array(rel))
-        extra = getattr(self, "_extra_xy_sd", 0.0)
-        if extra > 0:
-            sampled[:, :2] += extra * self.rng.standard_normal((n, 2))
-
+        pred, rel, sampled = self._predict(odom, extra_xy_sd)                       # 1.
         t0 = time.perf_counter()
         self.timing["predict"] += t0 - t_start
-        pts = scan_points(ranges, angles, max_range, cfg.measurement)
-        ll = np.zeros(n)
-        fractions = np.zeros(n)
-        if cfg.proposal == "improved" and len(pts) >= 3:
-            b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel)
-            base_poses = pred.copy()
-            base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
-            cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)
-            if extra > 0:
-                cov[:, :2, :2] += extra ** 2 * np.eye(2)
-            info_m = np.linalg.inv(cov)
-            z = self.rng.standard_normal((n, 3))
-            new = sampled.copy()
-            matched = np.zeros(n, bool)
-            mposes = np.zeros((n, 3))
-            hess = np.tile(np.eye(3), (n, 1, 1))
-            for i in range(n):
-                m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i],
-                                       cfg.scan_weight)
-                self.n_searches += int(m.searched)
-                fractions[i] = m.good_fraction
-                if m.good_fraction >= cfg.min_match_fraction:
-                    matched[i] = True
-                    mposes[i] = m.pose
-                    hess[i] = m.hessian
-            if matched.any():
-                new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
-            self.poses = new
-        else:
-            self.poses = sampled
-        if len(pts) >= 3:
-            for i in range(n):
-                ll[i], good = self.field_model.log_likelihood(self.grids[i], self.poses[i], pts)
-                if cfg.proposal != "improved":
-                    fractions[i] = good / len(pts)
-            self.log_w += cfg.likelihood_gain * (ll - ll.max())
-            if self.weight_hook is not None:      # P-SLAM's S2 term (pslam.agent.prediction.structure_likelihood)
-                extra = np.asarray(self.weight_hook(self.poses, pts), np.float64)
-                self.log_w += cfg.likelihood_gain * (extra - extra.max())
-            self.log_w -= self.log_w.max()
+        pts = scan_points(ranges, angles, max_range, self.config.measurement)
+        fractions = self._propose(pred, rel, sampled, pts, extra_xy_sd)            # 2.
+        good = self._weight(pts)                                                   # 3.
+        if good is not None and self.config.proposal != "improved":
+            fractions = good / len(pts)
         t1 = time.perf_counter()
-        # map update before resampling: duplicates then share the updated map
-        for i in range(n):
-            self.grids[i].integrate_scan(self.poses[i], ranges, angles, max_range)
+        self._update_maps(ranges, angles, max_range)                               # 4.
         t2 = time.perf_counter()
         self.timing["match"] += t1 - t0
         self.timing["map_update"] += t2 - t1
         self.n_updates += 1
         self.last_update_odom = odom
-        w = self.weights
-        neff = effective_sample_size(w)
-        resampled = False
-        if neff < cfg.resample_threshold * n:
-            self._resample(w)
-            resampled = True
+        neff, resampled = self._resample_if_degenerate()                           # 5.
         self.timing["resample"] += time.perf_counter() - t2
         return StepInfo(step, True, resampled, neff, 0, float(np.mean(fractions)))
+
+    def _scan_due(self, odom) -> bool:
+        """Whether this scan is processed (GMapping's ``linearUpdate`` / ``angularUpdate``)."""
+        lu, au = self.config.linear_update, self.config.angular_update
+        if not (lu > 0 or au > 0):
+            return True
+        ref = self.last_update_odom
+        moved = math.hypot(odom[0] - ref[0], odom[1] - ref[1])
+        turned = abs(float(wrap_angle(odom[2] - ref[2])))
+        return moved >= lu or turned >= au
+
+    def _predict(self, odom, extra_xy_sd: float) -> tuple[np.ndarray, tuple, np.ndarray]:
+        """Step 1: ``(pred, rel, sampled)``: the noise-free odometry prediction of every particle
+        (skipped steps already followed the odometry), the odometry increment since the last
+        processed scan (relative pose in that scan's odometry frame) and the motion samples."""
+        n = self.n
+        r1, tr, r2 = odometry_increment(self.prev_odom, odom)
+        pred = apply_increment(self.poses, r1, tr, r2)
+        rel = _relative(self.last_update_odom, odom)
+        noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, self.config.motion, self.rng)
+        sampled = _perturb(pred, noisy, np.array(rel))
+        if extra_xy_sd > 0:
+            sampled[:, :2] += extra_xy_sd * self.rng.standard_normal((n, 2))
+        return pred, rel, sampled
+
+    def _propose(self, pred, rel, sampled, pts, extra_xy_sd: float) -> np.ndarray:
+        """Step 2: the new poses (:attr:`poses`) from the improved proposal, or the motion samples
+        (``proposal="motion"`` or fewer than 3 endpoints). Returns each particle's match fraction
+        (zeros when nothing was matched)."""
+        cfg = self.config
+        n = self.n
+        fractions = np.zeros(n)
+        if not (cfg.proposal == "improved" and len(pts) >= 3):
+            self.poses = sampled
+            return fractions
+        b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel)
+        base_poses = pred.copy()
+        base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
+        cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)
+        if extra_xy_sd > 0:
+            cov[:, :2, :2] += extra_xy_sd ** 2 * np.eye(2)
+        info_m = np.linalg.inv(cov)
+        z = self.rng.standard_normal((n, 3))
+        new = sampled.copy()
+        matched = np.zeros(n, bool)
+        mposes = np.zeros((n, 3))
+        hess = np.tile(np.eye(3), (n, 1, 1))
+        for i in range(n):
+            m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i], cfg.scan_weight)
+            self.n_searches += int(m.searched)
+            fractions[i] = m.good_fraction
+            if m.good_fraction >= cfg.min_match_fraction:
+                matched[i] = True
+                mposes[i] = m.pose
+                hess[i] = m.hessian
+        if matched.any():
+            new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
+        self.poses = new
+        return fractions
+
+    def _weight(self, pts) -> np.ndarray | None:
+        """Step 3: ``log w += likelihood_gain * log p(z | x, m)`` (plus the :attr:`weight_hook`
+        term), max-normalised. Returns the number of endpoints near an obstacle per particle, or
+        None when the scan has fewer than 3 endpoints (weights unchanged)."""
+        if len(pts) < 3:
+            return None
+        cfg = self.config
+        n = self.n
+        ll = np.zeros(n)
+        good = np.zeros(n)
+        for i in range(n):
+            ll[i], good[i] = self.field_model.log_likelihood(self.grids[i], self.poses[i], pts)
+        self.log_w += cfg.likelihood_gain * (ll - ll.max())
+        if self.weight_hook is not None:      # P-SLAM's S2 term (pslam.agent.prediction.structure_likelihood)
+            hook = np.asarray(self.weight_hook(self.poses, pts), np.float64)
+            self.log_w += cfg.likelihood_gain * (hook - hook.max())
+        self.log_w -= self.log_w.max()
+        return good
+
+    def _update_maps(self, ranges, angles, max_range) -> None:
+        """Step 4: integrate the scan into every particle's map at its new pose, before resampling
+        (duplicates then share the updated map)."""
+        for i in range(self.n):
+            self.grids[i].integrate_scan(self.poses[i], ranges, angles, max_range)
+
+    def _resample_if_degenerate(self) -> tuple[float, bool]:
+        """Step 5: resample when ``Neff < resample_threshold * N``; returns ``(Neff, resampled)``."""
+        w = self.weights
+        neff = effective_sample_size(w)
+        if neff < self.config.resample_threshold * self.n:
+            self._resample(w)
+            return neff, True
+        return neff, False
 
     def _draw_around(self, poses: np.ndarray, hessians: np.ndarray, z: np.ndarray) -> np.ndarray:
         """Draws from N(match, scale^2 H^-1), the Gaussian approximation of the improved proposal
         (batched over particles; a draw never moves further than a few cells from its match)."""
-        k = self.cfg.proposal_noise_scale
+        k = self.config.proposal_noise_scale
         if k <= 0:
             return poses.copy()
         H = hessians + 1e-9 * np.eye(3)
@@ -426,7 +455,7 @@ class RBPF:
         return out
 
     def _resample(self, w: np.ndarray) -> None:
-        idx = RESAMPLERS[self.cfg.resampler](w, self.rng, self.n)
+        idx = RESAMPLERS[self.config.resampler](w, self.rng, self.n)
         old = self.grids
         self.grids = [old[i].copy() for i in idx]
         for g in old:

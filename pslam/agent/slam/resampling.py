@@ -1,9 +1,10 @@
 """Particle weights in log space, effective sample size and low-variance resampling.
 
-``Neff = 1 / sum_i w_i^2`` of the normalised weights (seed 001 eq. 10; Liu 1996). Systematic
-resampling (Probabilistic Robotics table 4.4, "low variance sampler") draws one uniform offset and N
-evenly spaced pointers, so particle ``i`` is copied ``floor(N w_i)`` or ``ceil(N w_i)`` times.
-Stratified resampling (seed 001) draws one independent uniform per stratum ``[k/N, (k+1)/N)``.
+``Neff = 1 / sum_i w_i^2`` of the normalised weights (Liu 1996; the adaptive-resampling criterion
+of GMapping, Grisetti et al., IEEE T-RO 2007). Systematic resampling (Probabilistic Robotics table
+4.4, "low variance sampler") draws one uniform offset and N evenly spaced pointers, so particle
+``i`` is copied ``floor(N w_i)`` or ``ceil(N w_i)`` times. Stratified resampling draws one
+independent uniform per stratum ``[k/N, (k+1)/N)``.
 Every draw comes from the ``numpy.random.Generator`` passed in.
 """
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 GMapping (Grisetti et al., 2007) draws each particle's pose not from the motion model alone but
 from ``p(x | m, z, x', u)``: the motion-model sample ``x'`` is refined by matching the scan against
-the particle's own map, and the proposal is a Gaussian around the match. Seed 001 leaves open how to
-use ``mapCorrelation``'s result; here the match is a Levenberg-Marquardt minimisation of
+the particle's own map, and the proposal is a Gaussian around the match. Here the match is a
+Levenberg-Marquardt minimisation of
 
     E(x) = sum_i (1 - F(T_x z_i))^2
 
@@ -11,8 +11,9 @@ over the likelihood field ``F`` of :mod:`pslam.agent.slam.measurement_model` (bi
 so the match is sub-cell; Hector-SLAM's formulation on a likelihood field instead of the raw
 occupancy). ``J^T J`` at the optimum gives the curvature used for the proposal's covariance. When the
 motion-model sample lands outside the field's basin (few endpoints near obstacles after LM), a
-small correlative grid search around the sample (seed 001's ``mapCorrelation`` idea, over shifts
-and rotations, scored with the log-likelihood) restarts LM from the best cell.
+small correlative grid search around the sample (the map-correlation idea of Probabilistic
+Robotics, sec. 6.5, over shifts and rotations, scored with the log-likelihood) restarts LM from the
+best cell.
 """
 from __future__ import annotations
 
@@ -26,9 +27,10 @@ from pslam.agent.slam.field_kernels import grid_search, lm_match  # noqa: F401 (
 @dataclass(frozen=True)
 class MatcherConfig:
     """``max_iterations`` of LM, which also stops at a step below ``xy_tolerance`` m (half that in
-    rad) or a relative cost decrease below ``relative_tolerance``; ``min_good_fraction``: below this fraction of endpoints with field
-    > 0.3 after LM, run the grid search over ``search_xy`` (m, half-width, step ``search_xy_step``)
-    and ``search_theta`` (rad, half-width, step ``search_theta_step``) and restart LM."""
+    rad) or a relative cost decrease below ``relative_tolerance``; ``min_good_fraction``: below
+    this fraction of endpoints with field > 0.3 after LM, run the grid search over ``search_xy``
+    (m, half-width, step ``search_xy_step``) and ``search_theta`` (rad, half-width, step
+    ``search_theta_step``) and restart LM."""
 
     max_iterations: int = 10
     xy_tolerance: float = 1e-3
@@ -61,8 +63,8 @@ _NO_PRIOR = np.zeros((3, 3))
 class ScanMatcher:
     """Matches scan endpoints against an :class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid`."""
 
-    def __init__(self, cfg: MatcherConfig | None = None, z_hit: float = 0.95, z_rand: float = 0.05):
-        self.cfg = cfg or MatcherConfig()
+    def __init__(self, config: MatcherConfig | None = None, z_hit: float = 0.95, z_rand: float = 0.05):
+        self.config = config or MatcherConfig()
         self.z_hit, self.z_rand = z_hit, z_rand
 
     def match(self, grid, pose, points: np.ndarray, prior_mean=None, prior_information=None,
@@ -71,7 +73,7 @@ class ScanMatcher:
         the odometry prediction and the inverse of the motion model's covariance) the optimum is
         the mode of ``p(z | x, m) p(x | x', u)``, the improved proposal's target."""
         s = grid.store
-        cfg = self.cfg
+        cfg = self.config
         table = grid.table
         inv_peak = 1.0 / s.field_line_peak
         H = np.zeros((3, 3))

@@ -1,9 +1,9 @@
 """Texture map: the lidar's per-beam colour projected into an RGB raster beside the occupancy grid.
 
-Seed 001's unfinished section J projects camera colours with the best particle's pose; our simulator
-gives a uint8 RGB colour per lidar beam instead, so each beam's colour is added at its endpoint
-cell (beams with a return only), using the pose of the best particle at that time. Each cell keeps
-the running mean of the colours it received. The raster follows the grid's :class:`GridSpec` and
+Texture mapping usually projects camera colours into the map with the best particle's pose; our
+simulator gives a uint8 RGB colour per lidar beam instead, so each beam's colour is added at its
+endpoint cell (beams with a return only), using the pose of the best particle at that time. Each
+cell keeps the running mean of the colours it received. The raster follows the grid's :class:`GridSpec` and
 grows with it.
 """
 from __future__ import annotations

@@ -12,6 +12,7 @@ from pslam.agent.slam.motion_model import (
     odometry_increment,
     sample_motion,
 )
+from pslam.core.geometry import wrap_angle
 
 NOISELESS = MotionConfig(alphas=(0.0, 0.0, 0.0, 0.0), min_sd_xy=0.0, min_sd_theta=0.0)
 
@@ -22,7 +23,7 @@ def test_noise_free_sampling_reproduces_odometry():
     t = np.linspace(0, 6, 120)
     odo = np.stack([np.cos(t) * t, np.sin(2 * t), np.unwrap(np.arctan2(np.cos(2 * t), 1 - np.sin(t)))], 1)
     odo[60:64] = odo[59] + np.array([[-0.05, 0, 0], [-0.1, 0, 0], [-0.1, 0, 0.5], [-0.1, 0, 1.0]])
-    odo[:, 2] = (odo[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    odo[:, 2] = wrap_angle(odo[:, 2])
     poses = np.tile(odo[0], (5, 1))
     for k in range(1, len(odo)):
         poses = sample_motion(poses, odo[k - 1], odo[k], NOISELESS, rng)

@@ -42,7 +42,8 @@ def test_synthetic_scan_free_occupied_unknown():
 
 
 def test_max_range_and_invalid_beams():
-    """A no-return beam clears free space only (up to usable_range or the max range); 0 / NaN / short beams do nothing."""
+    """A no-return beam clears free space only (up to usable_range or the max range); 0 / NaN /
+    short beams do nothing."""
     g = _grid(usable_range=5.0)
     angles = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
     ranges = np.array([30.0, 0.0, np.nan, 0.02])       # no return, dropout, NaN, below min_range

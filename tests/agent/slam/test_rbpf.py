@@ -1,6 +1,7 @@
 """End-to-end SLAM: synthetic world (beats dead reckoning, map matches), determinism, intel excerpt."""
 
 import numpy as np
+import pytest
 
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
 from pslam.core.geometry import Pose2D
@@ -71,6 +72,7 @@ def test_resampling_shares_maps():
     assert np.allclose(slam.poses, slam.poses[0])
 
 
+@pytest.mark.slow
 def test_intel_excerpt_bounded_error(carmen_dir):
     """First 250 scans of intel-noisy, 30 particles (measured with seed 0: ATE 0.095 m, RPE 0.020 m /
     0.36 deg; dead reckoning: ATE ~6 m, RPE 0.04 m / 2.2 deg)."""
