@@ -11,13 +11,19 @@ from __future__ import annotations
 import argparse
 import platform
 import resource
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-import pslam  # noqa: F401  (registers the environments)
-from pslam.sim.lidar import Lidar, LidarScan, pymunk_reference_scan, pymunk_space_from_segments
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the pymunk baseline lives with the tests
+
+from pymunk_raycast import pymunk_reference_scan, pymunk_space_from_segments  # noqa: E402
+
+import pslam  # noqa: E402, F401  (registers the environments)
+from pslam.sim.lidar import Lidar, LidarScan  # noqa: E402
 
 
 class PymunkLidar(Lidar):
@@ -29,15 +35,16 @@ class PymunkLidar(Lidar):
         self.colors_table = colors
 
     def scan(self, pose_world, rng=None):
-        cfg = self.config
-        n = cfg.num_beams
+        config = self.config
+        n = config.num_beams
         normals = rng.standard_normal(n) if rng is not None else np.zeros(n)
         uniforms = rng.random(n) if rng is not None else np.ones(n)
         true, seg = pymunk_reference_scan(self.space, (pose_world.x, pose_world.y),
-                                          pose_world.theta + self.angles, cfg.range_max)
+                                          pose_world.theta + self.angles, config.range_max)
         hit = np.isfinite(true)
-        r = np.where(hit, np.clip(true + cfg.range_noise_std * normals, cfg.range_min, cfg.range_max), cfg.range_max)
-        r[uniforms < cfg.dropout_prob] = 0.0
+        r = np.where(hit, np.clip(true + config.range_noise_std * normals, config.range_min, config.range_max),
+                     config.range_max)
+        r[uniforms < config.dropout_prob] = 0.0
         colors = np.zeros((n, 3), np.uint8)
         colors[hit] = self.colors_table[seg[hit]]
         return LidarScan(r.astype(np.float32), colors, true, self.angles, seg)
@@ -73,7 +80,7 @@ def main():
     t = time.perf_counter()
     for _ in range(n_rep):
         env.robot.drive(0.0, 0.0, env.control_period / env.substeps, env.substeps)
-    parts["physics (pymunk, %d substeps)" % env.substeps] = (time.perf_counter() - t) / n_rep
+    parts[f"physics (pymunk, {env.substeps} substeps)"] = (time.perf_counter() - t) / n_rep
     t = time.perf_counter()
     for _ in range(n_rep):
         scan = env.lidar.scan(pose, env.np_random)

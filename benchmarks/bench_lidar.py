@@ -21,9 +21,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the pymunk baseline lives with the tests
+
+from pymunk_raycast import pymunk_reference_scan, pymunk_space_from_segments  # noqa: E402
 
 from pslam.core.geometry import Pose2D, point_segment_distance  # noqa: E402
-from pslam.sim.lidar import Lidar, LidarConfig, RayCaster, pymunk_reference_scan, pymunk_space_from_segments  # noqa: E402
+from pslam.sim.lidar import Lidar, LidarConfig, RayCaster  # noqa: E402
 
 W, H = 30.0, 20.0
 
@@ -124,18 +127,18 @@ def bench(name, segs, colors, bounds, args, rng):
     t0 = time.perf_counter()
     rc = RayCaster(segs, colors, cell_size=args.cell_size)
     build_ms = (time.perf_counter() - t0) * 1e3
-    cfg = LidarConfig(num_beams=args.beams, fov_deg=360.0)
-    lidar = Lidar(cfg, rc)
-    beam = cfg.angles()
+    config = LidarConfig(num_beams=args.beams, fov_deg=360.0)
+    lidar = Lidar(config, rc)
+    beam = config.angles()
     poses = free_poses(rng, segs, bounds, args.poses)
     angs = [p.theta + beam for p in poses]
     org = [np.array([p.x, p.y]) for p in poses]
-    rc.cast(org[0], angs[0], cfg.range_max)  # compiled already (cache); warm anyway
+    rc.cast(org[0], angs[0], config.range_max)  # compiled already (cache); warm anyway
     scan_rng = np.random.default_rng(0)
 
     def run_cast():
         for o, a in zip(org, angs):
-            rc.cast(o, a, cfg.range_max)
+            rc.cast(o, a, config.range_max)
 
     def run_scan():
         for p in poses:
@@ -150,12 +153,12 @@ def bench(name, segs, colors, bounds, args, rng):
     def run_pm():
         res.clear()
         for o, a in zip(org[:npm], angs[:npm]):
-            res.append(pymunk_reference_scan(space, o, a, cfg.range_max))
+            res.append(pymunk_reference_scan(space, o, a, config.range_max))
 
     t_pm = best_time(run_pm, 1) / npm * 1e6
     maxdiff, mism = 0.0, 0
     for (pd, _), o, a in zip(res, org, angs):
-        d, _ = rc.cast(o, a, cfg.range_max)
+        d, _ = rc.cast(o, a, config.range_max)
         both = np.isfinite(d) & np.isfinite(pd)
         mism += int(np.sum(np.isfinite(d) != np.isfinite(pd)))
         if both.any():

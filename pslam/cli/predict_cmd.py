@@ -70,7 +70,7 @@ def load_source(source: str, args, progress=None):
         path = _dataset("intel-corrected.log.gz") if source == "intel" else Path(source)
         return carmen_run(path, max_scans=args.max_scans, stride=args.stride)
     if source.startswith("gen:"):
-        from pslam.sim.world.generator import generate_office
+        from pslam.sim.world.office_generator import generate_office
         try:
             seed = int(source[4:])
         except ValueError:

@@ -65,7 +65,7 @@ MAX_GRID_CELLS = 1 << 22
 
 
 # ---------------------------------------------------------------------------------------- config
-@dataclass
+@dataclass(frozen=True)
 class LidarConfig:
     """Scanner parameters; defaults are a SICK LMS200 as in the CARMEN data sets.
 
@@ -90,7 +90,7 @@ class LidarConfig:
     def __post_init__(self):
         if isinstance(self.num_beams, bool) or int(self.num_beams) != self.num_beams or self.num_beams < 1:
             raise ValueError(f"num_beams must be an integer >= 1, got {self.num_beams!r}")
-        self.num_beams = int(self.num_beams)
+        object.__setattr__(self, "num_beams", int(self.num_beams))  # frozen: set once, here
         checks = [
             ("fov_deg", 0.0 < self.fov_deg <= 360.0, "must be in (0, 360] degrees"),
             ("range_min", math.isfinite(self.range_min) and self.range_min >= 0.0, "must be a finite value >= 0 m"),
@@ -506,11 +506,11 @@ class Lidar:
 
     def scan(self, pose_world: Pose2D, rng: np.random.Generator | None = None) -> LidarScan:
         """Scan from the robot pose ``pose_world`` (world frame); ``rng=None`` is noiseless."""
-        cfg = self.config
-        n = cfg.num_beams
+        config = self.config
+        n = config.num_beams
         c, s = math.cos(pose_world.theta), math.sin(pose_world.theta)
-        ox = pose_world.x + cfg.mount_x * c
-        oy = pose_world.y + cfg.mount_x * s
+        ox = pose_world.x + config.mount_x * c
+        oy = pose_world.y + config.mount_x * s
         if rng is None:
             normals = uniforms = self._dummy
         else:
@@ -521,45 +521,9 @@ class Lidar:
         ranges = np.empty(n, np.float32)
         colors = np.empty((n, 3), np.uint8)
         rc = self.raycaster
-        _scan_kernel(ox, oy, pose_world.theta, self._cos, self._sin, float(cfg.range_max), *rc._grid,
+        _scan_kernel(ox, oy, pose_world.theta, self._cos, self._sin, float(config.range_max), *rc._grid,
                      rc._cell_start, rc._cell_idx, rc._cell_seg, rc.colors, rng is not None,
-                     normals, uniforms, float(cfg.range_noise_std), float(cfg.dropout_prob),
-                     float(cfg.range_min), self._hit_max, true, seg, ranges, colors)
+                     normals, uniforms, float(config.range_noise_std), float(config.dropout_prob),
+                     float(config.range_min), self._hit_max, true, seg, ranges, colors)
         return LidarScan(ranges=ranges, colors=colors, true_ranges=true, angles=self._angles, seg_index=seg)
 
-
-# ---------------------------------------------------------------------------------------- baseline
-def pymunk_space_from_segments(segments):
-    """A ``pymunk.Space`` with one static radius-0 ``Segment`` per row; ``shape.seg_index`` is the row."""
-    import pymunk
-
-    space = pymunk.Space()
-    shapes = []
-    for i, (x1, y1, x2, y2) in enumerate(np.asarray(segments, float).reshape(-1, 4)):
-        sh = pymunk.Segment(space.static_body, (x1, y1), (x2, y2), 0.0)
-        sh.seg_index = i
-        shapes.append(sh)
-    space.add(*shapes)
-    return space
-
-
-def pymunk_reference_scan(space, origin_xy, angles_world, max_range: float) -> tuple[np.ndarray, np.ndarray]:
-    """Baseline: one ``space.segment_query_first`` per beam (radius 0), Python loop.
-
-    Returns ``(dist, seg_index)`` like :meth:`RayCaster.cast` (``seg_index`` from ``shape.seg_index``
-    when the space was made by :func:`pymunk_space_from_segments`, else -2 for a hit).
-    """
-    import pymunk
-
-    flt = pymunk.ShapeFilter()
-    ox, oy = float(origin_xy[0]), float(origin_xy[1])
-    ang = np.asarray(angles_world, float).reshape(-1)
-    dist = np.full(ang.shape[0], np.inf)
-    seg = np.full(ang.shape[0], -1, np.int32)
-    for b, a in enumerate(ang):
-        end = (ox + max_range * math.cos(a), oy + max_range * math.sin(a))
-        q = space.segment_query_first((ox, oy), end, 0.0, flt)
-        if q is not None:
-            dist[b] = q.alpha * max_range
-            seg[b] = getattr(q.shape, "seg_index", -2)
-    return dist, seg

@@ -34,7 +34,7 @@ WALL_COLLISION_TYPE = 1
 ROBOT_COLLISION_TYPE = 2
 
 
-@dataclass
+@dataclass(frozen=True)
 class RobotParams:
     """Physical parameters (SI units). Defaults: Pioneer 3-DX."""
 

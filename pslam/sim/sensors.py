@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass
+@dataclass(frozen=True)
 class EncoderParams:
     """Wheel-encoder noise.
 
@@ -67,7 +67,7 @@ class WheelEncoders:
         return delta.astype(np.int32)
 
 
-@dataclass
+@dataclass(frozen=True)
 class GyroParams:
     """Yaw-rate gyro (FOG-like) parameters.
 

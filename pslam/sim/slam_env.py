@@ -82,11 +82,11 @@ class PSlamEnv(gym.Env):
 
     | key | shape, dtype | meaning |
     |---|---|---|
-    | ``lidar_ranges`` | (N,) float32 | metres per beam; ``range_max`` = no return (clears free space only); 0.0 = invalid/dropout |
-    | ``lidar_colors`` | (3N,) uint8 | RGB of the wall each beam hit, interleaved (``.reshape(-1, 3)`` gives (N, 3)); 0 for none |
+    | ``lidar_ranges`` | (N,) float32 | metres; ``range_max``: no return (clears free space only); 0: invalid/dropout |
+    | ``lidar_colors`` | (3N,) uint8 | RGB of the wall each beam hit, interleaved (``.reshape(-1, 3)``); 0: none |
     | ``encoder_ticks`` | (2,) int32 | [left, right] encoder ticks since the previous step (slip included) |
     | ``gyro`` | (K,) float32 | yaw-rate samples (rad/s, CCW), evenly spaced over the step (K = period × rate) |
-    | ``bumper`` | (1,) int8 | 1 when the bumper ring touched a wall during the step (the P3-DX's bumpers): the encoders may be slipping |
+    | ``bumper`` | (1,) int8 | 1 when the bumper ring (the P3-DX's) touched a wall this step: encoders may slip |
 
     Beam i points at ``env.unwrapped.lidar.config.angles()[i]`` radians, counter-clockwise from the
     heading (first beam at -fov/2, as in CARMEN). Wheel geometry for odometry:
@@ -112,7 +112,7 @@ class PSlamEnv(gym.Env):
     ## Arguments
     ``world``: built-in name (``office``, ``l_corridor``), a world/ROS-map YAML path, a
     :class:`World`, or ``"random"``. ``config``: overrides of :data:`DEFAULT_CONFIG` (nested dicts
-    merge). ``render_mode``: ``"rgb_array"`` or None.
+    merge; the merged dictionary is ``env.unwrapped.config``). ``render_mode``: ``"rgb_array"`` or None.
 
     ## Version History
     * v0: initial release.
@@ -123,28 +123,28 @@ class PSlamEnv(gym.Env):
     def __init__(self, world: str | World = "office", config: dict | None = None,
                  render_mode: str | None = None):
         super().__init__()
-        cfg = merge_config(DEFAULT_CONFIG, config)
+        config = merge_config(DEFAULT_CONFIG, config)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
-        if float(cfg["lidar"].get("mount_x", 0.0)) != 0.0:
+        if float(config["lidar"].get("mount_x", 0.0)) != 0.0:
             raise ValueError("config.lidar.mount_x: only 0 (lidar at the robot's centre) is supported so far")
-        if cfg["action_mode"] not in ("velocity", "wheels"):
-            raise ValueError(f"config.action_mode: expected 'velocity' or 'wheels', got {cfg['action_mode']!r}")
-        if not (cfg["control_period"] > 0 and int(cfg["substeps"]) >= 1):
+        if config["action_mode"] not in ("velocity", "wheels"):
+            raise ValueError(f"config.action_mode: expected 'velocity' or 'wheels', got {config['action_mode']!r}")
+        if not (config["control_period"] > 0 and int(config["substeps"]) >= 1):
             raise ValueError("config.control_period must be > 0 s and config.substeps >= 1")
-        self.cfg = cfg
+        self.config = config
         self.render_mode = render_mode
-        self.control_period = float(cfg["control_period"])
-        self.substeps = int(cfg["substeps"])
-        self.noise = bool(cfg["noise"])
-        self.robot_params = _dataclass_from(RobotParams, cfg["robot"], "robot")
-        self.lidar_config = _dataclass_from(LidarConfig, cfg["lidar"], "lidar")
-        self.encoder_params = _dataclass_from(EncoderParams, cfg["encoder"], "encoder")
-        self.gyro_params = _dataclass_from(GyroParams, cfg["gyro"], "gyro")
+        self.control_period = float(config["control_period"])
+        self.substeps = int(config["substeps"])
+        self.noise = bool(config["noise"])
+        self.robot_params = _dataclass_from(RobotParams, config["robot"], "robot")
+        self.lidar_config = _dataclass_from(LidarConfig, config["lidar"], "lidar")
+        self.encoder_params = _dataclass_from(EncoderParams, config["encoder"], "encoder")
+        self.gyro_params = _dataclass_from(GyroParams, config["gyro"], "gyro")
         self._random_world = isinstance(world, str) and world == "random"
         if self._random_world:
-            from pslam.sim.world.generator import OfficeParams, generate_office
-            self._office_params = _dataclass_from(OfficeParams, cfg["generator"], "generator")
+            from pslam.sim.world.office_generator import OfficeParams, generate_office
+            self._office_params = _dataclass_from(OfficeParams, config["generator"], "generator")
             self._generate = generate_office
             world = generate_office(np.random.default_rng(0), params=self._office_params)
         elif not isinstance(world, World):
@@ -174,13 +174,13 @@ class PSlamEnv(gym.Env):
         self.raycaster = RayCaster(segments, world.segment_colors())
         self.lidar = Lidar(self.lidar_config, self.raycaster)
         self.robot = DiffDriveRobot(self.space, self.robot_params, world.start)
-        occ, spec = world.occupancy_raster(self.cfg["coverage_resolution"])
+        occ, spec = world.occupancy_raster(self.config["coverage_resolution"])
         self.coverage = CoverageMap(~occ, spec)
         self._renderer = None
         self._free_cells = None
 
     def _start_pose(self) -> Pose2D:
-        start = self.cfg["start"]
+        start = self.config["start"]
         if isinstance(start, str) and start == "random":
             if self._free_cells is None:
                 free, spec = self.world.free_raster(0.1, clearance=self.robot_params.radius + 0.05)
@@ -199,7 +199,8 @@ class PSlamEnv(gym.Env):
         try:
             x, y, h = (float(v) for v in start)
         except (TypeError, ValueError):
-            raise ValueError(f"config.start: expected a pose name, 'random' or [x, y, heading_deg], got {start!r}") from None
+            raise ValueError(f"config.start: expected a pose name, 'random' or [x, y, heading_deg], "
+                             f"got {start!r}") from None
         pose = Pose2D(x, y, math.radians(h))
         probe = World(self.world.name, self.world.bounds, self.world.walls, {"start": pose},
                       source=f"config.start of world '{self.world.name}'")
@@ -236,7 +237,7 @@ class PSlamEnv(gym.Env):
 
     def _target_twist(self, action: np.ndarray) -> tuple[float, float]:
         p = self.robot_params
-        if self.cfg["action_mode"] == "velocity":
+        if self.config["action_mode"] == "velocity":
             return float(action[0]) * p.max_speed, float(action[1]) * p.max_yaw_rate
         return self.robot.wheel_speeds_to_twist(float(action[0]) * p.max_wheel_speed,
                                                 float(action[1]) * p.max_wheel_speed)
@@ -262,7 +263,7 @@ class PSlamEnv(gym.Env):
         self._trajectory.append((pose.x, pose.y))
         self._steps += 1
         new_area = self.coverage.update(pose, scan.angles, scan.true_ranges, self.lidar_config.range_max)
-        reward = new_area - (self.cfg["collision_penalty"] if collision else 0.0)
+        reward = new_area - (self.config["collision_penalty"] if collision else 0.0)
         obs = {"lidar_ranges": scan.ranges, "lidar_colors": scan.colors.reshape(-1), "encoder_ticks": ticks,
                "gyro": gyro, "bumper": np.array([collision], np.int8)}
         return obs, float(reward), False, False, self._info(pose, collision, new_area, scan)
@@ -280,7 +281,7 @@ class PSlamEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        rc = self.cfg["render"]
+        rc = self.config["render"]
         if self._renderer is None:
             self._renderer = TopDownRenderer(self.world, rc["pixels_per_metre"])
         pose = self.robot.pose

@@ -1,9 +1,15 @@
-"""The procedural office generator: determinism, validity, reachability, parameters."""
+"""The procedural office generator: determinism, validity, reachability, parameters; writing
+world files (the built-in ones and random offices)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
-from pslam.sim.world.generator import CORRIDOR_COLOR, OfficeParams, generate_office, generate_office_layout, main
-from pslam.sim.world.loading import load_world
+from pslam.sim.world.builtin import BUILTIN, write_builtin
+from pslam.sim.world.layout import CORRIDOR_COLOR
+from pslam.sim.world.loading import WORLDS_DIR, load_world
+from pslam.sim.world.office_generator import OfficeParams, generate_office, generate_office_layout
+from pslam.sim.world.writer import world_header, write_world
 
 CLEARANCE = 0.27
 
@@ -90,11 +96,46 @@ def test_params_validation():
     assert len([s for s in generate_office_layout(1, params=p).rooms if s.name.startswith("N")]) <= 3
 
 
-def test_main_writes_loadable_world(tmp_path):
+def test_params_are_frozen():
+    p = OfficeParams()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.p_branch = 1.0
+    q = dataclasses.replace(p, p_branch=1.0, room_depth=[4.0, 4.5])  # replace re-runs the checks
+    assert q.p_branch == 1.0 and q.room_depth == (4.0, 4.5) and p.p_branch == 0.5
+    with pytest.raises(ValueError, match="p_branch"):
+        dataclasses.replace(p, p_branch=2.0)
+
+
+def test_write_world_with_header(tmp_path):
+    world = generate_office(42)
+    out = write_world(world, tmp_path / "office42.yaml", world_header(world, "how it was made"))
+    text = out.read_text()
+    assert text.startswith("# pslam world 'office_seed42'") and "how it was made" in text
+    assert load_world(out).to_dict() == world.to_dict()
+    js = write_world(world, tmp_path / "office42.json", "a header JSON cannot hold")
+    assert load_world(js).to_dict() == world.to_dict()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["office42.json", "office42.yaml"]  # no temp files
+
+
+def test_write_builtin_reproduces_the_package_files(tmp_path):
+    paths = write_builtin(tmp_path / "b")
+    assert [p.name for p in paths] == [f"{name}.yaml" for name in BUILTIN]
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(p.name for p in paths)
+    for p in paths:  # byte for byte: regenerate with --write-builtin when this fails
+        assert p.read_text() == (WORLDS_DIR / p.name).read_text(), p.name
+
+
+def test_regenerate_worlds_cli(tmp_path, capsys):
+    from pslam.cli.regenerate_worlds import main
+
     out = tmp_path / "office42.yaml"
     assert main(["--seed", "42", "--out", str(out)]) == 0
     assert out.read_text().startswith("# pslam world")
-    w = load_world(out)
-    assert w.to_dict() == generate_office(42).to_dict()
+    assert load_world(out).to_dict() == generate_office(42).to_dict()
     assert main(["--write-builtin", "--dir", str(tmp_path / "b")]) == 0
     assert load_world(tmp_path / "b" / "office.yaml").to_dict() == load_world("office").to_dict()
+    assert "wrote" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([])
+    with pytest.raises(SystemExit):
+        main(["--out", str(out)])

@@ -1,8 +1,10 @@
-"""Tests of the lidar ray caster and scan model (pslam_env/sim/lidar.py)."""
+"""Tests of the lidar ray caster and scan model (pslam/sim/lidar.py)."""
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from pymunk_raycast import pymunk_reference_scan, pymunk_space_from_segments
 
 from pslam.core.geometry import Pose2D
 from pslam.sim.lidar import (
@@ -11,8 +13,6 @@ from pslam.sim.lidar import (
     LidarConfig,
     LidarScan,
     RayCaster,
-    pymunk_reference_scan,
-    pymunk_space_from_segments,
 )
 from pslam.sim.world.world import world_from_dict
 
@@ -90,8 +90,8 @@ def check_against_brute(rc, segs, ox, oy, ang, max_range=np.inf):
 
 # ------------------------------------------------------------------------------ config
 def test_default_angles_carmen_like():
-    cfg = LidarConfig()
-    a = cfg.angles()
+    config = LidarConfig()
+    a = config.angles()
     assert a.dtype == np.float64 and a.shape == (181,)
     np.testing.assert_allclose(np.degrees(a), np.arange(-90, 91), atol=1e-12)
 
@@ -114,6 +114,14 @@ def test_360_angles():
 def test_config_validation(kw, field):
     with pytest.raises(ValueError, match=field):
         LidarConfig(**kw)
+
+
+def test_config_is_frozen():
+    config = LidarConfig(num_beams=360.0)
+    assert config.num_beams == 360 and isinstance(config.num_beams, int)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        config.range_max = 4.0
+    assert dataclasses.replace(config, range_max=4.0).range_max == 4.0
 
 
 # ------------------------------------------------------------------------------ room
@@ -144,9 +152,9 @@ def test_mount_offset(room):
 
 def test_range_semantics_noiseless(room):
     rc = RayCaster.from_world(room)
-    cfg = LidarConfig(num_beams=4, fov_deg=360, range_min=0.3, range_max=5.0)
+    config = LidarConfig(num_beams=4, fov_deg=360, range_min=0.3, range_max=5.0)
     # beams: -180° (west wall 3 m), -90° (south 0.2 m < range_min), 0° (east 7 m > range_max), 90° (north 5.8 m)
-    scan = Lidar(cfg, rc).scan(Pose2D(3, 0.2, 0))
+    scan = Lidar(config, rc).scan(Pose2D(3, 0.2, 0))
     assert scan.ranges.tolist() == [3.0, 0.0, 5.0, 5.0]
     np.testing.assert_allclose(scan.true_ranges, [3.0, 0.2, np.inf, np.inf], atol=1e-12)
     assert scan.seg_index.tolist() == [3, 0, -1, -1]
@@ -155,9 +163,9 @@ def test_range_semantics_noiseless(room):
 
 def test_range_semantics_with_noise(room):
     rc = RayCaster.from_world(room)
-    cfg = LidarConfig(num_beams=360, fov_deg=360, range_min=0.3, range_max=5.0, range_noise_std=0.05,
-                      dropout_prob=0.2)
-    lidar = Lidar(cfg, rc)
+    config = LidarConfig(num_beams=360, fov_deg=360, range_min=0.3, range_max=5.0, range_noise_std=0.05,
+                         dropout_prob=0.2)
+    lidar = Lidar(config, rc)
     rng = np.random.default_rng(1)
     for _ in range(20):
         s = lidar.scan(Pose2D(2.5, 0.35, 0.4), rng)
@@ -175,8 +183,8 @@ def test_range_semantics_with_noise(room):
 
 def test_noise_statistics_and_dropout_rate(room):
     rc = RayCaster.from_world(room)
-    cfg = LidarConfig()  # std 0.01 m, dropout 0.002
-    lidar = Lidar(cfg, rc)
+    config = LidarConfig()  # std 0.01 m, dropout 0.002
+    lidar = Lidar(config, rc)
     rng = np.random.default_rng(12345)
     scans = [lidar.scan(Pose2D(5, 3, 0.7), rng) for _ in range(3000)]
     r = np.stack([s.ranges for s in scans]).astype(np.float64)
@@ -185,10 +193,10 @@ def test_noise_statistics_and_dropout_rate(room):
     drop = r == 0.0
     n = drop.size
     rate = drop.mean()
-    assert abs(rate - cfg.dropout_prob) < 5 * math.sqrt(cfg.dropout_prob / n)
+    assert abs(rate - config.dropout_prob) < 5 * math.sqrt(config.dropout_prob / n)
     err = (r - t)[~drop]
-    assert abs(err.mean()) < 5 * cfg.range_noise_std / math.sqrt(err.size)
-    assert abs(err.std() / cfg.range_noise_std - 1) < 0.03
+    assert abs(err.mean()) < 5 * config.range_noise_std / math.sqrt(err.size)
+    assert abs(err.std() / config.range_noise_std - 1) < 0.03
     # a larger dropout probability
     lidar2 = Lidar(LidarConfig(dropout_prob=0.25), rc)
     d2 = np.stack([lidar2.scan(Pose2D(5, 3, 0.7), rng).ranges for _ in range(200)]) == 0

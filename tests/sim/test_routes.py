@@ -6,8 +6,10 @@ import yaml
 
 from pslam.sim.drivers import WaypointFollower
 from pslam.sim.slam_env import PSlamEnv
-from pslam.sim.world.generator import ROUTE_CLEARANCE, generate_office_layout, l_corridor_layout, office_layout
+from pslam.sim.world.builtin import l_corridor_layout, office_layout
 from pslam.sim.world.loading import load_world
+from pslam.sim.world.office_generator import OfficeParams, generate_office_layout
+from pslam.sim.world.tours import ROUTE_CLEARANCE
 from pslam.sim.world.world import WorldFileError, segment_segment_distance, world_from_dict
 
 # a 10 m x 6 m box with a wall x = 5 from the floor up to y = 4 (pass above it)
@@ -158,6 +160,7 @@ def _check_drive(world, name, layout=None):
     return steps
 
 
+@pytest.mark.slow
 def test_drive_office_tour():
     world = load_world("office")
     lay = office_layout()
@@ -172,6 +175,7 @@ def test_drive_l_corridor(route):
     _check_drive(world, route)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_drive_generated_office_tour(seed):
     lay = generate_office_layout(seed)
@@ -181,7 +185,6 @@ def test_drive_generated_office_tour(seed):
 
 def test_generated_tour_covers_branches():
     # an L and a T branch: their rooms are in the tour (waypoints inside every room's rectangle)
-    from pslam.sim.world.generator import OfficeParams
     for kind in ("L", "T"):
         lay = generate_office_layout(5, params=OfficeParams(p_branch=1.0, branch_kind=kind))
         tour = lay.world.routes["tour"]

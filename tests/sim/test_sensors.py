@@ -1,4 +1,5 @@
 """Encoder and gyro noise statistics match their configuration; parameter validation."""
+import dataclasses
 import math
 
 import numpy as np
@@ -78,3 +79,12 @@ def test_gyro_initial_bias_and_noiseless_mode():
 def test_parameter_validation_names_the_field(cls, kwargs, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
         cls(**kwargs)
+
+
+@pytest.mark.parametrize("cls,field", [(RobotParams, "radius"), (EncoderParams, "noise_std"),
+                                       (GyroParams, "rate_hz")])
+def test_parameters_are_frozen(cls, field):
+    params = cls()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(params, field, 1.0)
+    assert getattr(dataclasses.replace(params, **{field: 1.0}), field) == 1.0

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import pslam  # noqa: F401  (registers the environments)
+from pslam.core.geometry import wrap_angle
 from pslam.sim.slam_env import PSlamEnv
 from pslam.sim.world.world import world_from_dict
 
@@ -32,7 +33,7 @@ def integrate_odometry(env, actions, seed=0):
     for a in actions:
         obs, _, _, _, info = env.step(a)
         dl, dr = obs["encoder_ticks"] * p.metres_per_tick
-        ds = 0.5 * (dl + dr)                      # seed 001: forward = (left + right) / 2
+        ds = 0.5 * (dl + dr)   # differential drive (Thrun, Burgard, Fox, Probabilistic Robotics): (left + right) / 2
         dth = float(np.sum(obs["gyro"], dtype=np.float64)) * gyro_dt   # yaw from the gyro
         x += ds * math.cos(th + 0.5 * dth)
         y += ds * math.sin(th + 0.5 * dth)
@@ -51,7 +52,7 @@ def test_noiseless_odometry_integrates_to_true_pose_in_open_space():
     assert travelled > 20.0
     err = np.hypot(*(true[:, :2] - est[:, :2]).T)
     assert err.max() < 0.01, f"odometry error {err.max():.4f} m after {travelled:.1f} m"
-    dth = np.abs((true[:, 2] - est[:, 2] + np.pi) % (2 * np.pi) - np.pi)
+    dth = np.abs(wrap_angle(true[:, 2] - est[:, 2]))
     assert dth.max() < 1e-4
 
 
@@ -154,7 +155,8 @@ def test_render_rgb_array():
     assert (frame != 255).any()
 
 
-@pytest.mark.parametrize("env_id", ["PSlam/Office-v0", "PSlam/LCorridor-v0", "PSlam/RandomOffice-v0"])
+@pytest.mark.parametrize("env_id", ["PSlam/Office-v0", "PSlam/LCorridor-v0",
+                                    pytest.param("PSlam/RandomOffice-v0", marks=pytest.mark.slow)])  # > 2 s
 def test_registered_envs_pass_both_checkers(env_id):
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
@@ -197,13 +199,13 @@ def test_no_tunnelling_through_a_thin_wall_at_top_speed(heading_deg):
 
 def test_ros_map_world_runs_in_the_env(tmp_path):
     from pslam.core.geometry import GridSpec
+    from pslam.core.tristate import FREE, OCCUPIED
     from pslam.io.rosmap import write_ros_map
 
-    occ = np.zeros((80, 120), np.int8)
-    occ[5:75, 5:115] = 0
-    occ[5, 5:115] = occ[74, 5:115] = 1
-    occ[5:75, 5] = occ[5:75, 114] = 1
-    occ[5:50, 60] = 1
+    occ = np.full((80, 120), FREE, np.int8)
+    occ[5, 5:115] = occ[74, 5:115] = OCCUPIED
+    occ[5:75, 5] = occ[5:75, 114] = OCCUPIED
+    occ[5:50, 60] = OCCUPIED
     yaml_path, _ = write_ros_map(tmp_path / "map", occ, GridSpec(0.05, -1.0, -2.0, 120, 80))
     env = gym.make("PSlam/Office-v0", world=str(yaml_path))
     obs, info = env.reset(seed=0)

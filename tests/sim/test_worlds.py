@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from pslam.core.geometry import Pose2D
-from pslam.sim.world.generator import l_corridor_layout, office_layout
+from pslam.sim.world.builtin import l_corridor_layout, office_layout
 from pslam.sim.world.loading import load_world
 from pslam.sim.world.world import Wall, World, WorldFileError, world_from_dict
 

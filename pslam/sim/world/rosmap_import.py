@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from pslam.core.geometry import GridSpec, Pose2D
+from pslam.core.tristate import FREE
 from pslam.sim.world.world import DEFAULT_CLEARANCE, DEFAULT_WALL_COLOR, Wall, World, WorldFileError
 
 #: Length (pixels) of the segment that stands for a single occupied pixel.
@@ -124,7 +125,7 @@ def world_from_ros_map(yaml_path: str | Path, clearance: float = DEFAULT_CLEARAN
 
     yaml_path = Path(yaml_path)
     m = read_ros_map(yaml_path)
-    world = world_from_occupancy(m.occupied, m.spec, name=yaml_path.stem, free=m.state == 0,
+    world = world_from_occupancy(m.occupied, m.spec, name=yaml_path.stem, free=m.state == FREE,
                                  description=f"imported from ROS map {yaml_path.name} "
                                              f"({m.spec.width}x{m.spec.height} px at {m.spec.resolution:g} m)",
                                  source=str(yaml_path))

@@ -266,22 +266,28 @@ class World:
             "name": self.name,
             "description": self.description,
             "bounds": [float(b) for b in self.bounds],
-            "poses": {k: [round(p.x, 4), round(p.y, 4), round(math.degrees(p.theta), 3)] for k, p in self.poses.items()},
+            "poses": {k: [round(p.x, 4), round(p.y, 4), round(math.degrees(p.theta), 3)]
+                      for k, p in self.poses.items()},
             "walls": walls,
             **({"routes": {k: [[round(float(x), 4), round(float(y), 4)] for x, y in np.asarray(r, float)]
                            for k, r in self.routes.items()}} if self.routes else {}),
         }
 
-    def save(self, path: str | Path) -> Path:
-        """Write the world as YAML (``.yaml``/``.yml``) or JSON (any other suffix)."""
-        path = Path(path)
+    def to_text(self, suffix: str = ".yaml") -> str:
+        """The world file's text: YAML for ``suffix`` ``.yaml``/``.yml``, JSON for any other."""
         d = self.to_dict()
-        if path.suffix in (".yaml", ".yml"):
+        if suffix in (".yaml", ".yml"):
             import yaml
-            text = yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120)
-        else:
-            text = json.dumps(d, indent=1)
-        path.write_text(text)
+            return yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120)
+        return json.dumps(d, indent=1)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the world as YAML (``.yaml``/``.yml``) or JSON (any other suffix); returns ``path``.
+
+        :func:`pslam.sim.world.writer.write_world` adds a comment header and writes atomically.
+        """
+        path = Path(path)
+        path.write_text(self.to_text(path.suffix))
         return path
 
 
