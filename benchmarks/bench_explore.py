@@ -50,7 +50,8 @@ def main():
         ex = FrontierExplorer()
         env_time = explorer_time = 0.0
         steps = 0
-        for steps in range(1, args.steps + 1):
+        for _ in range(args.steps):
+            steps += 1
             t0 = time.perf_counter()
             observed, predicted, spec = base.agent.combined()
             action = ex(observed, spec, info["pose_estimate"])

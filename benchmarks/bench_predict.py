@@ -23,7 +23,9 @@ import time
 import numpy as np
 
 from pslam.agent.prediction.predictor import PredictorConfig
-from pslam.eval.hitrate import EvalConfig, carmen_run, evaluate_run, exactness_study, simulate_run
+from pslam.eval.exactness import exactness_study
+from pslam.eval.hitrate import EvalConfig, evaluate_run
+from pslam.eval.prediction_runs import carmen_run, simulate_run
 
 
 def _report(name, res, every):
@@ -65,8 +67,8 @@ def main(argv=None) -> int:
         print(f"  speed ratio (total brute-force time / total registration time): {s['speedup_total']:.0f}x; "
               f"Ψ_reg / Ψ_bf mean {s['ratio_mean']:.3f}")
     if args.intel:
-        from pslam.cli.predict_cmd import _dataset
-        log = carmen_run(_dataset("intel-corrected.log.gz"))
+        from pslam.io.datasets import find_dataset
+        log = carmen_run(find_dataset("intel-corrected.log.gz"))
         lcfg = EvalConfig(predict_every=args.every, offset=(0, 0), predictor=PredictorConfig())
         _report("intel", evaluate_run(log, lcfg), args.every)
     return 0

@@ -107,7 +107,7 @@ def run_compare_explorers(args) -> int:
         results[world] = {k: [r.metrics() for r in v] for k, v in per.items()}
         kinds = ("combined", "correct", "observed")
         travel_keys = [f"travel_to_{lv}_{kind}_m" for lv in ("85", "90") for kind in kinds]
-        keys = travel_keys + ["final_coverage", "final_coverage_correct", "ate_m", "cell_hit_rate",
+        keys = travel_keys + ["final_coverage", "final_coverage_correct", "ate_m", "first_prediction_hit_rate",
                               "hypothesis_hit_rate"]
         s = {k: summarize(v, keys) for k, v in per.items()}
         for level in ("85", "90"):
@@ -122,7 +122,8 @@ def run_compare_explorers(args) -> int:
                              "n/a (not every episode got there)" if f["missing"] or p["missing"] else "n/a"))
         for key, label, d in (("final_coverage", "final coverage (combined)", 3),
                               ("final_coverage_correct", "final coverage (correct)", 3), ("ate_m", "ATE (m)", 3),
-                              ("cell_hit_rate", "cell hit rate", 3), ("hypothesis_hit_rate", "hypothesis hit rate", 3)):
+                              ("first_prediction_hit_rate", "first-prediction hit rate", 3),
+                              ("hypothesis_hit_rate", "hypothesis hit rate", 3)):
             rows.append((world, label, _fmt(s["frontier"][key], d), _fmt(s["prediction-aware"][key], d), ""))
     md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
     md += [f"| {' | '.join(r)} |" for r in rows]

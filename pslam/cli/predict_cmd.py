@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from pslam.cli.common import write_outputs
-
-LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
+from pslam.eval.sources import is_log
 
 
 def _dataset(name: str) -> Path:
@@ -57,14 +56,10 @@ def expand_sources(spec: str) -> list[str]:
     return out
 
 
-def is_log(source: str) -> bool:
-    return source == "intel" or source.lower().endswith(LOG_SUFFIXES)
-
-
 def load_source(source: str, args, progress=None):
-    """:class:`~pslam.eval.hitrate.RunData` for one source (see the module docstring)."""
+    """:class:`~pslam.eval.prediction_runs.RunData` for one source (see the module docstring)."""
     from pslam.cli.common import CommandError
-    from pslam.eval.hitrate import carmen_run, simulate_run
+    from pslam.eval.prediction_runs import carmen_run, simulate_run
 
     if is_log(source):
         path = _dataset("intel-corrected.log.gz") if source == "intel" else Path(source)
@@ -196,7 +191,8 @@ def _clean(o):
 def run_predict(args) -> int:
     import cv2
 
-    from pslam.eval.hitrate import render_overlay, table_header, table_row
+    from pslam.eval.tables import table_header, table_row
+    from pslam.eval.visualize import render_overlay
 
     res = _evaluate(args.source, args)
     out = Path(args.out)
@@ -217,7 +213,7 @@ def run_predict(args) -> int:
 
 
 def run_eval_hitrate(args) -> int:
-    from pslam.eval.hitrate import pooled, table_header, table_row
+    from pslam.eval.tables import pooled, table_header, table_row
 
     rows, allm = [], {}
     sources = expand_sources(args.worlds)
@@ -239,7 +235,7 @@ def run_eval_hitrate(args) -> int:
 
 def run_eval_threshold(args) -> int:
     from pslam.cli.common import CommandError
-    from pslam.eval.hitrate import pooled, table_header, table_row
+    from pslam.eval.tables import pooled, table_header, table_row
 
     try:
         values = [float(v) for v in args.values.split(",") if v.strip()]
@@ -266,7 +262,7 @@ def run_eval_exactness(args) -> int:
     from tqdm import tqdm
 
     from pslam.cli.common import CommandError
-    from pslam.eval.hitrate import exactness_study
+    from pslam.eval.exactness import exactness_study
 
     if args.targets < 1 or args.subcell < 1 or not args.rot_step > 0:
         raise CommandError("--targets and --subcell must be >= 1 and --rot-step > 0")

@@ -26,7 +26,7 @@ EXPERIMENTS = {
                "config": {"coverage_goal": 1.0, "predictor": {"chain": True}}},
     # the whole route is driven: no termination at the coverage goal
     # the predictor's own defaults: with the exploration envs' wall-end fallback it continues the
-    # corridor through the unseen wall behind the start and beyond the outer wall (cell hit rate
+    # corridor through the unseen wall behind the start and beyond the outer wall (first-prediction hit rate
     # 0.81, the one resolved hypothesis retired), without it it predicts nothing on this route
     "l-corridor": {"env": "PSlam/LCorridor-Explore-v0", "explorer": "route", "route": "A_to_C",
                    "config": {"coverage_goal": 1.0, "predictor": {"ends_fallback": False}}},
@@ -128,8 +128,9 @@ def run_reproduce(args) -> int:
         ("steps", m["steps"]), ("travel (m)", m["travel_m"]),
         ("coverage of reachable floor, combined / observed", f"{m['final_coverage']:.3f} / {m['final_coverage_observed']:.3f}"),
         ("ATE P-SLAM / dead reckoning (m)", f"{m['ate_m']:.3f} / {m['dead_reckoning_ate_m']:.3f}"),
-        ("cell hit rate (predicted cells later observed that agreed)",
-         "n/a" if m["cell_hit_rate"] is None else f"{m['cell_hit_rate']:.3f} of {m['cells_scored']} cells"),
+        ("first-prediction hit rate (predicted cells later observed that agreed)",
+         "n/a" if m["first_prediction_hit_rate"] is None
+         else f"{m['first_prediction_hit_rate']:.3f} of {m['cells_scored']} cells"),
         ("hypotheses active / confirmed / retired",
          " / ".join(str(m["hypotheses"].get(k, 0)) for k in ("active", "confirmed", "retired"))),
         ("hypothesis hit rate", "n/a" if m["hypothesis_hit_rate"] is None else f"{m['hypothesis_hit_rate']:.3f}"),

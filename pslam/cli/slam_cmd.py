@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pslam.eval.sources import is_log
+
 
 def register(sub) -> None:
     p = sub.add_parser("slam", help="RBPF SLAM on a CARMEN log or a simulated run",
@@ -41,15 +43,6 @@ def register(sub) -> None:
     p.set_defaults(handler=run_slam)
 
 
-def _is_log(source: str) -> bool:
-    p = Path(source)
-    if not p.is_file():
-        return False
-    if p.suffix.lower() in (".yaml", ".yml", ".json"):
-        return False
-    return True
-
-
 def run_slam(args) -> int:
     from dataclasses import replace
 
@@ -68,7 +61,7 @@ def run_slam(args) -> int:
     config = RBPFConfig(n_particles=args.particles)
     config = replace(config, grid=replace(config.grid, resolution=float(args.resolution)))
     out = Path(args.out)
-    if _is_log(args.source):
+    if is_log(args.source):
         result = _run_log(args, config, tqdm)
     else:
         if args.ref:

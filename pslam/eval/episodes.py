@@ -6,6 +6,12 @@ prediction-aware: frontiers whose unknown side a trusted hypothesis already pred
 skipped) — or with ``explorer="route"``, a scripted drive along one of the world's named routes
 (true pose, as the paper's Pioneer was driven from A to C) — and records per step what the
 metrics need. Travel is the true path length (m).
+
+The episode metrics carry the environment's ``first_prediction_hit_rate`` (of the cells predicted
+before they were first observed, the share whose first predicted state matched the state first
+observed; see :class:`~pslam.tasks.explore_env.PSlamExploreEnv`) — not the "cell hit rate" of
+:mod:`pslam.eval.hitrate`, which scores the prediction standing at first observation against the
+final map.
 """
 from __future__ import annotations
 
@@ -18,6 +24,7 @@ import numpy as np
 from pslam.agent.navigation.exploration import ExplorerConfig, FrontierExplorer, trusted_prediction_mask
 from pslam.agent.navigation.planning import PathFollower, PlannerConfig
 from pslam.eval.metrics import ate
+from pslam.eval.routes import choose_route, drive_route, route_follower
 
 EXPLORERS = ("frontier", "prediction-aware", "route")
 
@@ -67,7 +74,8 @@ class EpisodeResult:
                 out[f"steps_to_{int(level * 100)}_{name}"] = step
                 out[f"travel_to_{int(level * 100)}_{name}_m"] = None if travel is None else round(travel, 2)
         fi = self.final_info
-        for k in ("cell_hit_rate", "cells_scored", "hypothesis_hit_rate", "explored_area_m2", "predicted_area_m2"):
+        for k in ("first_prediction_hit_rate", "cells_scored", "hypothesis_hit_rate", "explored_area_m2",
+                  "predicted_area_m2"):
             v = fi.get(k)
             out[k] = None if v is None else (round(float(v), 4) if isinstance(v, float) else v)
         out["hypotheses"] = fi.get("hypotheses")
@@ -91,18 +99,17 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     base = env.unwrapped
     limit = max_steps or (env.spec.max_episode_steps if env.spec and env.spec.max_episode_steps else 3000)
     obs, info = env.reset(seed=seed)
-    rp = base.sim.robot_params
-    if explorer_config is None:             # plan and follow with the simulated robot's own limits
-        explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius))
-    ex = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
-                                                        max_accel=rp.max_accel))
-    follower = None
     if explorer == "route":
-        from pslam.eval.hitrate import route_of
-        from pslam.sim.drivers import WaypointFollower
-
-        waypoints, _ = route_of(base.sim.world, route)
-        follower = WaypointFollower(waypoints, robot=rp, control_period=base.sim.control_period)
+        _, waypoints = choose_route(base.sim.world, route)
+        driver = route_follower(base.sim, waypoints)
+        steps = drive_route(env, driver, obs, info, limit, step_stop_action=False)
+    else:
+        rp = base.sim.robot_params
+        if explorer_config is None:             # plan and follow with the simulated robot's own limits
+            explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius))
+        driver = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
+                                                                max_accel=rp.max_accel))
+        steps = _explore(env, driver, info, limit, explorer == "prediction-aware", psi_trust, psi_trust_chained)
     cov_ok = [info["coverage_correct"]]
     travel, cov, cov_obs, err, rew = [0.0], [info["coverage"]], [info["coverage_observed"]], \
         [info["pose_error_m"]], [0.0]
@@ -115,25 +122,7 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         from tqdm import tqdm
         bar = tqdm(total=limit, desc=f"{base.sim.world.name} {explorer} seed {seed}", unit="step", leave=False,
                    mininterval=1.0)
-    finished = False
-    step = 0
-    for step in range(1, limit + 1):
-        if follower is not None:
-            action = follower(None, info)
-            if follower.done:
-                finished = True
-                break
-        else:
-            observed, predicted, spec = base.agent.combined()
-            mask = None
-            if explorer == "prediction-aware" and base.agent.predictor is not None:
-                mask = trusted_prediction_mask(base.agent.predictor.layer, observed, psi_trust,
-                                              psi_trust_chained)
-            action = ex(observed, spec, info["pose_estimate"], mask)
-            if ex.finished:
-                finished = True
-                break
-        obs, r, terminated, truncated, info = env.step(action)
+    for step, (_, r, terminated, truncated, info) in enumerate(steps, 1):
         travel.append(travel[-1] + float(np.hypot(*(info["pose"][:2] - true_xy[-1][:2]))))
         cov.append(info["coverage"])
         cov_obs.append(info["coverage_observed"])
@@ -152,6 +141,8 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         if terminated or truncated or (stop_at is not None and info["coverage_observed"] >= stop_at):
             finished = bool(terminated)
             break
+    else:                                   # the route was driven or the frontiers ran out (or the step limit)
+        finished = bool(driver.done if explorer == "route" else driver.finished)
     if bar is not None:
         bar.close()
     return EpisodeResult(explorer, seed, len(travel) - 1, np.array(travel), np.array(cov), np.array(cov_obs),
@@ -160,9 +151,28 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
                          np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames)
 
 
+def _explore(env, explorer: FrontierExplorer, info, limit: int, aware: bool, psi_trust: float,
+             psi_trust_chained: float | None):
+    """Step ``env`` with ``explorer`` (planning on the agent's map from its estimated pose; ``aware``:
+    skipping frontiers that trusted predictions cover) and yield each step's ``(obs, reward,
+    terminated, truncated, info)``, at most ``limit``; ends before stepping when the explorer runs
+    out of frontiers (``explorer.finished``)."""
+    agent = env.unwrapped.agent
+    for _ in range(limit):
+        observed, predicted, spec = agent.combined()
+        mask = None
+        if aware and agent.predictor is not None:
+            mask = trusted_prediction_mask(agent.predictor.layer, observed, psi_trust, psi_trust_chained)
+        action = explorer(observed, spec, info["pose_estimate"], mask)
+        if explorer.finished:
+            return
+        obs, reward, terminated, truncated, info = env.step(action)
+        yield obs, reward, terminated, truncated, info
+
+
 def summarize(results: list[EpisodeResult], keys=("travel_to_85_observed_m", "travel_to_90_observed_m",
                                                    "steps_to_85_observed", "travel_to_85_combined_m",
-                                                   "final_coverage", "ate_m", "cell_hit_rate",
+                                                   "final_coverage", "ate_m", "first_prediction_hit_rate",
                                                    "hypothesis_hit_rate")) -> dict:
     """Mean ± std over episodes for each of ``keys`` (episodes that never reached a level are
     left out of that mean and counted in ``<key>_missing``)."""

@@ -16,6 +16,10 @@ intel-noisy 9.24 m / 0.047 m / 2.28 deg, freiburg-079-noisy 21.98 m / 0.044 m / 
 * **Map** (:func:`map_scores`): precision / recall / IoU of occupied cells of an estimated grid against
   a ground-truth raster, after resampling the estimate onto the ground-truth grid; an optional
   tolerance in cells counts a cell as matched if an occupied cell of the other map lies within it.
+* **Cell counts** (:func:`fraction`, :func:`precision_counts`, :func:`prf_counts`, :func:`prf_masks`):
+  the precision / recall / IoU arithmetic every cell score of :mod:`pslam.eval` uses (NaN for an
+  empty denominator): precision ``TP / (TP + FP)``, recall ``TP / (TP + FN)``, IoU
+  ``TP / (TP + FP + FN)``.
 """
 from __future__ import annotations
 
@@ -23,12 +27,35 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from pslam.core.geometry import GridSpec
+from pslam.core.geometry import GridSpec, wrap_angle
+
+# ---------------------------------------------------------------------------------------------
+# cell counts
+
+def fraction(num, den) -> float:
+    """``num / den``, NaN when ``den`` is 0."""
+    return num / den if den else float("nan")
 
 
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+def precision_counts(cells: int, correct: int) -> dict:
+    """``{"cells", "correct", "precision"}``: of ``cells`` predictions, ``correct`` were right."""
+    return {"cells": cells, "correct": correct, "precision": fraction(correct, cells)}
 
+
+def prf_counts(tp: int, fp: int, fn: int) -> dict:
+    """``{"tp", "fp", "fn", "precision", "recall", "iou"}`` from the three counts."""
+    return {"tp": tp, "fp": fp, "fn": fn, "precision": fraction(tp, tp + fp), "recall": fraction(tp, tp + fn),
+            "iou": fraction(tp, tp + fp + fn)}
+
+
+def prf_masks(pred: np.ndarray, truth: np.ndarray, domain: np.ndarray) -> dict:
+    """:func:`prf_counts` of boolean rasters: predicted cells ``pred`` against true cells ``truth``;
+    a missed true cell (FN) counts only inside ``domain`` (where a prediction could have been made)."""
+    return prf_counts(int((pred & truth).sum()), int((pred & ~truth).sum()), int((truth & domain & ~pred).sum()))
+
+
+# ---------------------------------------------------------------------------------------------
+# trajectories
 
 def monotone_mask(timestamps) -> np.ndarray:
     """True for timestamps that are >= every earlier one and <= every later one (strictly ordered)."""
@@ -69,7 +96,7 @@ def relative_motion(poses: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarr
     p = np.asarray(poses, np.float64)
     dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
     c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, _wrap(p[j, 2] - p[i, 2])], axis=-1)
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[j, 2] - p[i, 2])], axis=-1)
 
 
 def ate(est_xy, ref_xy) -> float:
@@ -103,7 +130,7 @@ def rpe(est: np.ndarray, ref: np.ndarray, delta: float = 1.0) -> tuple[float, fl
     c, s = np.cos(dr[:, 2]), np.sin(dr[:, 2])
     ex, ey = de[:, 0] - dr[:, 0], de[:, 1] - dr[:, 1]
     et = np.hypot(c * ex + s * ey, -s * ex + c * ey)
-    er = np.degrees(np.abs(_wrap(de[:, 2] - dr[:, 2])))
+    er = np.degrees(np.abs(wrap_angle(de[:, 2] - dr[:, 2])))
     return float(et.mean()), float(er.mean()), int(len(i))
 
 
@@ -195,9 +222,6 @@ def map_scores(est_occupied: np.ndarray, est_spec: GridSpec, gt_occupied: np.nda
     tp_p = int(np.count_nonzero(est & _dilate(gt, tolerance_cells)))
     tp_r = int(np.count_nonzero(gt & _dilate(est, tolerance_cells)))
     ne, ng = int(est.sum()), int(gt.sum())
-    precision = tp_p / ne if ne else float("nan")
-    recall = tp_r / ng if ng else float("nan")
     fp, fn = ne - tp_p, ng - tp_r
     tp = 0.5 * (tp_p + tp_r)
-    iou = tp / (tp + fp + fn) if (tp + fp + fn) else float("nan")
-    return MapScores(precision, recall, iou, int(tolerance_cells), ne, ng)
+    return MapScores(fraction(tp_p, ne), fraction(tp_r, ng), fraction(tp, tp + fp + fn), int(tolerance_cells), ne, ng)

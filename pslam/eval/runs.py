@@ -1,4 +1,5 @@
-"""Drive an :class:`~pslam.agent.slam.rbpf.RBPF` over a CARMEN log (used by the CLI, tests, benchmarks)."""
+"""Drive an :class:`~pslam.agent.slam.rbpf.RBPF` over a CARMEN log (:func:`run_log`) or a simulated
+route drive (:func:`run_sim`); used by the CLI, tests, benchmarks."""
 from __future__ import annotations
 
 import time
@@ -7,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+from pslam.eval.routes import choose_route, drive_route, route_follower
 
 
 @dataclass
@@ -86,59 +88,54 @@ class SimRunResult:
 def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
             max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
             texture: bool = True, progress=None) -> SimRunResult:
-    """Drive the simulator along one of the world's scripted routes (the driver steers with the
-    privileged true pose), run SLAM on the encoder + gyro odometry and the lidar, and return the
-    estimate with the truth and the dead reckoning of the same encoders + gyro.
+    """Drive the simulator along one of the world's scripted routes (``route``, default as
+    :func:`~pslam.eval.routes.choose_route`; the driver steers with the privileged true pose), run
+    SLAM on the encoder + gyro odometry and the lidar, and return the estimate with the truth and
+    the dead reckoning of the same encoders + gyro. ``max_steps``: scans at most, the reset scan
+    included (default 20,000).
 
     The map frame is the true start pose (both SLAM and dead reckoning start there), so no
     alignment is needed for the metrics.
     """
     from pslam.agent.agent import AgentConfig, PSlamAgent
     from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
-    from pslam.sim.drivers import WaypointFollower
     from pslam.sim.slam_env import PSlamEnv
 
     env = PSlamEnv(world, config=sim_config or {})
     obs, info = env.reset(seed=seed)
-    routes = env.world.routes
-    if not routes:
-        raise ValueError(f"world '{env.world.name}' has no scripted routes")
-    name = route or ("tour" if "tour" in routes else next(iter(routes)))
-    if name not in routes:
-        raise ValueError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
-    driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+    name, waypoints = choose_route(env.world, route)
+    driver = route_follower(env, waypoints)
     rp = env.robot_params
     wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
-    cfg = config or RBPFConfig()
+    config = config or RBPFConfig()
     # the same agent as the exploration envs (bumper-aware odometry → RBPF), without prediction
     agent = PSlamAgent(wheel, env.lidar.config.angles(), env.lidar.config.range_max, env.control_period,
-                       info["pose"], config=AgentConfig(particles=cfg.n_particles, rbpf=cfg, prediction=False),
+                       info["pose"], config=AgentConfig(particles=config.n_particles, rbpf=config, prediction=False),
                        rng=np.random.default_rng(seed), texture=texture)
     slam = agent.rbpf
     dead_reckoning = EncoderGyroOdometry(wheel, pose=tuple(info["pose"]))   # plain encoders + gyro
     truth, odom = [], []
-    steps = max_steps or 20000
     t_slam = 0.0
-    n = 0
-    for k in range(steps):
-        if k > 0:
-            obs, _, terminated, truncated, info = env.step(driver(obs, info))
-            pose_odo = dead_reckoning.step(obs["encoder_ticks"], obs["gyro"], env.control_period)
-        else:
-            pose_odo = dead_reckoning.pose.copy()
+
+    def record(obs, info, pose_odo):
+        nonlocal t_slam
         t0 = time.perf_counter()
         agent.observe(obs)
         t_slam += time.perf_counter() - t0
-        n += 1
         truth.append(np.asarray(info["pose"], np.float64).copy())
         odom.append(pose_odo.copy())
         if progress is not None:
             progress(1)
-        if driver.done:
-            break
+
+    record(obs, info, dead_reckoning.pose.copy())
+    steps = max_steps or 20000                      # scans, the reset scan included
+    for step_obs, _, _, _, step_info in drive_route(env, driver, obs, info, steps - 1):
+        pose_odo = dead_reckoning.step(step_obs["encoder_ticks"], step_obs["gyro"], env.control_period)
+        record(step_obs, step_info, pose_odo)
+    n = len(truth)
     ts, poses = slam.trajectory()
     _, online = slam.online_trajectory()
-    occ, spec = env.world.occupancy_raster(slam.cfg.grid.resolution)
+    occ, spec = env.world.occupancy_raster(slam.config.grid.resolution)
     env.close()
     return SimRunResult(slam, ts, poses, online, np.array(truth), np.array(odom), occ, spec, t_slam, n,
                         env.world.name, {"route": name, "control_period": env.control_period})

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from pslam.core.geometry import wrap_angle
+from pslam.core.pure_pursuit import forward_speed, heading_error, yaw_rate
 
 
 def _sector_min(ranges: np.ndarray, angles: np.ndarray, lo: float, hi: float, default: float) -> float:
@@ -29,8 +29,9 @@ class WallFollower:
     ``robot_radius + margin``) ahead along it for ``lookahead`` metres. With a wall within
     ``2·lookahead`` on the followed side, the robot heads for the passable direction closest to
     that side, so it hugs the wall, turns around corners and into wide doors, and turns away in
-    dead ends (once boxed in, it keeps turning until the way straight ahead is free); with no wall near, it takes the passable direction closest to straight ahead. With
-    nothing passable it turns on the spot. Speed drops near obstacles ahead.
+    dead ends (once boxed in, it keeps turning until the way straight ahead is free); with no wall
+    near, it takes the passable direction closest to straight ahead. With nothing passable it turns
+    on the spot. Speed drops near obstacles ahead.
     """
 
     def __init__(self, angles: np.ndarray, side: str = "left", lookahead: float = 1.2,
@@ -111,7 +112,9 @@ class WaypointFollower:
     than ``corner`` rad (and at the last one) it brakes to a stop in time for the robot's
     acceleration limits, then turns on the spot until it faces the next leg (within
     ``align_tolerance`` rad) before driving on; the yaw rate is shaped by the yaw acceleration
-    limit so that the turn does not overshoot. A waypoint counts as reached within ``tolerance``
+    limit so that the turn does not overshoot (the law of :mod:`pslam.core.pure_pursuit`, with
+    ``yaw_accel = 0.7·max_yaw_accel``, ``max_rate = 0.6·max_yaw_rate``, braking at ``0.8·max_accel``
+    and a 0.05 m/s floor). A waypoint counts as reached within ``tolerance``
     metres (or when the robot has passed its end of the leg within twice that). ``done`` becomes
     True after the last waypoint; the action is then zero.
 
@@ -194,11 +197,9 @@ class WaypointFollower:
             target = a + (along + self.lookahead) * u       # pure pursuit on the leg's line
         else:
             target = g
-        err = float(wrap_angle(math.atan2(target[1] - y, target[0] - x) - th))
+        err = heading_error((x, y, th), target)
         # yaw rate: proportional near zero, capped so that braking at max_yaw_accel ends at err = 0
-        alpha = 0.7 * rp.max_yaw_accel
-        w_mag = min(self.gain * abs(err), math.sqrt(2 * alpha * abs(err)), 0.6 * rp.max_yaw_rate)
-        w = math.copysign(w_mag, err)
+        w = yaw_rate(err, self.gain, 0.6 * rp.max_yaw_rate, yaw_accel=0.7 * rp.max_yaw_accel)
         if self._aligning and abs(err) < self.align_tolerance:
             self._aligning = False
         elif abs(err) > self.turn_in_place:
@@ -211,7 +212,6 @@ class WaypointFollower:
         while not self.stop[j]:
             d_stop += float(np.linalg.norm(self.waypoints[j + 1] - self.waypoints[j]))
             j += 1
-        accel = 0.8 * rp.max_accel
-        v = min(self.speed * rp.max_speed, math.sqrt(2 * accel * max(d_stop - 0.5 * self.tolerance, 0.0)))
-        v = max(v, 0.05) * max(0.0, 1.0 - abs(err) / self.turn_in_place)
+        v = forward_speed(err, self.speed * rp.max_speed, 0.8 * rp.max_accel, d_stop - 0.5 * self.tolerance,
+                          self.turn_in_place, min_speed=0.05)
         return np.array([v / rp.max_speed, w / rp.max_yaw_rate], np.float32)

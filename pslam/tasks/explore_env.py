@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from pslam.core.geometry import GridSpec, Pose2D
+from pslam.core.geometry import GridSpec, Pose2D, wrap_angle
 from pslam.sim.slam_env import PSlamEnv, merge_config
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
@@ -61,10 +61,11 @@ class PSlamExploreEnv(gym.Env):
     ## Observation Space
     ``Dict``:
 
-    | key | shape, dtype | meaning |
-    |---|---|---|
-    | ``map`` | (4, S, S) uint8 | egocentric crop (S = ``crop_size``, ``crop_resolution`` m/px) of the agent's map around its *estimated* pose, heading up; channels (0/255): occupied, unknown (neither observed nor predicted), predicted-occupied, predicted-free |
-    | ``state`` | (5,) float32 | estimated speed (m/s) and yaw rate (rad/s) from odometry, mean gyro (rad/s), explored share and predicted share of the map's evaluated cells |
+    * ``map`` — (4, S, S) uint8: egocentric crop (S = ``crop_size``, ``crop_resolution`` m/px) of the
+      agent's map around its *estimated* pose, heading up; channels (0/255): occupied, unknown
+      (neither observed nor predicted), predicted-occupied, predicted-free;
+    * ``state`` — (5,) float32: estimated speed (m/s) and yaw rate (rad/s) from odometry, mean gyro
+      (rad/s), explored share and predicted share of the map's evaluated cells.
 
     ## Rewards (all terms in ``info["reward_terms"]``)
     On the evaluation raster (the prediction raster, default 0.1 m), with C_t the cells whose
@@ -84,11 +85,14 @@ class PSlamExploreEnv(gym.Env):
     ## Info
     ``reward_terms``; ``coverage`` (combined), ``coverage_observed``, ``coverage_correct``
     (privileged: share of the reachable floor whose combined-map state is right); ``explored_area_m2`` and
-    ``predicted_area_m2``; ``cell_hit_rate`` (of the cells predicted before they were first
-    observed, the share whose *first* predicted state matched the state first observed — a
-    prediction counts even if its hypothesis was retired before the robot got there; ``pslam eval
-    hitrate`` instead scores the prediction standing at first observation against the final map;
-    None before any) and ``cells_scored``; ``hypotheses`` (active / confirmed / retired counts) and
+    ``predicted_area_m2``; ``first_prediction_hit_rate`` (of the cells predicted before they were
+    first observed, the share whose *first* predicted state matched the state first observed — a
+    prediction counts even if its hypothesis was retired before the robot got there; one number over
+    both classes; None before any) and ``cells_scored`` (how many cells it is over). It is not the
+    *cell hit rate* of :mod:`pslam.eval.hitrate` (``pslam eval hitrate``), which scores the
+    prediction standing when a cell is first observed against the cell's state in the final map,
+    per class (precision of predicted-occupied and predicted-free cells) and with a one-cell
+    tolerance; ``hypotheses`` (active / confirmed / retired counts) and
     ``hypothesis_hit_rate`` (confirmed / (confirmed + retired), None before any); privileged:
     ``pose`` (true), ``pose_estimate``, ``pose_error_m``, ``collision``.
 
@@ -104,18 +108,18 @@ class PSlamExploreEnv(gym.Env):
 
     def __init__(self, world="office", config: dict | None = None, render_mode: str | None = None):
         super().__init__()
-        self.cfg = cfg = merge_config(EXPLORE_CONFIG, config)
-        if cfg["reward"] not in ("prediction", "coverage"):
-            raise ValueError(f"config.reward: expected 'prediction' or 'coverage', got {cfg['reward']!r}")
-        if not (0 < cfg["coverage_goal"] <= 1):
-            raise ValueError(f"config.coverage_goal: must be in (0, 1], got {cfg['coverage_goal']!r}")
-        if int(cfg["crop_size"]) < 36:
+        self.config = config = merge_config(EXPLORE_CONFIG, config)
+        if config["reward"] not in ("prediction", "coverage"):
+            raise ValueError(f"config.reward: expected 'prediction' or 'coverage', got {config['reward']!r}")
+        if not (0 < config["coverage_goal"] <= 1):
+            raise ValueError(f"config.coverage_goal: must be in (0, 1], got {config['coverage_goal']!r}")
+        if int(config["crop_size"]) < 36:
             raise ValueError("config.crop_size: must be >= 36 pixels (SB3's CNN needs 36x36)")
-        if cfg["sim"].get("action_mode", "velocity") != "velocity":
+        if config["sim"].get("action_mode", "velocity") != "velocity":
             raise ValueError("config.sim.action_mode: the exploration envs take normalised (v, ω) only")
         self.render_mode = render_mode
-        self.sim = PSlamEnv(world, config=cfg["sim"], render_mode=render_mode)
-        s = int(cfg["crop_size"])
+        self.sim = PSlamEnv(world, config=config["sim"], render_mode=render_mode)
+        s = int(config["crop_size"])
         self.action_space = self.sim.action_space
         self.observation_space = spaces.Dict({
             "map": spaces.Box(0, 255, (len(MAP_CHANNELS), s, s), np.uint8),
@@ -130,22 +134,22 @@ class PSlamExploreEnv(gym.Env):
         from pslam.agent.prediction.structure_likelihood import S2Config
         from pslam.agent.slam.motion_model import WheelParams
 
-        cfg, sim = self.cfg, self.sim
+        config, sim = self.config, self.sim
         rp = sim.robot_params
         try:
-            predictor = PredictorConfig(**{**EXPLORE_PREDICTOR, **cfg["predictor"]})
+            predictor = PredictorConfig(**{**EXPLORE_PREDICTOR, **config["predictor"]})
         except TypeError as e:
             raise ValueError(f"config.predictor: {e}") from None
-        agent_cfg = AgentConfig(particles=int(cfg["particles"]), prediction=bool(cfg["prediction"]),
-                                predict_every=int(cfg["predict_every"]),
-                                prediction_factor=int(cfg["prediction_factor"]), predictor=predictor,
-                                s2=S2Config(weight=float(cfg["s2_weight"])))
-        m = float(cfg["map_margin"])
+        agent_config = AgentConfig(particles=int(config["particles"]), prediction=bool(config["prediction"]),
+                                   predict_every=int(config["predict_every"]),
+                                   prediction_factor=int(config["prediction_factor"]), predictor=predictor,
+                                   s2=S2Config(weight=float(config["s2_weight"])))
+        m = float(config["map_margin"])
         xmin, ymin, xmax, ymax = sim.world.bounds
         self.agent = PSlamAgent(WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev),
                                 sim.lidar.config.angles(), sim.lidar.config.range_max, sim.control_period,
                                 start_pose, bounds=(xmin - m, ymin - m, xmax + m, ymax + m),
-                                config=agent_cfg, rng=self.np_random)
+                                config=agent_config, rng=self.np_random)
 
     def _build_truth(self, spec: GridSpec, start_pose) -> None:
         """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1)."""
@@ -196,15 +200,15 @@ class PSlamExploreEnv(gym.Env):
         out = self._observation(obs, observed, predicted, odom)
         self._prev_odom = odom
         reward = float(sum(terms.values()))
-        terminated = bool(cov[0] >= self.cfg["coverage_goal"])
+        terminated = bool(cov[0] >= self.config["coverage_goal"])
         return out, reward, terminated, truncated, self._info(info, terms, cov, observed, predicted)
 
     # ------------------------------------------------------------------ reward
     def _score(self, observed, predicted, collision: bool):
-        cfg = self.cfg
+        config = self.config
         ev = self.evaluated
         state = np.where(observed >= 0, observed, predicted)      # the combined map
-        if cfg["reward"] == "prediction":
+        if config["reward"] == "prediction":
             correct = ev & (state == self.truth)
             wrong = ev & (state >= 0) & (state != self.truth)
         else:
@@ -213,7 +217,7 @@ class PSlamExploreEnv(gym.Env):
         new_correct = int(np.count_nonzero(correct & ~self._correct))
         new_wrong = int(np.count_nonzero(wrong & ~self._wrong))
         self._correct, self._wrong = correct, wrong
-        # cell hit rate: the first predicted state of a cell, scored when the cell is first observed
+        # first-prediction hit rate: the first predicted state of a cell, scored when the cell is first observed
         fresh = (predicted >= 0) & (self._first_pred < 0) & (observed < 0)
         self._first_pred[fresh] = predicted[fresh]
         now = (observed >= 0) & (self._first_pred >= 0) & ~self._scored
@@ -227,21 +231,21 @@ class PSlamExploreEnv(gym.Env):
                float(np.count_nonzero((state == self.truth) & self.reachable)) / n_reach)
         terms = {
             "correct": self.cell_area * new_correct,
-            "wrong": -cfg["wrong_weight"] * self.cell_area * new_wrong,
-            "collision": -cfg["collision_penalty"] if collision else 0.0,
-            "time": -cfg["time_penalty"],
+            "wrong": -config["wrong_weight"] * self.cell_area * new_wrong,
+            "collision": -config["collision_penalty"] if collision else 0.0,
+            "time": -config["time_penalty"],
         }
         return terms, cov
 
     # ------------------------------------------------------------------ observation
     def _observation(self, obs, observed, predicted, odom) -> dict:
-        s = int(self.cfg["crop_size"])
+        s = int(self.config["crop_size"])
         layers = np.stack([observed == 1, (observed < 0) & (predicted < 0),
                            (observed < 0) & (predicted == 1), (observed < 0) & (predicted == 0)], -1)
         img = layers.astype(np.uint8) * 255
         x, y, th = (float(v) for v in self.agent.pose)
         spec = self.eval_spec
-        res_c, res_m = float(self.cfg["crop_resolution"]), spec.resolution
+        res_c, res_m = float(self.config["crop_resolution"]), spec.resolution
         c, sn = math.cos(th), math.sin(th)
         k = res_c / res_m
         cu = cv = (s - 1) / 2.0
@@ -258,7 +262,7 @@ class PSlamExploreEnv(gym.Env):
         dx, dy = odom[0] - self._prev_odom[0], odom[1] - self._prev_odom[1]
         dt = self.sim.control_period
         ds = dx * math.cos(self._prev_odom[2]) + dy * math.sin(self._prev_odom[2])
-        dth = (odom[2] - self._prev_odom[2] + math.pi) % (2 * math.pi) - math.pi
+        dth = float(wrap_angle(odom[2] - self._prev_odom[2]))
         ev = max(1, int(self.evaluated.sum()))
         state = np.array([ds / dt, dth / dt, float(np.mean(obs["gyro"])),
                           np.count_nonzero((observed >= 0) & self.evaluated) / ev,
@@ -277,7 +281,7 @@ class PSlamExploreEnv(gym.Env):
             "coverage": cov[0], "coverage_observed": cov[1], "coverage_correct": cov[2],
             "explored_area_m2": a * float(np.count_nonzero(observed >= 0)),
             "predicted_area_m2": a * float(np.count_nonzero((observed < 0) & (predicted >= 0))),
-            "cell_hit_rate": self._hits / self._scored_n if self._scored_n else None,
+            "first_prediction_hit_rate": self._hits / self._scored_n if self._scored_n else None,
             "cells_scored": self._scored_n,
             "hypotheses": counts,
             "hypothesis_hit_rate": counts.get("confirmed", 0) / decided if decided else None,

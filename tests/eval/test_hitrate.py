@@ -7,7 +7,8 @@ import pytest
 from pslam.agent.prediction.hypothesis import HypothesisLayer
 from pslam.agent.prediction.registration import RigidTransform
 from pslam.core.geometry import GridSpec
-from pslam.eval.hitrate import HitRecorder, pooled, score, table_row
+from pslam.eval.hitrate import HitRecorder, score
+from pslam.eval.tables import pooled, table_row
 
 SPEC = GridSpec(0.1, 0.0, 0.0, 10, 10)
 

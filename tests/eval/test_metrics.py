@@ -55,3 +55,17 @@ def test_dead_reckoning_matches_readme(name, expect, carmen_dir):
     ref = read_tum(carmen_dir / f"{name}-ref.tum")
     s = trajectory_scores(log.scan_timestamps(), log.scan_odometry(), ref.timestamps, ref.poses)
     assert (round(s.ate_m, 2), round(s.rpe_trans_m, 3), round(s.rpe_rot_deg, 2)) == expect
+
+
+def test_cell_count_helpers():
+    from pslam.eval.metrics import fraction, precision_counts, prf_counts, prf_masks
+
+    assert fraction(1, 4) == 0.25 and np.isnan(fraction(0, 0))
+    assert precision_counts(4, 3) == {"cells": 4, "correct": 3, "precision": 0.75}
+    s = prf_counts(3, 1, 2)
+    assert (s["precision"], s["recall"], s["iou"]) == (0.75, 0.6, 0.5)
+    assert all(np.isnan(prf_counts(0, 0, 0)[k]) for k in ("precision", "recall", "iou"))
+    pred = np.array([1, 1, 1, 0, 0, 0], bool)
+    truth = np.array([1, 1, 0, 1, 1, 0], bool)
+    domain = np.array([1, 1, 1, 1, 0, 1], bool)          # the last true cell could not have been predicted
+    assert prf_masks(pred, truth, domain) == {**prf_counts(2, 1, 1)}

@@ -72,7 +72,7 @@ def test_excerpt_with_malformed_lines(tmp_path, gz):
 
 
 def test_clean_log_no_warning_and_max_scans(tmp_path):
-    lines = [l for i, l in enumerate(EXCERPT, 1) if i not in (6, 9)]
+    lines = [line for i, line in enumerate(EXCERPT, 1) if i not in (6, 9)]
     p = _write(tmp_path, lines)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

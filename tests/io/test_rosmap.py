@@ -5,8 +5,8 @@ import pytest
 
 from pslam.core.geometry import GridSpec, Pose2D
 from pslam.io.rosmap import MapFileError, read_ros_map, write_ros_map
-from pslam.sim.world.office_generator import generate_office
 from pslam.sim.world.loading import load_world
+from pslam.sim.world.office_generator import generate_office
 from pslam.sim.world.rosmap_import import world_from_occupancy, world_from_ros_map
 from pslam.sim.world.world import World, WorldFileError
 

@@ -12,6 +12,7 @@ def make(env_id="PSlam/LCorridor-Explore-v0", **config):
     return gym.make(env_id, config={"particles": 5, **config})
 
 
+@pytest.mark.slow
 def test_explore_env_passes_both_checkers():
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
@@ -78,9 +79,64 @@ def test_reward_formula_on_a_hand_made_case():
 
 def test_coverage_reward_option_ignores_predictions():
     env = make(reward="coverage")
-    obs, info = env.reset(seed=0)
-    _, r, _, _, info = env.step(np.zeros(2, np.float32))
-    assert info["reward_terms"]["wrong"] == 0.0
+    env.reset(seed=0)
+    e = env.unwrapped
+    e.truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
+    e.evaluated = e.truth >= 0
+    e.reachable = e.truth == 0
+    e._correct = np.zeros((1, 6), bool)
+    e._wrong = np.zeros((1, 6), bool)
+    e._first_pred = np.full((1, 6), -1, np.int8)
+    e._scored = np.zeros((1, 6), bool)
+    a = e.cell_area
+    unknown = np.full((1, 6), -1, np.int8)
+    predicted = np.array([[1, 0, 0, 1, -1, 0]], np.int8)     # right and wrong predictions: neither counts
+    terms, cov = e._score(unknown, predicted, collision=False)
+    assert terms["correct"] == 0 and terms["wrong"] == 0 and cov[1] == 0.0
+    observed = np.array([[1, -1, -1, 0, -1, -1]], np.int8)   # two observed cells earn, the wrong one too
+    terms, _ = e._score(observed, predicted, collision=False)
+    assert terms["correct"] == pytest.approx(2 * a) and terms["wrong"] == 0
+
+
+@pytest.mark.parametrize("reward", ["prediction", "coverage"])
+def test_standing_still_on_the_first_scan_pays_exactly_the_time_penalty(reward):
+    """With the agent's map held at the reset scan (its SLAM and predictor stopped), every step of a
+    robot standing still earns nothing for area: the first scan was counted at reset, not again."""
+    env = make(reward=reward, time_penalty=0.01, wrong_weight=2.0)
+    env.reset(seed=0)
+    e = env.unwrapped
+    observed, _, _ = e.agent.combined()
+    assert np.count_nonzero(observed >= 0) > 500         # the first scan is in the map
+    e.agent.observe = lambda obs: None                   # and nothing more gets in
+    for _ in range(5):
+        _, r, terminated, _, info = env.step(np.zeros(2, np.float32))
+        assert info["reward_terms"] == {"correct": 0.0, "wrong": 0.0, "collision": 0.0, "time": -0.01}
+        assert r == -0.01 and not terminated and not info["collision"]
+
+
+def test_step_reward_counts_the_cells_new_since_the_last_step():
+    """Unfrozen: the correct / wrong terms are the area of the cells that became correct / wrong on
+    this step, recomputed here from the agent's maps (the first step does not pay the reset scan)."""
+    env = make(wrong_weight=2.0)
+    env.reset(seed=0)
+    e = env.unwrapped
+
+    def correct_wrong():
+        observed, predicted, _ = e.agent.combined()
+        state = np.where(observed >= 0, observed, predicted)
+        return e.evaluated & (state == e.truth), e.evaluated & (state >= 0) & (state != e.truth)
+
+    c0, w0 = correct_wrong()
+    for k in range(12):                                  # a predictor call on step 10
+        _, r, _, _, info = env.step(np.zeros(2, np.float32))
+        c1, w1 = correct_wrong()
+        t = info["reward_terms"]
+        assert t["correct"] == e.cell_area * np.count_nonzero(c1 & ~c0)
+        assert t["wrong"] == -2.0 * e.cell_area * np.count_nonzero(w1 & ~w0)
+        assert r == sum(t.values())
+        if k == 0:
+            assert t["correct"] < 0.2 * e.cell_area * np.count_nonzero(c0)
+        c0, w0 = c1, w1
 
 
 def test_bad_explore_config():
@@ -90,6 +146,7 @@ def test_bad_explore_config():
         gym.make("PSlam/LCorridor-Explore-v0", config={"crop_size": 16})
 
 
+@pytest.mark.slow
 def test_sb3_multi_input_policy_runs_on_the_explore_env():
     from stable_baselines3 import PPO
 

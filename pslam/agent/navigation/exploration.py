@@ -31,7 +31,7 @@ from pslam.agent.prediction.frontier import find_frontiers
 from pslam.core.geometry import GridSpec
 
 
-@dataclass
+@dataclass(frozen=True)
 class ExplorerConfig:
     """``replan_every``: steps between re-decisions. ``min_frontier``: smallest frontier cluster
     (cells). ``min_goal_distance``: frontier cells nearer than this (m) to the robot are skipped
@@ -187,7 +187,7 @@ def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8,
     """Unknown cells of ``tri`` predicted by a *trusted* hypothesis of ``layer`` (a
     :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer`): one that verification confirmed, or an
     active one whose Ψ ≥ ``psi_trust`` — or ≥ ``psi_trust_chained`` (default: ``psi_trust``;
-    ``inf``: never) for one made from predicted cells (``meta["chained"]``). Retired hypotheses
+    ``inf``: never) for one made from predicted cells (``Hypothesis.chained``). Retired hypotheses
     never count."""
     from pslam.agent.prediction.hypothesis import CONFIRMED, RETIRED
 
@@ -196,7 +196,7 @@ def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8,
         return np.zeros(np.shape(tri), bool)
     chained = psi_trust if psi_trust_chained is None else psi_trust_chained
     trusted = np.array([h.status == CONFIRMED or
-                        (h.status != RETIRED and h.psi >= (chained if h.meta.get("chained") else psi_trust))
+                        (h.status != RETIRED and h.psi >= (chained if h.chained else psi_trust))
                         for h in hyps])
     owner = layer.owner
     return (np.asarray(tri) < 0) & (owner >= 0) & trusted[np.maximum(owner, 0)]

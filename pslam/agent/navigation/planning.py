@@ -20,6 +20,7 @@ import numpy as np
 from numba import njit
 
 from pslam.core.geometry import GridSpec, wrap_angle
+from pslam.core.pure_pursuit import forward_speed, heading_error, yaw_rate
 
 SQRT2 = math.sqrt(2.0)
 
@@ -88,7 +89,7 @@ def _descend(dist, goal_r, goal_c, max_len):
     return out[:n][::-1].copy()
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlannerConfig:
     """Planner parameters (metres).
 
@@ -194,7 +195,9 @@ class PathFollower:
     ``max_yaw_rate`` (m/s, rad/s) normalise the action; ``speed`` is the cruise speed (m/s).
     The robot brakes ahead of sharp corners and of the path's end so that, with deceleration
     ``max_accel`` (m/s²), it can stop there: ``v ≤ sqrt(2·a·d)`` with d the distance to the
-    first path vertex whose turn exceeds ``turn_in_place``.
+    first path vertex whose turn exceeds ``turn_in_place``, plus a 0.05 m/s creep. The (v, ω) law is
+    :mod:`pslam.core.pure_pursuit`'s, shared with the simulator's scripted
+    :class:`~pslam.sim.drivers.WaypointFollower` (which picks its carrot on the current leg instead).
     """
 
     def __init__(self, lookahead: float = 0.4, speed: float = 0.6, turn_in_place: float = 0.7,
@@ -259,13 +262,11 @@ class PathFollower:
         if np.hypot(*(self.path[-1] - xy)) < self.goal_tolerance:
             self.path = None
             return np.zeros(2, np.float32)
-        gx, gy = self._point_at(self._s + self.lookahead)
-        err = float(wrap_angle(math.atan2(gy - y, gx - x) - th))
-        w = float(np.clip(self.gain * err, -self.max_turn, self.max_turn))
+        err = heading_error((x, y, th), self._point_at(self._s + self.lookahead))
+        w = yaw_rate(err, self.gain, self.max_turn)
         if abs(err) > self.turn_in_place:
             return np.array([0.0, w / self.max_yaw_rate], np.float32)
         to_stop = float(self._stops[np.searchsorted(self._stops, self._s + 1e-6)] - self._s) \
             if self._s + 1e-6 < self._stops[-1] else 0.0
-        v_brake = math.sqrt(2.0 * self.max_accel * max(to_stop, 0.0)) + 0.05
-        v = min(self.speed, v_brake) * (1.0 - abs(err) / self.turn_in_place)
+        v = forward_speed(err, self.speed, self.max_accel, to_stop, self.turn_in_place, creep=0.05)
         return np.array([v / self.max_speed, w / self.max_yaw_rate], np.float32)

@@ -1,6 +1,7 @@
 """Frontier exploration on a map built with known poses (the SLAM-driven version lives in the
 exploration environment)."""
 import numpy as np
+import pytest
 
 from pslam.agent.navigation.exploration import FrontierExplorer
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore
@@ -14,18 +15,20 @@ def explore(world, max_steps, predicted_fn=None):
     grid = MapStore(GridConfig(resolution=0.1, bounds=tuple(env.world.bounds))).new_grid()
     explorer = FrontierExplorer()
     collisions, travel, last = 0, 0.0, info["pose"][:2].copy()
-    for step in range(max_steps):
+    steps = 0
+    for _ in range(max_steps):
         grid.integrate_scan(info["pose"], obs["lidar_ranges"], angles, env.lidar.config.range_max)
         tri = grid.tri_state()
         action = explorer(tri, grid.spec, info["pose"], predicted_fn(tri, grid.spec) if predicted_fn else None)
         if explorer.finished:
             break
         obs, _, _, _, info = env.step(action)
+        steps += 1
         collisions += info["collision"]
         travel += float(np.hypot(*(info["pose"][:2] - last)))
         last = info["pose"][:2].copy()
     free, spec = env.world.reachable_floor(0.1)   # the wing behind the posts does not count
-    return explorer, step, collisions, travel, info["seen_area"] / (free.sum() * spec.cell_area)
+    return explorer, steps, collisions, travel, info["seen_area"] / (free.sum() * spec.cell_area)
 
 
 def test_frontier_explorer_covers_the_l_corridor():
@@ -34,6 +37,7 @@ def test_frontier_explorer_covers_the_l_corridor():
     assert coverage > 0.95 and collisions == 0
 
 
+@pytest.mark.slow
 def test_frontier_explorer_covers_the_office_within_a_step_bound():
     explorer, steps, collisions, travel, coverage = explore("office", 4000)
     assert explorer.finished and steps < 3000
@@ -91,12 +95,15 @@ def test_trusted_prediction_mask_rules():
     def add(c0, psi, chained):
         rr, cc = np.mgrid[0:10, c0:c0 + 10]
         return layer.add(tri, rr.ravel(), cc.ravel(), np.zeros(100, np.int8), psi, tf, (0, c0, 10, 10),
-                         (5, c0 + 5), meta={"chained": chained})
+                         (5, c0 + 5), chained=chained)
 
     add(0, 0.85, False)
     add(10, 0.85, True)
     add(20, 0.7, False)
-    cols = lambda m: sorted({int(c) // 10 for c in np.nonzero(m)[1]})
+
+    def cols(m):
+        return sorted({int(c) // 10 for c in np.nonzero(m)[1]})
+
     assert cols(trusted_prediction_mask(layer, tri, 0.8)) == [0, 1]          # Ψ below 0.8 is not trusted
     assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=0.9)) == [0]
     assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=float("inf"))) == [0]

@@ -1,5 +1,8 @@
 """Planner and path follower on ground-truth rasters."""
+import math
+
 import numpy as np
+import pytest
 
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
 from pslam.core.geometry import GridSpec
@@ -53,9 +56,22 @@ def test_follower_drives_a_planned_path_without_collision():
     obs, info = env.reset(seed=0)
     follower = PathFollower()
     follower.set_path(path)
-    for step in range(600):
+    for _ in range(600):
         obs, _, _, _, info = env.step(follower(info["pose"]))
         assert not info["collision"]
         if follower.done:
             break
     assert follower.done and np.hypot(*(info["pose"][:2] - (14.0, 15.0))) < 0.3
+
+
+def test_follower_command_is_the_pure_pursuit_law():
+    """On a straight 10 m path, 0.2 m to its side: carrot 0.4 m ahead on the path, ω = gain·e,
+    v = cruise · (1 − |e| / turn_in_place) (far from the end, no braking); facing away: turn on the spot."""
+    f = PathFollower()
+    f.set_path(np.array([[0.0, 0.0], [10.0, 0.0]]))
+    v, w = f((0.0, 0.2, 0.0))
+    e = math.atan2(-0.2, 0.4)
+    assert w == pytest.approx(1.5 * e / math.radians(300.0), rel=1e-6)
+    assert v == pytest.approx(0.6 * (1 - abs(e) / 0.7) / 1.2, rel=1e-6)
+    v, w = f((0.0, 0.0, 2.0))
+    assert v == 0.0 and w == pytest.approx(-1.2 / math.radians(300.0), rel=1e-6)   # capped at max_turn

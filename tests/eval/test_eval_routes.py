@@ -1,0 +1,68 @@
+"""Route choice, the route-drive loop and what a source names (pslam.eval.routes, pslam.eval.sources)."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pslam.eval.routes import choose_route, drive_route
+from pslam.eval.sources import is_log
+
+
+def world(**routes):
+    return SimpleNamespace(name="w", routes={k: np.array(v, float) for k, v in routes.items()})
+
+
+def test_choose_route_named_else_tour_else_first():
+    w = world(a=[[0, 0], [1, 0]], tour=[[0, 0], [0, 1]])
+    assert choose_route(w)[0] == "tour"
+    name, wp = choose_route(w, "a")
+    assert name == "a" and wp.tolist() == [[0, 0], [1, 0]]
+    assert choose_route(world(b=[[0, 0], [2, 0]], a=[[0, 0], [1, 0]]))[0] == "b"   # the first one
+    with pytest.raises(ValueError, match="no route 'c'"):
+        choose_route(w, "c")
+    with pytest.raises(ValueError, match="no scripted routes"):
+        choose_route(world(), "tour")
+    with pytest.raises(ValueError, match="no scripted routes"):   # no hand-made fallback, even for "office"
+        choose_route(SimpleNamespace(name="office", routes={}))
+
+
+class CountingEnv:
+    def __init__(self):
+        self.actions = []
+
+    def step(self, action):
+        self.actions.append(float(action[0]))
+        return {}, 0.0, False, False, {"pose": np.zeros(3)}
+
+
+class FollowerDoneAfter:
+    """Done on its ``n``-th call, which then returns the zero action (as WaypointFollower does)."""
+
+    def __init__(self, n):
+        self.n, self.calls, self.done = n, 0, False
+
+    def __call__(self, obs, info):
+        self.calls += 1
+        self.done = self.calls >= self.n
+        return np.zeros(2) if self.done else np.ones(2)
+
+
+@pytest.mark.parametrize("stop_action, steps", [(True, 3), (False, 2)])
+def test_drive_route_ends_with_or_before_the_stop_action(stop_action, steps):
+    env, follower = CountingEnv(), FollowerDoneAfter(3)
+    out = list(drive_route(env, follower, {}, {"pose": np.zeros(3)}, 10, step_stop_action=stop_action))
+    assert len(out) == steps and follower.done
+    assert env.actions == [1.0, 1.0, 0.0][:steps]
+
+
+def test_drive_route_step_limit():
+    env, follower = CountingEnv(), FollowerDoneAfter(100)
+    assert len(list(drive_route(env, follower, {}, {}, 5))) == 5 and not follower.done
+
+
+def test_is_log(tmp_path):
+    assert is_log("intel") and is_log("x/intel-corrected.log.gz") and is_log("a.clf") and is_log("B.LOG")
+    assert not is_log("office") and not is_log("gen:3") and not is_log("world.yaml")
+    (tmp_path / "scans").write_text("")                  # an existing file that is no world file
+    (tmp_path / "w.yml").write_text("")
+    assert is_log(str(tmp_path / "scans")) and not is_log(str(tmp_path / "w.yml"))
