@@ -35,7 +35,8 @@ def run_drive(args) -> int:
     from tqdm import tqdm
 
     from pslam.cli.common import CommandError
-    from pslam.sim.drivers import RandomWalk, WallFollower, WaypointFollower
+    from pslam.eval.routes import choose_route, route_follower
+    from pslam.sim.drivers import RandomWalk, WallFollower
     from pslam.sim.slam_env import PSlamEnv
 
     if args.steps is not None and args.steps < 1:
@@ -48,10 +49,8 @@ def run_drive(args) -> int:
     if kind == "route":
         if not routes:
             raise CommandError(f"world '{env.world.name}' has no routes: use --driver wall or random")
-        name = args.route or ("tour" if "tour" in routes else next(iter(routes)))
-        if name not in routes:
-            raise CommandError(f"world '{env.world.name}' has no route {name!r} (routes: {', '.join(routes)})")
-        driver = WaypointFollower(routes[name], robot=env.robot_params, control_period=env.control_period)
+        _, waypoints = choose_route(env.world, args.route)
+        driver = route_follower(env, waypoints)
         steps = args.steps or 8000
     else:
         driver = (WallFollower(angles, side=args.side) if kind == "wall"

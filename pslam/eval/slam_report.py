@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pslam.eval.metrics import associate, map_scores, resample_to, trajectory_scores
+from pslam.io.atomic import write_text_atomic
 
 
 class ReferenceMismatchError(ValueError):
@@ -138,6 +139,6 @@ def write_slam_outputs(out: Path, res: dict) -> list[Path]:
         cv2.imwrite(str(out / "texture.png"), np.ascontiguousarray(np.flipud(timg)[:, :, ::-1]))
         written.append(out / "texture.png")
     if res.get("metrics"):
-        (out / "metrics.json").write_text(json.dumps(res["metrics"], indent=1))
+        write_text_atomic(out / "metrics.json", json.dumps(res["metrics"], indent=1))
         written.append(out / "metrics.json")
     return written

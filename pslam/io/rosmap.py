@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from pslam.core.geometry import GridSpec
+from pslam.io.atomic import atomic_path, write_text_atomic
 
 #: Trinary pixel values written by ROS map_saver.
 PIXEL_OCCUPIED, PIXEL_FREE, PIXEL_UNKNOWN = 0, 254, 205
@@ -104,9 +105,11 @@ def write_ros_map(path: str | Path, state: np.ndarray, spec: GridSpec) -> tuple[
     pgm = path.with_suffix(".pgm")
     yml = path.with_suffix(".yaml")
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(pgm), np.ascontiguousarray(np.flipud(img))):
-        raise OSError(f"could not write {pgm}")
-    yml.write_text(
+    with atomic_path(pgm) as tmp:
+        if not cv2.imwrite(str(tmp), np.ascontiguousarray(np.flipud(img))):
+            raise OSError(f"could not write {pgm}")
+    write_text_atomic(
+        yml,
         f"image: {pgm.name}\nmode: trinary\nresolution: {spec.resolution:g}\n"
         f"origin: [{spec.origin_x:.6g}, {spec.origin_y:.6g}, 0.0]\nnegate: 0\n"
         f"occupied_thresh: 0.65\nfree_thresh: 0.196\n")

@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pslam.io.atomic import write_text_atomic
+
 
 class TumFormatError(ValueError):
     """A TUM file is malformed; the message names the file and line."""
@@ -75,7 +77,6 @@ def write_tum(path: str | Path, timestamps, poses) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     half = 0.5 * traj.poses[:, 2]
     qz, qw = np.sin(half), np.cos(half)
-    with open(path, "w") as f:
-        for t, (x, y, _), z, w in zip(traj.timestamps, traj.poses, qz, qw):
-            f.write(f"{t:.6f} {x:.6f} {y:.6f} 0 0 0 {z:.9f} {w:.9f}\n")
-    return path
+    lines = [f"{t:.6f} {x:.6f} {y:.6f} 0 0 0 {z:.9f} {w:.9f}\n"
+             for t, (x, y, _), z, w in zip(traj.timestamps, traj.poses, qz, qw)]
+    return write_text_atomic(path, "".join(lines))
