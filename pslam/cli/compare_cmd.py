@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from pslam.cli.common import predictor_overrides, write_outputs
 
 
@@ -47,7 +45,7 @@ def register(sub) -> None:
     f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
                         description="Pose error (ATE) and map accuracy of P-SLAM (hypotheses in the particle "
                                     "weights) vs plain RBPF (S2 weight 0, same seed and sensor stream) along each "
-                                    "world's 'tour' route, at several particle counts.")
+                                    "world's 'tour' route (else its first), at several particle counts.")
     f.add_argument("--worlds", nargs="+", default=["office", "random"],
                    help="world names; 'random' means a generated office per seed (default: office random)")
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
@@ -65,123 +63,39 @@ def _write(out: Path, header: str, md: list[str], results) -> int:
     return 0
 
 
-def _fmt(stat: dict, digits: int = 1) -> str:
-    if stat["mean"] is None:
-        return "n/a"
-    s = f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
-    return s + (f" ({stat['missing']} never)" if stat["missing"] else "")
+def _prepare(out: str) -> None:
+    """Create ``out`` before the episodes run, so that a bad ``--out`` fails at once."""
+    from pslam.cli.common import CommandError
+
+    try:
+        Path(out).mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise CommandError(f"--out {out}: {e.strerror or e}") from None
 
 
 def run_compare_explorers(args) -> int:
-    import gymnasium as gym
+    from pslam.eval.comparison import compare_explorers
 
-    import pslam  # noqa: F401  (registers the environments)
-    from pslam.cli.common import CommandError
-    from pslam.eval.episodes import run_exploration, summarize
-
-    overrides = predictor_overrides(args.predictor)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    results = {}
-    rows = []
-    for world in args.worlds:
-        env_id = "PSlam/RandomOffice-Explore-v0" if world == "random" else "PSlam/Office-Explore-v0"
-        kwargs = {} if world == "random" else {"world": world}
-        per = {}
-        for explorer in ("frontier", "prediction-aware"):
-            eps = []
-            for seed in args.seeds:
-                try:
-                    config = {"particles": args.particles, "coverage_goal": 1.0}
-                    if args.predict_every:
-                        config["predict_every"] = args.predict_every
-                    if overrides:
-                        config["predictor"] = overrides
-                    env = gym.make(env_id, config=config, max_episode_steps=args.max_steps, **kwargs)
-                except FileNotFoundError as e:
-                    raise CommandError(str(e)) from None
-                eps.append(run_exploration(env, explorer, seed=seed, psi_trust=args.psi_trust, progress=True,
-                                           psi_trust_chained=args.psi_trust_chained))
-                env.close()
-            per[explorer] = eps
-        results[world] = {k: [r.metrics() for r in v] for k, v in per.items()}
-        kinds = ("combined", "correct", "observed")
-        travel_keys = [f"travel_to_{lv}_{kind}_m" for lv in ("85", "90") for kind in kinds]
-        keys = travel_keys + ["final_coverage", "final_coverage_correct", "ate_m", "first_prediction_hit_rate",
-                              "hypothesis_hit_rate"]
-        s = {k: summarize(v, keys) for k, v in per.items()}
-        for level in ("85", "90"):
-            for kind in kinds:
-                key = f"travel_to_{level}_{kind}_m"
-                f, p = s["frontier"][key], s["prediction-aware"][key]
-                saving = None           # only over the same episodes: a level never reached has no travel
-                if f["mean"] and p["mean"] is not None and not (f["missing"] or p["missing"]):
-                    saving = 1.0 - p["mean"] / f["mean"]
-                rows.append((world, f"travel to {level} % ({kind})", _fmt(f), _fmt(p),
-                             f"{saving:+.1%}" if saving is not None else
-                             "n/a (not every episode got there)" if f["missing"] or p["missing"] else "n/a"))
-        for key, label, d in (("final_coverage", "final coverage (combined)", 3),
-                              ("final_coverage_correct", "final coverage (correct)", 3), ("ate_m", "ATE (m)", 3),
-                              ("first_prediction_hit_rate", "first-prediction hit rate", 3),
-                              ("hypothesis_hit_rate", "hypothesis hit rate", 3)):
-            rows.append((world, label, _fmt(s["frontier"][key], d), _fmt(s["prediction-aware"][key], d), ""))
-    md = ["| world | metric | frontier | prediction-aware | saving |", "|---|---|---|---|---|"]
-    md += [f"| {' | '.join(r)} |" for r in rows]
+    _prepare(args.out)
+    md, results = compare_explorers(args.worlds, args.seeds, particles=args.particles, max_steps=args.max_steps,
+                                    psi_trust=args.psi_trust, psi_trust_chained=args.psi_trust_chained,
+                                    predict_every=args.predict_every,
+                                    predictor=predictor_overrides(args.predictor))
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--psi-trust {args.psi_trust} " +
               (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") +
               (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
-    return _write(out, header, md, results)
-
-
-def _map_iou(base) -> float:
-    """Occupied-cell IoU (1-cell tolerance) of the agent's observed map vs the true walls,
-    over the cells it observed."""
-    from pslam.eval.metrics import map_scores
-
-    observed, _, spec = base.agent.combined()
-    region = observed >= 0
-    return map_scores(observed == 1, spec, base.truth == 1, spec, tolerance_cells=1, region=region).iou
+    return _write(Path(args.out), header, md, results)
 
 
 def run_compare_filters(args) -> int:
-    import gymnasium as gym
+    from pslam.eval.comparison import compare_filters
 
-    import pslam  # noqa: F401  (registers the environments)
-    from pslam.eval.episodes import run_exploration
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows, results = [], []
-    for world in args.worlds:
-        env_id = "PSlam/RandomOffice-Explore-v0" if world == "random" else "PSlam/Office-Explore-v0"
-        kwargs = {} if world == "random" else {"world": world}
-        for n in args.particles:
-            stats = {}
-            for name, weight in (("rbpf", 0.0), ("pslam", 1.0)):
-                ates, ious = [], []
-                for seed in args.seeds:
-                    env = gym.make(env_id, config={"particles": n, "s2_weight": weight, "coverage_goal": 1.0},
-                                   max_episode_steps=args.max_steps, **kwargs)
-                    res = run_exploration(env, "route", seed=seed, max_steps=args.max_steps, progress=True,
-                                          route="tour")
-                    m = res.metrics()
-                    iou = _map_iou(env.unwrapped)
-                    results.append({"world": world, "particles": n, "filter": name, "seed": seed,
-                                    "ate_m": m["ate_m"], "map_iou": round(iou, 4), "steps": m["steps"],
-                                    "hypotheses": m["hypotheses"]})
-                    ates.append(m["ate_m"])
-                    ious.append(iou)
-                    env.close()
-                stats[name] = (np.mean(ates), np.std(ates), np.mean(ious), np.std(ious))
-            r, p = stats["rbpf"], stats["pslam"]
-            rows.append((world, str(n), f"{r[0]:.3f} ± {r[1]:.3f}", f"{p[0]:.3f} ± {p[1]:.3f}",
-                         f"{r[2]:.3f} ± {r[3]:.3f}", f"{p[2]:.3f} ± {p[3]:.3f}"))
-    md = ["| world | particles | ATE RBPF (m) | ATE P-SLAM (m) | map IoU RBPF | map IoU P-SLAM |",
-          "|---|---|---|---|---|---|"] + [f"| {' | '.join(r)} |" for r in rows]
+    _prepare(args.out)
+    md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps)
     header = (f"`pslam compare filters --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps}` "
               f"(mean ± std over seeds; IoU of occupied cells, 1-cell tolerance, over observed cells)")
-    return _write(out, header, md, results)
+    return _write(Path(args.out), header, md, results)
