@@ -36,6 +36,7 @@ def run_drive(args) -> int:
 
     from pslam.cli.common import CommandError
     from pslam.eval.routes import choose_route, route_follower
+    from pslam.io.atomic import write_text_atomic
     from pslam.sim.drivers import RandomWalk, WallFollower
     from pslam.sim.slam_env import PSlamEnv
 
@@ -88,7 +89,7 @@ def run_drive(args) -> int:
         "floor_area_m2": round(env.coverage.floor_area, 3), "total_reward": round(total_reward, 3),
         "collision_steps": collisions, "final_pose": [round(float(v), 4) for v in info["pose"]],
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
     print(json.dumps(summary))
     print(f"wrote {out / 'drive.png'}" + (f", {out / 'drive.mp4'}" if args.video_every else ""))
     return 0

@@ -13,67 +13,14 @@ Intel Research Lab corrected log in ``shared/datasets/carmen``) or a CARMEN log 
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from pslam.cli.common import write_outputs
-from pslam.eval.sources import is_log
-
-
-def _dataset(name: str) -> Path:
-    from pslam.cli.common import CommandError
-    from pslam.io.datasets import find_dataset
-    try:
-        return find_dataset(name)
-    except FileNotFoundError as e:
-        raise CommandError(str(e)) from None
-
-
-def expand_sources(spec: str) -> list[str]:
-    """Split a comma list and expand ``gen:A-B`` ranges."""
-    from pslam.cli.common import CommandError
-
-    out = []
-    for item in (s.strip() for s in spec.split(",")):
-        if not item:
-            continue
-        if item.startswith("gen:") and "-" in item[4:]:
-            a, b = item[4:].split("-", 1)
-            try:
-                lo, hi = int(a), int(b)
-            except ValueError:
-                raise CommandError(f"bad seed range {item!r}: expected gen:A-B with integers") from None
-            if hi < lo:
-                raise CommandError(f"bad seed range {item!r}: B < A")
-            out += [f"gen:{k}" for k in range(lo, hi + 1)]
-        else:
-            out.append(item)
-    if not out:
-        raise CommandError("no source given")
-    return out
-
-
-def load_source(source: str, args, progress=None):
-    """:class:`~pslam.eval.prediction_runs.RunData` for one source (see the module docstring)."""
-    from pslam.cli.common import CommandError
-    from pslam.eval.prediction_runs import carmen_run, simulate_run
-
-    if is_log(source):
-        path = _dataset("intel-corrected.log.gz") if source == "intel" else Path(source)
-        return carmen_run(path, max_scans=args.max_scans, stride=args.stride)
-    if source.startswith("gen:"):
-        from pslam.sim.world.office_generator import generate_office
-        try:
-            seed = int(source[4:])
-        except ValueError:
-            raise CommandError(f"bad generated-office source {source!r}: expected gen:N") from None
-        world = generate_office(seed)
-    else:
-        world = source
-    return simulate_run(world, lidar=None, max_steps=args.max_steps, progress=progress, route=args.route)
+from pslam.eval.sources import expand_sources, load_source
+from pslam.eval.tables import json_safe
 
 
 def _eval_config(args, log: bool, psi: float | None = None):
@@ -165,27 +112,12 @@ def _bar(total: int, desc: str):
 def _evaluate(source: str, args, psi: float | None = None, keep_snapshots: bool = False):
     from pslam.eval.hitrate import evaluate_run
 
-    run = load_source(source, args)
-    cfg = _eval_config(args, run.world is None, psi)
+    run = load_source(source, max_scans=args.max_scans, stride=args.stride, max_steps=args.max_steps,
+                      route=args.route)
+    config = _eval_config(args, run.world is None, psi)
     with _bar(len(run), f"predict {run.name}") as bar:
-        res = evaluate_run(run, cfg, progress=bar.update, keep_snapshots=keep_snapshots)
+        res = evaluate_run(run, config, progress=bar.update, keep_snapshots=keep_snapshots)
     return res
-
-
-def _clean(o):
-    """JSON-safe copy (NaN -> None, numpy scalars -> Python)."""
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.ndarray):
-        return _clean(o.tolist())
-    return o
 
 
 def run_predict(args) -> int:
@@ -193,17 +125,19 @@ def run_predict(args) -> int:
 
     from pslam.eval.tables import table_header, table_row
     from pslam.eval.visualize import render_overlay
+    from pslam.io.atomic import atomic_path, write_text_atomic
 
     res = _evaluate(args.source, args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     png = out / "predict.png"
-    cv2.imwrite(str(png), render_overlay(res, max(1, args.scale)))
+    with atomic_path(png) as tmp:
+        cv2.imwrite(str(tmp), render_overlay(res, max(1, args.scale)))
     table = table_header() + "\n" + table_row(res.name, res.metrics) + "\n"
-    (out / "hitrate.md").write_text(table)
+    write_text_atomic(out / "hitrate.md", table)
     metrics = dict(res.metrics)
     metrics["hypotheses_list"] = [h.summary() for h in res.predictor.hypotheses]
-    (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1))
+    write_text_atomic(out / "metrics.json", json.dumps(json_safe(metrics), indent=1))
     print(table, end="")
     t = res.metrics["timing"]
     print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "
@@ -229,7 +163,7 @@ def run_eval_hitrate(args) -> int:
     table = table_header() + "\n" + "\n".join(rows) + "\n"
     print(table, end="")
     if args.out:
-        write_outputs(Path(args.out), "table", table, "metrics", _clean(allm))
+        write_outputs(Path(args.out), "table", table, "metrics", json_safe(allm))
     return 0
 
 
@@ -254,7 +188,7 @@ def run_eval_threshold(args) -> int:
     table = (f"pooled over {', '.join(sources)}\n\n" + table_header() + "\n" + "\n".join(rows) + "\n")
     print(table, end="")
     if args.out:
-        write_outputs(Path(args.out), "threshold", table, "threshold", _clean(allm))
+        write_outputs(Path(args.out), "threshold", table, "threshold", json_safe(allm))
     return 0
 
 
@@ -262,14 +196,13 @@ def run_eval_exactness(args) -> int:
     from tqdm import tqdm
 
     from pslam.cli.common import CommandError
-    from pslam.eval.exactness import exactness_study
+    from pslam.eval.exactness import EXACTNESS_HEADER, exactness_pooled_row, exactness_row, exactness_study
 
     if args.targets < 1 or args.subcell < 1 or not args.rot_step > 0:
         raise CommandError("--targets and --subcell must be >= 1 and --rot-step > 0")
     rng = np.random.default_rng(args.seed)
     rot = np.arange(0.0, 360.0, args.rot_step)
-    lines = ["| source | targets | Ψ_reg / Ψ_bf mean (median, p10) | reg ≥ bf − 0.05 | same accept/reject | "
-             "reg ms (median) | brute force ms (median) | speed-up (total time) |", "|---|---|---|---|---|---|---|---|"]
+    lines = list(EXACTNESS_HEADER)
     allr = {}
     all_rows = []
     for src in expand_sources(args.worlds):
@@ -280,26 +213,14 @@ def run_eval_exactness(args) -> int:
             except ValueError as e:
                 print(f"{res.name}: {e}")
                 continue
-        s = ex["summary"]
         allr[res.name] = ex
         all_rows += ex["rows"]
-        lines.append(f"| {res.name} | {s['targets']} | {s['ratio_mean']:.3f} ({s['ratio_median']:.3f}, {s['ratio_p10']:.3f}) "
-                     f"| {100 * s['reg_within_0.05']:.0f} % | {100 * s['same_decision_at_threshold']:.0f} % "
-                     f"| {s['reg_ms_median']:.1f} | {s['bf_ms_median']:.0f} | {s['speedup_total']:.0f}× |")
+        lines.append(exactness_row(res.name, ex["summary"]))
         print(lines[-1], flush=True)
     if all_rows:
-        pr = np.array([r["psi_reg"] for r in all_rows])
-        pb = np.array([r["psi_bf"] for r in all_rows])
-        ok = pb > 0
-        ratio = pr[ok] / pb[ok]
-        tr = np.array([r["reg_ms"] for r in all_rows])
-        tb = np.array([r["bf_ms"] for r in all_rows])
-        thr = _eval_config(args, False).predictor.psi_threshold
-        lines.append(f"| all | {len(all_rows)} | {ratio.mean():.3f} ({np.median(ratio):.3f}, {np.percentile(ratio, 10):.3f}) "
-                     f"| {100 * np.mean(pr[ok] >= pb[ok] - 0.05):.0f} % | {100 * np.mean((pr >= thr) == (pb >= thr)):.0f} % "
-                     f"| {np.median(tr):.1f} | {np.median(tb):.0f} | {tb.sum() / tr.sum():.0f}× |")
-    table = (f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n")
+        lines.append(exactness_pooled_row(all_rows, _eval_config(args, False).predictor.psi_threshold))
+    table = f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n"
     print(table, end="")
     if args.out:
-        write_outputs(Path(args.out), "exactness", table, "exactness", _clean(allr))
+        write_outputs(Path(args.out), "exactness", table, "exactness", json_safe(allr))
     return 0

@@ -73,3 +73,32 @@ def exactness_study(result: EvalResult, n_targets: int, rng: np.random.Generator
                "speedup_median": float(np.median(tb / np.maximum(tr, 1e-6))),
                "speedup_total": float(tb.sum() / max(tr.sum(), 1e-9))}
     return {"summary": summary, "rows": rows}
+
+
+#: Header of the exactness table (:func:`exactness_row`, :func:`exactness_pooled_row`).
+EXACTNESS_HEADER = ["| source | targets | Ψ_reg / Ψ_bf mean (median, p10) | reg ≥ bf − 0.05 | same accept/reject | "
+                    "reg ms (median) | brute force ms (median) | speed-up (total time) |",
+                    "|---|---|---|---|---|---|---|---|"]
+
+
+def exactness_row(name: str, summary: dict) -> str:
+    """One source's row of the exactness table from its :func:`exactness_study` ``summary``."""
+    s = summary
+    return (f"| {name} | {s['targets']} | {s['ratio_mean']:.3f} ({s['ratio_median']:.3f}, {s['ratio_p10']:.3f}) "
+            f"| {100 * s['reg_within_0.05']:.0f} % | {100 * s['same_decision_at_threshold']:.0f} % "
+            f"| {s['reg_ms_median']:.1f} | {s['bf_ms_median']:.0f} | {s['speedup_total']:.0f}× |")
+
+
+def exactness_pooled_row(rows: list[dict], psi_threshold: float) -> str:
+    """The ``all`` row over every source's per-target ``rows`` (Ψ ratios over targets brute force
+    found anything for; the same accept/reject decision at ``psi_threshold``)."""
+    pr = np.array([r["psi_reg"] for r in rows])
+    pb = np.array([r["psi_bf"] for r in rows])
+    ok = pb > 0
+    ratio = pr[ok] / pb[ok]
+    tr = np.array([r["reg_ms"] for r in rows])
+    tb = np.array([r["bf_ms"] for r in rows])
+    same = np.mean((pr >= psi_threshold) == (pb >= psi_threshold))
+    return (f"| all | {len(rows)} | {ratio.mean():.3f} ({np.median(ratio):.3f}, {np.percentile(ratio, 10):.3f}) "
+            f"| {100 * np.mean(pr[ok] >= pb[ok] - 0.05):.0f} % | {100 * same:.0f} % "
+            f"| {np.median(tr):.1f} | {np.median(tb):.0f} | {tb.sum() / tr.sum():.0f}× |")

@@ -1,5 +1,6 @@
 """What a run's *source* argument names (``pslam slam``, ``pslam predict``, ``pslam eval``): a CARMEN
-log or a world (a built-in name, a world or ROS map YAML/JSON, ``gen:N``)."""
+log or a world (a built-in name, a world or ROS map YAML/JSON, ``gen:N``, the generated office of
+seed N), and the known-pose run (:class:`~pslam.eval.prediction_runs.RunData`) of each."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,3 +20,53 @@ def is_log(source: str) -> bool:
         return True
     p = Path(source)
     return p.is_file() and p.suffix.lower() not in WORLD_SUFFIXES
+
+
+def expand_sources(spec: str) -> list[str]:
+    """Split a comma list of sources and expand ``gen:A-B`` seed ranges (``gen:0-2`` → ``gen:0,
+    gen:1, gen:2``); ``ValueError`` for a bad range or an empty list."""
+    out = []
+    for item in (s.strip() for s in spec.split(",")):
+        if not item:
+            continue
+        if item.startswith("gen:") and "-" in item[4:]:
+            a, b = item[4:].split("-", 1)
+            try:
+                lo, hi = int(a), int(b)
+            except ValueError:
+                raise ValueError(f"bad seed range {item!r}: expected gen:A-B with integers") from None
+            if hi < lo:
+                raise ValueError(f"bad seed range {item!r}: B < A")
+            out += [f"gen:{k}" for k in range(lo, hi + 1)]
+        else:
+            out.append(item)
+    if not out:
+        raise ValueError("no source given")
+    return out
+
+
+def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, max_steps: int = 8000,
+                route: str | None = None, progress=None):
+    """The known-pose :class:`~pslam.eval.prediction_runs.RunData` of ``source``: a CARMEN log
+    (``intel``: the Intel Research Lab corrected log, found by :mod:`pslam.io.datasets`), read
+    with its corrected poses (at most ``max_scans``, every ``stride``-th), or a world driven along
+    ``route`` with exact sensors (at most ``max_steps``)."""
+    from pslam.eval.prediction_runs import carmen_run, simulate_run
+
+    if is_log(source):
+        if source == "intel":
+            from pslam.io.datasets import find_dataset
+            path = find_dataset("intel-corrected.log.gz")
+        else:
+            path = Path(source)
+        return carmen_run(path, max_scans=max_scans, stride=stride)
+    if source.startswith("gen:"):
+        from pslam.sim.world.office_generator import generate_office
+        try:
+            seed = int(source[4:])
+        except ValueError:
+            raise ValueError(f"bad generated-office source {source!r}: expected gen:N") from None
+        world = generate_office(seed)
+    else:
+        world = source
+    return simulate_run(world, lidar=None, max_steps=max_steps, progress=progress, route=route)

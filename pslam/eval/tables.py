@@ -1,9 +1,11 @@
 """Markdown tables of the prediction hit rates (:func:`pslam.eval.hitrate.score` metrics):
 :func:`table_header` / :func:`table_row` (percentages, cell counts in brackets) and :func:`pooled`
-(several runs' metrics micro-averaged into one row)."""
+(several runs' metrics micro-averaged into one row); :func:`json_safe` for the JSON beside them."""
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from pslam.eval.metrics import fraction, precision_counts, prf_counts
 
@@ -69,3 +71,20 @@ def table_row(name: str, m: dict) -> str:
             f"| {_f(g['strict']['free']['precision'])} / {_f(g['strict']['free']['recall'])} "
             f"| {y['confirmed']}/{y['retired']} ({_f(y['hit_rate'])}) | {a['predicted_m2']:.1f} "
             f"| {_f(a['share_first_known_by_prediction'])} |")
+
+
+def json_safe(o):
+    """A copy of ``o`` that ``json.dumps`` writes as strict JSON: NaN and ±inf become ``None``,
+    numpy scalars and arrays Python numbers and lists, floats rounded to 6 digits."""
+    if isinstance(o, dict):
+        return {str(k): json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.ndarray):
+        return json_safe(o.tolist())
+    return o

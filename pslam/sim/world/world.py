@@ -284,11 +284,11 @@ class World:
     def save(self, path: str | Path) -> Path:
         """Write the world as YAML (``.yaml``/``.yml``) or JSON (any other suffix); returns ``path``.
 
-        :func:`pslam.sim.world.writer.write_world` adds a comment header and writes atomically.
+        Written atomically; :func:`pslam.sim.world.writer.write_world` also adds a comment header.
         """
-        path = Path(path)
-        path.write_text(self.to_text(path.suffix))
-        return path
+        from pslam.io.atomic import write_text_atomic
+
+        return write_text_atomic(path, self.to_text(Path(path).suffix))
 
 
 def segment_segment_distance(a1, a2, b1, b2) -> np.ndarray:
