@@ -51,9 +51,9 @@ def main(argv=None) -> int:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs, "
           f"numba threads {os.environ.get('NUMBA_NUM_THREADS', 'default')}")
     run = simulate_run("office")
-    cfg = EvalConfig(predict_every=args.every, predictor=PredictorConfig())
-    evaluate_run(run, cfg)                          # warm-up: numba compilation, caches
-    res = evaluate_run(run, cfg, keep_snapshots=args.bf_targets > 0)
+    config = EvalConfig(predict_every=args.every, predictor=PredictorConfig())
+    evaluate_run(run, config)                          # warm-up: numba compilation, caches
+    res = evaluate_run(run, config, keep_snapshots=args.bf_targets > 0)
     _report("office", res, args.every)
     if args.bf_targets > 0:
         t0 = time.perf_counter()

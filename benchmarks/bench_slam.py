@@ -55,9 +55,9 @@ def run_one(log_name: str, particles: int, seed: int, grow: bool, side: float = 
     odo = log.scan_odometry()
     cx, cy = (odo[:, 0].min() + odo[:, 0].max()) / 2, (odo[:, 1].min() + odo[:, 1].max()) / 2
     bounds = None if grow else (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
-    cfg = RBPFConfig(n_particles=particles, grid=GridConfig(bounds=bounds))
+    config = RBPFConfig(n_particles=particles, grid=GridConfig(bounds=bounds))
     base_rss = _rss_mb()
-    slam = RBPF(cfg, seed=seed)
+    slam = RBPF(config, seed=seed)
     t0 = time.perf_counter()
     for s in log.scans:
         slam.process(s.pose, s.ranges, s.angles, s.max_range, s.timestamp)

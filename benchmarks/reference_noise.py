@@ -249,13 +249,14 @@ def main() -> int:
         print(f"\n## {r['log']} (estimate: {r['estimate']}; its RPE {r['rpe_estimate']['trans_m']:.4f} m "
               f"{r['rpe_estimate']['rot_deg']:.3f} deg)")
         if "reference" in st:
-            print(f"stationary intervals (raw odometry < {1e3 * STILL_XY:.0f} mm, < {math.degrees(STILL_THETA):.1f} deg): "
-                  f"{st['intervals']}")
+            print(f"stationary intervals (raw odometry < {1e3 * STILL_XY:.0f} mm, "
+                  f"< {math.degrees(STILL_THETA):.1f} deg): {st['intervals']}")
             for lab in ("reference", "estimate", "icp"):
                 s = st[lab]
                 print(f"  {lab:9s} increments rms x {s['rms_x_mm']:5.1f} mm  y {s['rms_y_mm']:5.1f} mm  "
                       f"th {s['rms_th_deg']:.3f} deg (median |th| {s['median_abs_th_deg']:.3f})")
-            print("  reference lag-1 correlation x / y / th: " + " / ".join(f"{c:+.2f}" for c in st["reference_lag1_corr_xyth"]))
+            corr = " / ".join(f"{c:+.2f}" for c in st["reference_lag1_corr_xyth"])
+            print(f"  reference lag-1 correlation x / y / th: {corr}")
         else:
             print(f"stationary intervals: {st['intervals']} (too few to analyse)")
         print(f"three-cornered hat, 1 m relative poses ({hat['pairs_used']} of {hat['pairs']} pairs), own error sd:")
@@ -263,7 +264,8 @@ def main() -> int:
             s = hat[lab]
             print(f"  {lab:9s} x {s['sd_x_mm']:6.1f} mm  y {s['sd_y_mm']:6.1f} mm  th {s['sd_th_deg']:6.3f} deg")
         f = hat["error_free_estimate_rpe"]
-        print(f"  an error-free estimate would score RPE {f['trans_m']:.4f} m {f['rot_deg']:.3f} deg against the reference")
+        print(f"  an error-free estimate would score RPE {f['trans_m']:.4f} m {f['rot_deg']:.3f} deg "
+              "against the reference")
     print(f"\nwrote {out}")
     return 0
 

@@ -202,7 +202,7 @@ class HypothesisLayer:
         Returns ``(confirmed_ids, retired_ids)`` of this call.
         """
         tri = check_tristate(tri, "map", self.shape)
-        cfg = self.config
+        config = self.config
         act = [h for h in self.hypotheses if h.status == ACTIVE]
         if not act:
             return [], []
@@ -231,13 +231,14 @@ class HypothesisLayer:
             judged = 0
             ok = True
             for no, na, n in classes:
-                if no >= max(cfg.min_observed_class, cfg.retire_observed_frac * n) and na < cfg.retire_agreement * no:
+                enough = no >= max(config.min_observed_class, config.retire_observed_frac * n)
+                if enough and na < config.retire_agreement * no:
                     bad = True
-                if no >= cfg.min_observed_class:
+                if no >= config.min_observed_class:
                     judged += 1
-                    ok &= na >= cfg.confirm_agreement * no
-            good = judged > 0 and ok and n_obs[k] >= max(cfg.min_observed, cfg.confirm_observed_frac * h.n_cells)
-            if bad and n_obs[k] >= cfg.min_observed:
+                    ok &= na >= config.confirm_agreement * no
+            good = judged > 0 and ok and n_obs[k] >= max(config.min_observed, config.confirm_observed_frac * h.n_cells)
+            if bad and n_obs[k] >= config.min_observed:
                 self.retire(h, step)
                 retired.append(h.id)
             elif good:

@@ -185,17 +185,17 @@ class StructurePredictor:
 
     def __init__(self, spec: GridSpec, config: PredictorConfig | None = None):
         self.spec = spec
-        self.config = cfg = config or PredictorConfig()
+        self.config = config = config or PredictorConfig()
         res = spec.resolution
-        self.window_cells = max(8, int(round(cfg.window_m / res)))
-        self.reg_config = replace(cfg.registration,
-                                  min_gain=max(1, int(round(cfg.min_gain_m2 / res ** 2))),
-                                  min_shift=cfg.min_shift_frac * self.window_cells)
-        self.min_frontier = max(1, int(round(cfg.min_frontier_m / res)))
-        self.door_cells = int(round(cfg.door_m / res)) | 1
-        self.min_unknown = max(1, int(round(cfg.min_unknown_m2 / res ** 2)))
-        self._feature_params = replace(cfg.features, use_ends=True) if cfg.ends_fallback else cfg.features
-        self.layer = HypothesisLayer(spec.shape, cfg.verification)
+        self.window_cells = max(8, int(round(config.window_m / res)))
+        self.reg_config = replace(config.registration,
+                                  min_gain=max(1, int(round(config.min_gain_m2 / res ** 2))),
+                                  min_shift=config.min_shift_frac * self.window_cells)
+        self.min_frontier = max(1, int(round(config.min_frontier_m / res)))
+        self.door_cells = int(round(config.door_m / res)) | 1
+        self.min_unknown = max(1, int(round(config.min_unknown_m2 / res ** 2)))
+        self._feature_params = replace(config.features, use_ends=True) if config.ends_fallback else config.features
+        self.layer = HypothesisLayer(spec.shape, config.verification)
         self.attempted = np.zeros(spec.shape, bool)   # predictable cells inside a processed window
         self._memo: dict[tuple[int, int], int] = {}
         self.pruned_cells = 0
@@ -295,36 +295,36 @@ class StructurePredictor:
         scan index, stored in the hypotheses.
         """
         t0 = time.perf_counter()
-        cfg = self.config
+        config = self.config
         tri = check_tristate(tri, "map", self.spec.shape).astype(np.int8, copy=False)
         ta = time.perf_counter()
         confirmed, retired = self.layer.verify(tri, step)
-        if cfg.prune_disconnected:
-            self.pruned_cells += self.layer.prune_disconnected(tri, cfg.wall_cells)
+        if config.prune_disconnected:
+            self.pruned_cells += self.layer.prune_disconnected(tri, config.wall_cells)
         tb = time.perf_counter()
         self.timing["verify"] += tb - ta
         obs = tri
-        if cfg.chain:                     # predict on the combined map: hypotheses extend hypotheses
+        if config.chain:                     # predict on the combined map: hypotheses extend hypotheses
             tri = self.layer.view(obs)
         pred_unknown = predictable_unknown(tri, self.min_unknown) & (self.layer.state < 0)
-        fronts = find_frontiers(tri, self.min_frontier, pred_unknown, cfg.include_occupied_frontiers)
+        fronts = find_frontiers(tri, self.min_frontier, pred_unknown, config.include_occupied_frontiers)
         robot_rc = None
         if robot_xy is not None:
             robot_rc = self.spec.world_to_cell(np.asarray(robot_xy, float)[:2])
-        targets = select_targets(fronts, len(fronts), cfg.target_strategy, robot_rc)
+        targets = select_targets(fronts, len(fronts), config.target_strategy, robot_rc)
         tc = time.perf_counter()
         self.timing["frontiers"] += tc - tb
         new: list[Hypothesis] = []
         attempts: list[TargetAttempt] = []
         n_tried = 0
         for fr in targets:                               # loop over frontier clusters
-            if n_tried >= cfg.max_targets:
+            if n_tried >= config.max_targets:
                 break
             win = self.window_for(fr, pred_unknown)
             known_now = int((crop_window(tri, win) >= 0).sum())
             key = (fr.target[0] * 4 // self.window_cells, fr.target[1] * 4 // self.window_cells)
             last = self._memo.get(key)
-            if last is not None and abs(known_now - last) < cfg.retry_known_frac * self.window_cells ** 2:
+            if last is not None and abs(known_now - last) < config.retry_known_frac * self.window_cells ** 2:
                 continue
             n_tried += 1
             if self.features is None:
@@ -352,13 +352,13 @@ class StructurePredictor:
     def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown,
                         step) -> tuple[TargetAttempt, Hypothesis | None]:
         """One target on map ``tri`` (the observed map ``obs``, or with ``chain`` the combined one)."""
-        cfg = self.config
+        config = self.config
         t0 = time.perf_counter()
         r0, c0, h, w = win
         corners = self.features.corners
         xy = corners.xy
         inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
-        if cfg.ends_fallback and not cfg.features.use_ends:
+        if config.ends_fallback and not config.features.use_ends:
             is_end = corners.opening == 0
             inwin &= is_end if not (inwin & ~is_end).any() else ~is_end   # wall ends only without corners
         pw = crop_window(pred_unknown.astype(np.int8), win, 0).astype(bool)
@@ -376,20 +376,20 @@ class StructurePredictor:
         if res.transform is None:
             return TargetAttempt(fr.target, win, 0.0, False, None, "no valid match", t1 - t0,
                                  res.n_candidates, predictable=pw), None
-        if res.psi < cfg.psi_threshold:
+        if res.psi < config.psi_threshold:
             return TargetAttempt(fr.target, win, res.psi, False, None, "psi below threshold", t1 - t0,
                                  res.n_candidates, predictable=pw), None
         tf = res.transform
         ref = sample_transformed(tri, win, tf.theta, tf.tx, tf.ty)
         fill = pw & (ref >= 0)
-        if cfg.confine:
+        if config.confine:
             seeds = np.zeros((h, w), bool)
             fc = fr.cells - np.array([r0, c0])
             ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
-            fill = self._confine(fill, ref, S == 0, seeds, cfg.wall_cells, self.door_cells)
-        if cfg.walls_only:
+            fill = self._confine(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells)
+        if config.walls_only:
             # occupied reference cells off the extracted wall lines (clutter) are not predicted
             wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
             fill &= ~((ref == 1) & (wl != 1))

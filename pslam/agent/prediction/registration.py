@@ -173,14 +173,14 @@ def _centre_shift(theta, tx, ty, centre) -> np.ndarray:
     return np.hypot(qx - centre[0], qy - centre[1])
 
 
-def acceptance_mask(counts: np.ndarray, shift: np.ndarray, cfg: RegistrationConfig,
+def acceptance_mask(counts: np.ndarray, shift: np.ndarray, config: RegistrationConfig,
                     target_occupied: int = 0) -> np.ndarray:
     """Boolean per transform: passes the acceptance tests of the module docstring
     (``target_occupied``: occupied cells of the whole target window)."""
-    need_js = max(cfg.min_occupied, int(math.ceil(cfg.min_structure_frac * target_occupied)))
-    return ((counts[:, OVERLAP_] >= cfg.min_overlap) & (counts[:, JS_] >= need_js)
-            & (counts[:, JC_] >= cfg.min_occupied) & (counts[:, GAIN_] >= cfg.min_gain)
-            & (shift >= cfg.min_shift))
+    need_js = max(config.min_occupied, int(math.ceil(config.min_structure_frac * target_occupied)))
+    return ((counts[:, OVERLAP_] >= config.min_overlap) & (counts[:, JS_] >= need_js)
+            & (counts[:, JC_] >= config.min_occupied) & (counts[:, GAIN_] >= config.min_gain)
+            & (shift >= config.min_shift))
 
 
 def _best(psi, valid, counts):
@@ -192,7 +192,7 @@ def _best(psi, valid, counts):
 
 
 def register(grid, window, target: Corners, reference: Corners, predictable=None,
-             cfg: RegistrationConfig | None = None, near=None) -> RegistrationResult:
+             config: RegistrationConfig | None = None, near=None) -> RegistrationResult:
     """Registration search for the target window ``(r0, c0, h, w)`` of tri-state ``grid``.
 
     ``target``: corners inside the window (cell coordinates of ``grid``); ``reference``: corners of
@@ -204,13 +204,13 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
     transform of highest exact Ψ passing the acceptance tests. ``near``: precomputed
     :func:`~pslam.agent.prediction.similarity.near_occupied` of ``grid``.
     """
-    cfg = cfg or RegistrationConfig()
+    config = config or RegistrationConfig()
     t0 = time.perf_counter()
     centre = window_centre(window)
-    theta, tx, ty, it, _ = candidate_transforms(target, reference, cfg.max_opening_diff_deg)
-    if len(theta) > cfg.max_candidates:
+    theta, tx, ty, it, _ = candidate_transforms(target, reference, config.max_opening_diff_deg)
+    if len(theta) > config.max_candidates:
         dist = np.hypot(*(target.xy[it] - centre).T)
-        keep = np.argsort(dist, kind="stable")[:cfg.max_candidates]
+        keep = np.argsort(dist, kind="stable")[:config.max_candidates]
         theta, tx, ty = theta[keep], tx[keep], ty[keep]
     if len(theta) == 0:
         return RegistrationResult(None, 0.0, seconds=time.perf_counter() - t0)
@@ -228,13 +228,13 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
     rank = psi_tolerant_from_counts(counts)
     shift = _centre_shift(theta, tx, ty, centre)
     n_occ = int((crop_window(np.asarray(grid), window) == 1).sum())
-    valid = acceptance_mask(counts, shift, cfg, n_occ)
+    valid = acceptance_mask(counts, shift, config, n_occ)
     n_cand, n_valid = len(theta), int(valid.sum())
-    if cfg.refine_top > 0 and valid.any():
+    if config.refine_top > 0 and valid.any():
         # rank by the one-cell-tolerant Ψ (a candidate one cell off its best placement still ranks
         # high), refine the best distinct ones by exact Ψ
         order = np.argsort(-np.where(valid, rank, -1.0), kind="stable")
-        seeds = [k for k in order[:cfg.refine_top * 8] if valid[k]]
+        seeds = [k for k in order[:config.refine_top * 8] if valid[k]]
         # keep distinct seeds (different pose of the centre by > 2 cells or > 2 deg)
         chosen = []
         for k in seeds:
@@ -247,10 +247,10 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
                     break
             if not dup:
                 chosen.append((theta[k], qk))
-            if len(chosen) >= cfg.refine_top:
+            if len(chosen) >= config.refine_top:
                 break
-        dth = np.radians(np.arange(-cfg.refine_deg, cfg.refine_deg + 1e-9, cfg.refine_step_deg))
-        ds = np.arange(-cfg.refine_shift, cfg.refine_shift + 1, dtype=float)
+        dth = np.radians(np.arange(-config.refine_deg, config.refine_deg + 1e-9, config.refine_step_deg))
+        ds = np.arange(-config.refine_shift, config.refine_shift + 1, dtype=float)
         DT, DX, DY = np.meshgrid(dth, ds, ds, indexing="ij")
         th_r, tx_r, ty_r = [], [], []
         for th0, q0 in chosen:
@@ -264,7 +264,7 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
         th_r, tx_r, ty_r = np.concatenate(th_r), np.concatenate(tx_r), np.concatenate(ty_r)
         counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable, near)
         psi_r = psi_from_counts(counts_r)
-        valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), cfg, n_occ)
+        valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), config, n_occ)
         theta = np.concatenate([theta, th_r])
         tx = np.concatenate([tx, tx_r])
         ty = np.concatenate([ty, ty_r])
@@ -292,7 +292,7 @@ def _ccorr(img: np.ndarray, tpl: np.ndarray) -> np.ndarray:
 
 
 def brute_force_search(grid, window, predictable=None, rotations_deg=None,
-                       cfg: RegistrationConfig | None = None, subcell: int = 1) -> RegistrationResult:
+                       config: RegistrationConfig | None = None, subcell: int = 1) -> RegistrationResult:
     """Exhaustive search: every integer placement T of the window centre × every rotation.
 
     For rotation θ the window cell ``u`` lands on ``round(R(θ)(u − c)) + T`` (``c`` the integer
@@ -305,7 +305,7 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
     of the translation (cell u lands on ``round(R(u − c) + δ) + T``), so the search grid is
     1/k cell × the rotation step.
     """
-    cfg = cfg or RegistrationConfig()
+    config = config or RegistrationConfig()
     t0 = time.perf_counter()
     grid = np.asarray(grid)
     r0, c0, h, w = (int(v) for v in window)
@@ -327,7 +327,7 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
     pad = 2 * ext + 1
     g_occ = cv2.copyMakeBorder((grid == 1).astype(np.float32), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
     g_known = cv2.copyMakeBorder((grid >= 0).astype(np.float32), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-    need_js = max(cfg.min_occupied, int(math.ceil(cfg.min_structure_frac * s_occ.sum())))
+    need_js = max(config.min_occupied, int(math.ceil(config.min_structure_frac * s_occ.sum())))
     best = (-1.0, None, None)
     n_cand = n_valid = 0
     if int(subcell) < 1:
@@ -354,8 +354,8 @@ def brute_force_search(grid, window, predictable=None, rotations_deg=None,
         Ty = np.arange(II.shape[0]) - pad - omy
         Tx = np.arange(II.shape[1]) - pad - omx
         shift = np.hypot(Tx[None, :] + dx - cx, Ty[:, None] + dy - cy)
-        valid = ((MM >= cfg.min_overlap) & (JS >= need_js) & (JC >= cfg.min_occupied)
-                 & (G >= cfg.min_gain) & (shift >= cfg.min_shift))
+        valid = ((MM >= config.min_overlap) & (JS >= need_js) & (JC >= config.min_occupied)
+                 & (G >= config.min_gain) & (shift >= config.min_shift))
         n_cand += II.size
         n_valid += int(valid.sum())
         if not valid.any():

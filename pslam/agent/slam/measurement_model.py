@@ -36,11 +36,11 @@ class MeasurementConfig:
     beam_step: int = 1
 
 
-def scan_points(ranges, angles, max_range: float, cfg: MeasurementConfig) -> np.ndarray:
+def scan_points(ranges, angles, max_range: float, config: MeasurementConfig) -> np.ndarray:
     """Sensor-frame endpoints ``(K, 2)`` float64 of the beams the measurement model scores."""
-    r = np.asarray(ranges, np.float64)[::max(1, cfg.beam_step)]
-    a = np.asarray(angles, np.float64)[::max(1, cfg.beam_step)]
-    ok = (r >= cfg.min_range) & (r < max_range) & (r < cfg.max_match_range) & np.isfinite(r)
+    r = np.asarray(ranges, np.float64)[::max(1, config.beam_step)]
+    a = np.asarray(angles, np.float64)[::max(1, config.beam_step)]
+    ok = (r >= config.min_range) & (r < max_range) & (r < config.max_match_range) & np.isfinite(r)
     r, a = r[ok], a[ok]
     return np.ascontiguousarray(np.stack([r * np.cos(a), r * np.sin(a)], axis=1))
 

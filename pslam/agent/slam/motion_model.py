@@ -63,14 +63,14 @@ def odometry_increment(prev, cur) -> tuple[float, float, float]:
     return rot1, trans, rot2
 
 
-def noise_sds(rot1: float, trans: float, rot2: float, cfg: MotionConfig) -> tuple[float, float, float]:
+def noise_sds(rot1: float, trans: float, rot2: float, config: MotionConfig) -> tuple[float, float, float]:
     """Standard deviations of (rot1, trans, rot2). For a translation below ``min_trans_for_rot1``
     the direction of motion is meaningless, so the whole turn is counted as ``rot2`` (else a jitter
     of a few mm would produce huge rot1/rot2 noise)."""
-    if abs(trans) < cfg.min_trans_for_rot1:
+    if abs(trans) < config.min_trans_for_rot1:
         rot2 = float(wrap_angle(rot1 + rot2))
         rot1 = 0.0
-    a1, a2, a3, a4 = cfg.alphas
+    a1, a2, a3, a4 = config.alphas
     return (a1 * abs(rot1) + a2 * abs(trans),
             a3 * abs(trans) + a4 * (abs(rot1) + abs(rot2)),
             a1 * abs(rot2) + a2 * abs(trans))
@@ -87,34 +87,34 @@ def apply_increment(poses: np.ndarray, rot1, trans, rot2) -> np.ndarray:
     return out
 
 
-def sample_motion(poses: np.ndarray, prev_odom, cur_odom, cfg: MotionConfig,
+def sample_motion(poses: np.ndarray, prev_odom, cur_odom, config: MotionConfig,
                   rng: np.random.Generator) -> np.ndarray:
     """Draw new particle poses ``(N, 3)`` given the odometry poses before and after the step."""
     poses = np.asarray(poses, np.float64).reshape(-1, 3)
     rot1, trans, rot2 = odometry_increment(prev_odom, cur_odom)
     n = len(poses)
-    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, cfg)
+    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, config)
     z = rng.standard_normal((n, 3))
     moved = abs(trans) > 0 or abs(rot1) > 0 or abs(rot2) > 0
     r1 = rot1 + sd1 * z[:, 0]
     tr = trans + sdt * z[:, 1]
     r2 = rot2 + sd2 * z[:, 2]
     out = apply_increment(poses, r1, tr, r2)
-    if moved and (cfg.min_sd_xy > 0 or cfg.min_sd_theta > 0):
+    if moved and (config.min_sd_xy > 0 or config.min_sd_theta > 0):
         e = rng.standard_normal((n, 3))
-        out[:, 0] += cfg.min_sd_xy * e[:, 0]
-        out[:, 1] += cfg.min_sd_xy * e[:, 1]
-        out[:, 2] = wrap_angle(out[:, 2] + cfg.min_sd_theta * e[:, 2])
+        out[:, 0] += config.min_sd_xy * e[:, 0]
+        out[:, 1] += config.min_sd_xy * e[:, 1]
+        out[:, 2] = wrap_angle(out[:, 2] + config.min_sd_theta * e[:, 2])
     return out
 
 
 def motion_covariance(poses: np.ndarray, rot1: float, trans: float, rot2: float,
-                      cfg: MotionConfig) -> np.ndarray:
+                      config: MotionConfig) -> np.ndarray:
     """World-frame covariances ``(N, 3, 3)`` of the poses reached by applying ``rot1, trans, rot2``
     from ``poses`` ``(N, 3)``: the alphas' noise on (rot1, trans, rot2) pushed through the motion
     model's Jacobian (first order), plus the floors ``min_sd_xy`` / ``min_sd_theta``."""
     p = np.asarray(poses, np.float64).reshape(-1, 3)
-    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, cfg)
+    sd1, sdt, sd2 = noise_sds(rot1, trans, rot2, config)
     v1, vt, v2 = sd1 ** 2, sdt ** 2, sd2 ** 2
     h = p[:, 2] + rot1
     c, s = np.cos(h), np.sin(h)
@@ -128,9 +128,9 @@ def motion_covariance(poses: np.ndarray, rot1: float, trans: float, rot2: float,
     J[:, 2, 2] = 1.0
     D = np.array([v1, vt, v2])
     cov = np.einsum("nij,j,nkj->nik", J, D, J)
-    cov[:, 0, 0] += cfg.min_sd_xy ** 2
-    cov[:, 1, 1] += cfg.min_sd_xy ** 2
-    cov[:, 2, 2] += cfg.min_sd_theta ** 2
+    cov[:, 0, 0] += config.min_sd_xy ** 2
+    cov[:, 1, 1] += config.min_sd_xy ** 2
+    cov[:, 2, 2] += config.min_sd_theta ** 2
     return cov
 
 

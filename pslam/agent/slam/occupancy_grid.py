@@ -121,12 +121,12 @@ class MapStore:
 
     def __init__(self, config: GridConfig | None = None):
         self.config = config or GridConfig()
-        cfg = self.config
-        self.tile_size = cfg.tile_size
-        self.shift = int(round(math.log2(cfg.tile_size)))
-        self.resolution = float(cfg.resolution)
+        config = self.config
+        self.tile_size = config.tile_size
+        self.shift = int(round(math.log2(config.tile_size)))
+        self.resolution = float(config.resolution)
         self.tile_m = self.tile_size * self.resolution
-        cap = int(cfg.initial_capacity_tiles)
+        cap = int(config.initial_capacity_tiles)
         t = self.tile_size
         # np.zeros is lazily committed by the OS: unused capacity costs no resident memory.
         self.pool_lo = np.zeros((cap, t, t), np.int8)
@@ -135,18 +135,18 @@ class MapStore:
         self.refcount = np.zeros(cap, np.int32)
         self.free_stack = np.arange(cap - 1, -1, -1, dtype=np.int32)
         self.free_top = np.array([cap], np.int64)
-        sigma_cells = max(cfg.field_sigma / cfg.resolution, 0.5)
-        self.ktab = field_kernel_table(sigma_cells, cfg.field_radius_sigmas)
+        sigma_cells = max(config.field_sigma / config.resolution, 0.5)
+        self.ktab = field_kernel_table(sigma_cells, config.field_radius_sigmas)
         # field value of an infinite straight wall of occupied cells (centred hits), on the wall
         k0 = self.ktab[8]
         self.field_line_peak = float(((k0[:, None] * k0[None, :]) >> 6)[:, k0.shape[0] // 2].sum())
-        self.max_hits = int(cfg.max_hits)
-        self.lo_free, self.lo_occ = _q(cfg.l_free), _q(cfg.l_occ)
-        self.lo_min, self.lo_max, self.lo_field = _q(cfg.l_min), _q(cfg.l_max), _q(cfg.l_field)
+        self.max_hits = int(config.max_hits)
+        self.lo_free, self.lo_occ = _q(config.l_free), _q(config.l_occ)
+        self.lo_min, self.lo_max, self.lo_field = _q(config.l_min), _q(config.l_max), _q(config.l_field)
         # geometry: tile (0, 0) of the table starts at (origin_x, origin_y)
         self.version = 0
-        if cfg.bounds is not None:
-            x0, y0, x1, y1 = cfg.bounds
+        if config.bounds is not None:
+            x0, y0, x1, y1 = config.bounds
             self.origin_x = math.floor(x0 / self.tile_m) * self.tile_m
             self.origin_y = math.floor(y0 / self.tile_m) * self.tile_m
             self.tiles_w = int(math.ceil((x1 - self.origin_x) / self.tile_m - 1e-9))
@@ -333,12 +333,12 @@ class OccupancyGrid:
         ``ranges`` (metres; ``>= max_range`` = no return, ``< min_range`` / 0 = invalid) and
         ``angles`` (radians, CCW from the sensor heading) have one entry per beam.
         """
-        cfg = self.config
+        config = self.config
         s = self.store
         px, py, pth = (float(v) for v in pose)
         ranges = np.ascontiguousarray(ranges, np.float64)
         angles = np.ascontiguousarray(angles, np.float64)
-        reach = min(float(cfg.usable_range), float(np.max(ranges, initial=0.0)))
+        reach = min(float(config.usable_range), float(np.max(ranges, initial=0.0)))
         s.ensure_contains(px - reach, py - reach, px + reach, py + reach)
         table = self.table
         # worst case tiles written: all tiles within reach (+ kernel) of the sensor
@@ -348,9 +348,9 @@ class OccupancyGrid:
         ok = integrate_scan_kernel(table, s.pool_lo, s.pool_f, s.pool_h, s.refcount, s.free_stack,
                                    s.free_top, s.ktab, s.shift, s.origin_x, s.origin_y, s.resolution,
                                    px, py, pth, ranges, angles, float(max_range),
-                                   float(cfg.min_range), float(cfg.usable_range), s.lo_free,
+                                   float(config.min_range), float(config.usable_range), s.lo_free,
                                    s.lo_occ, s.lo_min, s.lo_max, s.lo_field,
-                                   int(cfg.hit_margin_cells), s.max_hits)
+                                   int(config.hit_margin_cells), s.max_hits)
         if not ok:  # cannot happen with the reserve above; kept as a guard
             raise MemoryError("map tile pool exhausted")
 

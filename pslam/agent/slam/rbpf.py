@@ -310,16 +310,16 @@ class RBPF:
         """Step 2: the new poses (:attr:`poses`) from the improved proposal, or the motion samples
         (``proposal="motion"`` or fewer than 3 endpoints). Returns each particle's match fraction
         (zeros when nothing was matched)."""
-        cfg = self.config
+        config = self.config
         n = self.n
         fractions = np.zeros(n)
-        if not (cfg.proposal == "improved" and len(pts) >= 3):
+        if not (config.proposal == "improved" and len(pts) >= 3):
             self.poses = sampled
             return fractions
         b1, btr, b2 = odometry_increment((0.0, 0.0, 0.0), rel)
         base_poses = pred.copy()
         base_poses[:, 2] = wrap_angle(pred[:, 2] - rel[2])
-        cov = motion_covariance(base_poses, b1, btr, b2, cfg.motion)
+        cov = motion_covariance(base_poses, b1, btr, b2, config.motion)
         if extra_xy_sd > 0:
             cov[:, :2, :2] += extra_xy_sd ** 2 * np.eye(2)
         info_m = np.linalg.inv(cov)
@@ -329,10 +329,10 @@ class RBPF:
         mposes = np.zeros((n, 3))
         hess = np.tile(np.eye(3), (n, 1, 1))
         for i in range(n):
-            m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i], cfg.scan_weight)
+            m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i], config.scan_weight)
             self.n_searches += int(m.searched)
             fractions[i] = m.good_fraction
-            if m.good_fraction >= cfg.min_match_fraction:
+            if m.good_fraction >= config.min_match_fraction:
                 matched[i] = True
                 mposes[i] = m.pose
                 hess[i] = m.hessian
@@ -347,16 +347,16 @@ class RBPF:
         None when the scan has fewer than 3 endpoints (weights unchanged)."""
         if len(pts) < 3:
             return None
-        cfg = self.config
+        config = self.config
         n = self.n
         ll = np.zeros(n)
         good = np.zeros(n)
         for i in range(n):
             ll[i], good[i] = self.field_model.log_likelihood(self.grids[i], self.poses[i], pts)
-        self.log_w += cfg.likelihood_gain * (ll - ll.max())
+        self.log_w += config.likelihood_gain * (ll - ll.max())
         if self.weight_hook is not None:      # P-SLAM's S2 term (pslam.agent.prediction.structure_likelihood)
             hook = np.asarray(self.weight_hook(self.poses, pts), np.float64)
-            self.log_w += cfg.likelihood_gain * (hook - hook.max())
+            self.log_w += config.likelihood_gain * (hook - hook.max())
         self.log_w -= self.log_w.max()
         return good
 

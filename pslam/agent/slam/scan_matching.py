@@ -73,7 +73,7 @@ class ScanMatcher:
         the odometry prediction and the inverse of the motion model's covariance) the optimum is
         the mode of ``p(z | x, m) p(x | x', u)``, the improved proposal's target."""
         s = grid.store
-        cfg = self.config
+        config = self.config
         table = grid.table
         inv_peak = 1.0 / s.field_line_peak
         H = np.zeros((3, 3))
@@ -88,29 +88,29 @@ class ScanMatcher:
         w = float(scan_weight)
         rx, ry, rth, cost, ng, _ = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
                                             s.resolution, inv_peak, points, x, y, th,
-                                            cfg.max_iterations, w, mu, P, H, cfg.xy_tolerance,
-                                            cfg.relative_tolerance)
-        for dth in cfg.theta_starts:
+                                            config.max_iterations, w, mu, P, H, config.xy_tolerance,
+                                            config.relative_tolerance)
+        for dth in config.theta_starts:
             if dth == 0.0:
                 continue
             H2 = np.zeros((3, 3))
             r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
-                          inv_peak, points, x, y, th + dth, cfg.max_iterations, w, mu, P, H2,
-                          cfg.xy_tolerance, cfg.relative_tolerance)
+                          inv_peak, points, x, y, th + dth, config.max_iterations, w, mu, P, H2,
+                          config.xy_tolerance, config.relative_tolerance)
             if r2[3] < cost:
                 rx, ry, rth, cost, ng, _ = r2
                 H = H2
         searched = False
-        if ng < cfg.min_good_fraction * n and cfg.search_xy > 0:
-            sub = np.ascontiguousarray(points[::max(1, cfg.search_beam_step)])
+        if ng < config.min_good_fraction * n and config.search_xy > 0:
+            sub = np.ascontiguousarray(points[::max(1, config.search_beam_step)])
             gx, gy, gth = grid_search(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
-                                      s.resolution, inv_peak, sub, x, y, th, cfg.search_xy,
-                                      cfg.search_xy_step, cfg.search_theta, cfg.search_theta_step,
+                                      s.resolution, inv_peak, sub, x, y, th, config.search_xy,
+                                      config.search_xy_step, config.search_theta, config.search_theta_step,
                                       self.z_hit, self.z_rand)
             H2 = np.zeros((3, 3))
             r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
-                          inv_peak, points, gx, gy, gth, cfg.max_iterations, w, mu, P, H2,
-                          cfg.xy_tolerance, cfg.relative_tolerance)
+                          inv_peak, points, gx, gy, gth, config.max_iterations, w, mu, P, H2,
+                          config.xy_tolerance, config.relative_tolerance)
             searched = True
             if r2[3] < cost:
                 rx, ry, rth, cost, ng, _ = r2

@@ -70,9 +70,9 @@ def _scenario(widths, shape=(110, 220)):
     return tri, truth, xs
 
 
-def _run(tri, cfg=None, calls=3):
+def _run(tri, config=None, calls=3):
     spec = GridSpec(RES, 0.0, 0.0, tri.shape[1], tri.shape[0])
-    p = StructurePredictor(spec, cfg or PredictorConfig(max_targets=6))
+    p = StructurePredictor(spec, config or PredictorConfig(max_targets=6))
     for k in range(calls):
         p.step(tri, None, k)
     return p

@@ -70,7 +70,7 @@ def test_registration_recovers_rotation_and_translation(theta2_deg):
     r0, c0, h, w = win
     xy = f.corners.xy
     inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
-    res = register(grid, win, f.corners.subset(inwin), f.corners, cfg=RegistrationConfig(min_shift=20))
+    res = register(grid, win, f.corners.subset(inwin), f.corners, config=RegistrationConfig(min_shift=20))
     assert res.transform is not None
     dth = math.degrees(math.remainder(res.transform.theta - want.theta, 2 * math.pi))
     assert abs(dth) <= 1.0
@@ -118,8 +118,8 @@ def test_score_transforms_matches_formula_and_sampling():
 def test_brute_force_equals_direct_evaluation():
     grid, want = _two_copies(90.0)
     win = (77, 153, 70, 70)
-    cfg = RegistrationConfig(min_shift=20)
-    bf = brute_force_search(grid, win, rotations_deg=[0.0, 90.0, 180.0, 270.0], cfg=cfg)
+    config = RegistrationConfig(min_shift=20)
+    bf = brute_force_search(grid, win, rotations_deg=[0.0, 90.0, 180.0, 270.0], config=config)
     assert bf.transform is not None
     # its Ψ is what the registration's own scorer gives for the same transform
     c = score_transforms(grid, win, [bf.transform.theta], [bf.transform.tx], [bf.transform.ty])
@@ -129,7 +129,7 @@ def test_brute_force_equals_direct_evaluation():
     f = extract_features(grid)
     xy = f.corners.xy
     inwin = (xy[:, 0] >= 153) & (xy[:, 0] < 223) & (xy[:, 1] >= 77) & (xy[:, 1] < 147)
-    reg = register(grid, win, f.corners.subset(inwin), f.corners, cfg=cfg)
+    reg = register(grid, win, f.corners.subset(inwin), f.corners, config=config)
     assert reg.psi >= bf.psi - 1e-9
 
 

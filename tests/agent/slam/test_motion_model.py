@@ -37,9 +37,9 @@ def test_backwards_decomposition():
 
 
 def test_noise_scales_with_alphas_and_is_seeded():
-    cfg = MotionConfig(alphas=(0.1, 0.0, 0.1, 0.0), min_sd_xy=0.0, min_sd_theta=0.0)
-    a = sample_motion(np.zeros((2000, 3)), (0, 0, 0), (1.0, 0, 0), cfg, np.random.default_rng(3))
-    b = sample_motion(np.zeros((2000, 3)), (0, 0, 0), (1.0, 0, 0), cfg, np.random.default_rng(3))
+    config = MotionConfig(alphas=(0.1, 0.0, 0.1, 0.0), min_sd_xy=0.0, min_sd_theta=0.0)
+    a = sample_motion(np.zeros((2000, 3)), (0, 0, 0), (1.0, 0, 0), config, np.random.default_rng(3))
+    b = sample_motion(np.zeros((2000, 3)), (0, 0, 0), (1.0, 0, 0), config, np.random.default_rng(3))
     assert np.array_equal(a, b)
     assert np.std(a[:, 0]) == pytest.approx(0.1, rel=0.1)       # a3 * |trans|
     assert np.std(a[:, 1]) == pytest.approx(0.0, abs=1e-12)     # no rotation noise for rot1 = 0
