@@ -30,6 +30,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "encoder": {},                # EncoderParams overrides
     "gyro": {},                   # GyroParams overrides
     "generator": {},              # OfficeParams overrides when world == "random"
+    "generator_seeds": None,      # world == "random": [lo, hi) draws each floor as generate_office(seed), seed in range
     "coverage_resolution": 0.1,   # m, raster of the reward's footprint coverage
     "collision_penalty": 1.0,     # reward units (m²) subtracted on a step with wall contact
     "render": {"pixels_per_metre": 30.0, "ray_stride": 4, "trajectory": True},
@@ -49,6 +50,20 @@ def merge_config(base: dict, override: dict | None, where: str = "config") -> di
         else:
             out[key] = copy.deepcopy(value)
     return out
+
+
+def _seed_range(value) -> tuple[int, int] | None:
+    """``config.generator_seeds``: ``None`` or ``[lo, hi)`` with integers 0 <= lo < hi."""
+    if value is None:
+        return None
+    try:
+        lo, hi = (int(v) for v in value)
+        ok = 0 <= lo < hi and [lo, hi] == [float(v) for v in value]
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"config.generator_seeds: expected [lo, hi) with integers 0 <= lo < hi, got {value!r}")
+    return lo, hi
 
 
 def _dataclass_from(cls, overrides: dict, where: str):
@@ -100,7 +115,10 @@ class PSlamEnv(gym.Env):
     ## Starting State
     The world's ``start`` pose (or ``config["start"]``: another named pose, ``[x, y, heading_deg]``,
     or ``"random"`` for a uniformly drawn free pose), at rest. ``world="random"`` generates a new
-    office floor from ``np_random`` on every reset.
+    office floor from ``np_random`` on every reset; with ``config["generator_seeds"] = [lo, hi)``
+    the floor is ``generate_office(seed)`` for a seed drawn in that range (the same world as the
+    ``gen:SEED`` source of ``pslam eval``), so that training and evaluation worlds can be kept
+    apart by seed.
 
     ## Episode End
     No termination; truncation by the registered ``max_episode_steps``.
@@ -146,6 +164,7 @@ class PSlamEnv(gym.Env):
             from pslam.sim.world.office_generator import OfficeParams, generate_office
             self._office_params = _dataclass_from(OfficeParams, config["generator"], "generator")
             self._generate = generate_office
+            self._generator_seeds = _seed_range(config["generator_seeds"])
             world = generate_office(np.random.default_rng(0), params=self._office_params)
         elif not isinstance(world, World):
             world = load_world(world, clearance=self.robot_params.radius)
@@ -214,7 +233,11 @@ class PSlamEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if self._random_world:
-            self._set_world(self._generate(self.np_random, params=self._office_params))
+            if self._generator_seeds is None:
+                floor_rng = self.np_random
+            else:                  # a named generator seed, so that train / test worlds can be kept apart
+                floor_rng = int(self.np_random.integers(*self._generator_seeds))
+            self._set_world(self._generate(floor_rng, params=self._office_params))
         rng = self.np_random if self.noise else None
         self.robot.reset(self._start_pose())
         self.encoders.reset(rng)

@@ -212,3 +212,22 @@ def test_ros_map_world_runs_in_the_env(tmp_path):
     ranges = obs["lidar_ranges"]
     assert (ranges[ranges > 0] < 6.0).all()      # closed room: every beam hits a wall
     env.step(np.zeros(2, np.float32))
+
+
+def test_generator_seeds_draw_named_generated_offices():
+    """``generator_seeds=[lo, hi)``: every reset's floor is ``generate_office(seed)`` for a seed in range."""
+    from pslam.sim.slam_env import PSlamEnv
+    from pslam.sim.world.office_generator import generate_office
+
+    env = PSlamEnv("random", config={"generator_seeds": [5, 8], "noise": False})
+    candidates = {s: generate_office(s).to_dict() for s in (5, 6, 7)}
+    seen = set()
+    for k in range(6):
+        env.reset(seed=k)
+        match = [s for s, d in candidates.items() if d == env.world.to_dict()]
+        assert len(match) == 1
+        seen.add(match[0])
+    assert len(seen) >= 2
+    for bad in ([3, 3], [-1, 4], [1.5, 3], "x", [1]):
+        with pytest.raises(ValueError, match="generator_seeds"):
+            PSlamEnv("random", config={"generator_seeds": bad})
