@@ -49,6 +49,7 @@ class EpisodeResult:
     trajectory_est: np.ndarray = field(repr=False, default=None)
     trajectory_odom: np.ndarray = field(repr=False, default=None)
     frames: list = field(repr=False, default_factory=list)
+    collisions: int = 0           # sim steps with wall contact
 
     def first_reaching(self, series: np.ndarray, level: float) -> tuple[int | None, float | None]:
         """(step, travel in m) at which ``series`` first reaches ``level``; (None, None) if never."""
@@ -66,7 +67,8 @@ class EpisodeResult:
                "final_coverage_observed": round(float(self.coverage_observed[-1]), 4),
                "final_coverage_correct": round(float(self.coverage_correct[-1]), 4),
                "ate_m": round(ate(self.trajectory_est, self.trajectory_true), 4),
-               "total_reward": round(float(self.rewards.sum()), 2), "seconds": round(self.seconds, 1)}
+               "total_reward": round(float(self.rewards.sum()), 2), "collisions": int(self.collisions),
+               "seconds": round(self.seconds, 1)}
         for level in (0.85, 0.90):
             for name, series in (("combined", self.coverage), ("observed", self.coverage_observed),
                                  ("correct", self.coverage_correct)):
@@ -110,6 +112,20 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         driver = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
                                                                 max_accel=rp.max_accel))
         steps = _explore(env, driver, info, limit, explorer == "prediction-aware", psi_trust, psi_trust_chained)
+    return record_episode(env, steps, info, explorer, seed, limit, progress=progress, frame_every=frame_every,
+                          stop_at=stop_at, done=lambda: bool(driver.done if explorer == "route" else driver.finished))
+
+
+def record_episode(env, steps, info, name: str, seed: int, limit: int, *, progress: bool = False,
+                   frame_every: int = 0, stop_at: float | None = None, done=lambda: False) -> EpisodeResult:
+    """Consume ``steps`` (an iterator of the explore env's ``(obs, reward, terminated, truncated,
+    info)`` after a reset that returned ``info``) and record what :class:`EpisodeResult` holds.
+
+    ``env``: the explore env (possibly wrapped). ``done()``: whether the driver finished on its own
+    when ``steps`` runs out (the episode's ``finished`` flag). ``stop_at``: end when the observed
+    coverage reaches it.
+    """
+    base = env.unwrapped
     cov_ok = [info["coverage_correct"]]
     travel, cov, cov_obs, err, rew = [0.0], [info["coverage"]], [info["coverage_observed"]], \
         [info["pose_error_m"]], [0.0]
@@ -120,9 +136,12 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=limit, desc=f"{base.sim.world.name} {explorer} seed {seed}", unit="step", leave=False,
+        bar = tqdm(total=limit, desc=f"{base.sim.world.name} {name} seed {seed}", unit="step", leave=False,
                    mininterval=1.0)
+    collisions = 0
+    finished = False
     for step, (_, r, terminated, truncated, info) in enumerate(steps, 1):
+        collisions += int(bool(info.get("collision", False)))
         travel.append(travel[-1] + float(np.hypot(*(info["pose"][:2] - true_xy[-1][:2]))))
         cov.append(info["coverage"])
         cov_obs.append(info["coverage_observed"])
@@ -142,13 +161,13 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
             finished = bool(terminated)
             break
     else:                                   # the route was driven or the frontiers ran out (or the step limit)
-        finished = bool(driver.done if explorer == "route" else driver.finished)
+        finished = bool(done())
     if bar is not None:
         bar.close()
-    return EpisodeResult(explorer, seed, len(travel) - 1, np.array(travel), np.array(cov), np.array(cov_obs),
+    return EpisodeResult(name, seed, len(travel) - 1, np.array(travel), np.array(cov), np.array(cov_obs),
                          np.array(cov_ok),
                          np.array(err), np.array(rew), info, time.perf_counter() - t0, finished,
-                         np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames)
+                         np.array(true_xy), np.array(est_xy), np.array(odom_xy), frames, collisions)
 
 
 def _explore(env, explorer: FrontierExplorer, info, limit: int, aware: bool, psi_trust: float,
