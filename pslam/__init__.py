@@ -11,11 +11,14 @@
 | ``PSlam/Office-Explore-v0`` | office, P-SLAM agent inside, map-accuracy reward | 3000 |
 | ``PSlam/LCorridor-Explore-v0`` | L-corridor, P-SLAM agent inside | 2000 |
 | ``PSlam/RandomOffice-Explore-v0`` | generated floors, P-SLAM agent inside | 3000 |
+| ``PSlam/Office-ExploreGoal-v0`` | office; one step = a goal among K candidates, driven there | 150 goals |
+| ``PSlam/LCorridor-ExploreGoal-v0`` | L-corridor, goal selection | 150 goals |
+| ``PSlam/RandomOffice-ExploreGoal-v0`` | generated floors, goal selection | 150 goals |
 
 Layers, each importing only those below it (checked by import-linter in CI, see pyproject.toml):
 
 * ``pslam.cli``: the ``pslam`` command line (argument parsing and printing);
-* ``pslam.tasks``: the exploration environments, built on simulator + agent + evaluation;
+* ``pslam.tasks``: the exploration and goal-selection environments, built on simulator + agent + evaluation;
 * ``pslam.eval``: runs, episodes, trajectory and map metrics, hit rates, figures;
 * ``pslam.agent`` (``slam``, ``prediction``, ``navigation``, the agent) and ``pslam.sim``
   (worlds, physics, sensors, the ``PSlam/*-v0`` environments): independent of each other;

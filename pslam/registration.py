@@ -5,8 +5,10 @@ from gymnasium.envs.registration import register, registry
 
 _SIM = "pslam.sim.slam_env:PSlamEnv"
 _EXPLORE = "pslam.tasks.explore_env:PSlamExploreEnv"
+_GOAL = "pslam.tasks.goal_env:PSlamGoalEnv"
 
-#: ``(id, entry point, world, max_episode_steps)`` of every registered environment.
+#: ``(id, entry point, world, max_episode_steps)`` of every registered environment; the
+#: ``*-ExploreGoal-v0`` steps are goal choices (each up to ``macro_steps`` sim steps).
 ENVIRONMENTS = (
     ("PSlam/Office-v0", _SIM, "office", 3000),
     ("PSlam/LCorridor-v0", _SIM, "l_corridor", 2000),
@@ -14,6 +16,9 @@ ENVIRONMENTS = (
     ("PSlam/Office-Explore-v0", _EXPLORE, "office", 3000),
     ("PSlam/LCorridor-Explore-v0", _EXPLORE, "l_corridor", 2000),
     ("PSlam/RandomOffice-Explore-v0", _EXPLORE, "random", 3000),
+    ("PSlam/Office-ExploreGoal-v0", _GOAL, "office", 150),
+    ("PSlam/LCorridor-ExploreGoal-v0", _GOAL, "l_corridor", 150),
+    ("PSlam/RandomOffice-ExploreGoal-v0", _GOAL, "random", 150),
 )
 
 

@@ -99,7 +99,9 @@ class FrontierExplorer:
         # band along walls where its centre cannot stand, which the lidar covers in passing)
         far = ~np.isfinite(d) & ~planner.blocked()[cells[:, 0], cells[:, 1]]
         if c.view_range > 0 and far.any():
-            vp, vcost = self._viewpoints(tri, spec, dist, cells[far], here)
+            vp, vcost, used = viewpoints(tri, spec, dist, cells[far], here, c.view_range,
+                                         c.min_goal_distance, c.blacklist_radius, self._looked)
+            self._looked.extend(used)                  # standing on them: they have been used
             idx = np.flatnonzero(far)
             good = np.isfinite(vcost)
             for b in self._blacklist:
@@ -112,52 +114,6 @@ class FrontierExplorer:
         self.follower.set_path(simplify_path(path))
         self._looking = bool(look[i])
         return spec.cell_to_world(goal[i][None])[0] if look[i] else xy[i]
-
-    def _viewpoints(self, tri, spec: GridSpec, dist, targets, here) -> tuple[np.ndarray, np.ndarray]:
-        """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
-        cost (travel + straight distance, m; inf where none qualifies).
-
-        Rays are marched from each target in ``VIEW_DIRECTIONS`` directions up to ``view_range``;
-        the first reachable, observed-free cell on a ray before any occupied cell is a viewpoint
-        with a line of sight; the cheapest one over the rays is kept. Viewpoints already used, or
-        where the robot stands (then marked used), do not qualify.
-        """
-        c = self.config
-        reach = np.isfinite(dist) & (np.asarray(tri) == 0)
-        K = len(targets)
-        vp = np.zeros((K, 2), np.int64)
-        cost = np.full(K, np.inf)
-        if not reach.any() or K == 0:
-            return vp, cost
-        n = int(np.ceil(c.view_range / spec.resolution))
-        ang = np.linspace(0.0, 2.0 * np.pi, VIEW_DIRECTIONS, endpoint=False)
-        k = np.arange(1, n + 1, dtype=np.float64)
-        rr = np.rint(targets[:, 0, None, None] + np.sin(ang)[None, :, None] * k).astype(np.int64)
-        cc = np.rint(targets[:, 1, None, None] + np.cos(ang)[None, :, None] * k).astype(np.int64)
-        H, W = reach.shape
-        inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
-        rr, cc = np.clip(rr, 0, H - 1), np.clip(cc, 0, W - 1)
-        wall = (np.asarray(tri)[rr, cc] == 1) | ~inside          # (K, D, n)
-        good = reach[rr, cc] & inside
-        first_wall = np.where(wall.any(2), wall.argmax(2), n)
-        first_good = np.where(good.any(2), good.argmax(2), n)
-        ok = first_good < first_wall                               # (K, D)
-        j = np.minimum(first_good, n - 1)
-        vr = np.take_along_axis(rr, j[..., None], 2)[..., 0]
-        vc = np.take_along_axis(cc, j[..., None], 2)[..., 0]
-        vxy = spec.cell_to_world(np.stack([vr, vc], -1).reshape(-1, 2)).reshape(K, -1, 2)
-        near_robot = ok & (np.hypot(*np.moveaxis(vxy - here, -1, 0)) < c.min_goal_distance)
-        for v in vxy[near_robot]:                                  # standing there: it has been used
-            self._looked.append(v)
-        ok &= ~near_robot
-        for v in self._looked:
-            ok &= np.hypot(*np.moveaxis(vxy - v, -1, 0)) > c.blacklist_radius
-        ray_cost = np.where(ok, dist[vr, vc] + (j + 1) * spec.resolution, np.inf)
-        best = ray_cost.argmin(1)
-        idx = np.arange(K)
-        cost = ray_cost[idx, best]
-        vp = np.stack([vr[idx, best], vc[idx, best]], -1)
-        return vp, cost
 
     def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:
         """One action from the current map and the *estimated* pose ``(x, y, θ)``."""
@@ -180,6 +136,55 @@ class FrontierExplorer:
                 self._goal_steps = 0
         self.finished = False
         return self.follower(pose_xyt)
+
+
+def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_goal_distance: float = 0.4,
+               blacklist_radius: float = 0.5, looked=()) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
+    cost (travel + straight distance, m; inf where none qualifies), and the viewpoints found where
+    the robot stands (world xy, to be recorded as used by the caller).
+
+    ``dist``: the travel field from the robot (:meth:`GridPlanner.distance_from`); ``here``: the
+    robot's world position. Rays are marched from each target in ``VIEW_DIRECTIONS`` directions up
+    to ``view_range`` m; the first reachable, observed-free cell on a ray before any occupied cell
+    is a viewpoint with a line of sight; the cheapest one over the rays is kept. Viewpoints within
+    ``blacklist_radius`` m of one in ``looked`` (used already, world xy), or nearer than
+    ``min_goal_distance`` m to the robot (then returned as used), do not qualify.
+    """
+    reach = np.isfinite(dist) & (np.asarray(tri) == 0)
+    K = len(targets)
+    vp = np.zeros((K, 2), np.int64)
+    cost = np.full(K, np.inf)
+    if not reach.any() or K == 0:
+        return vp, cost, []
+    n = int(np.ceil(view_range / spec.resolution))
+    ang = np.linspace(0.0, 2.0 * np.pi, VIEW_DIRECTIONS, endpoint=False)
+    k = np.arange(1, n + 1, dtype=np.float64)
+    rr = np.rint(targets[:, 0, None, None] + np.sin(ang)[None, :, None] * k).astype(np.int64)
+    cc = np.rint(targets[:, 1, None, None] + np.cos(ang)[None, :, None] * k).astype(np.int64)
+    H, W = reach.shape
+    inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+    rr, cc = np.clip(rr, 0, H - 1), np.clip(cc, 0, W - 1)
+    wall = (np.asarray(tri)[rr, cc] == 1) | ~inside          # (K, D, n)
+    good = reach[rr, cc] & inside
+    first_wall = np.where(wall.any(2), wall.argmax(2), n)
+    first_good = np.where(good.any(2), good.argmax(2), n)
+    ok = first_good < first_wall                               # (K, D)
+    j = np.minimum(first_good, n - 1)
+    vr = np.take_along_axis(rr, j[..., None], 2)[..., 0]
+    vc = np.take_along_axis(cc, j[..., None], 2)[..., 0]
+    vxy = spec.cell_to_world(np.stack([vr, vc], -1).reshape(-1, 2)).reshape(K, -1, 2)
+    near_robot = ok & (np.hypot(*np.moveaxis(vxy - here, -1, 0)) < min_goal_distance)
+    used = list(vxy[near_robot])                               # standing there: it has been used
+    ok &= ~near_robot
+    for v in [*looked, *used]:
+        ok &= np.hypot(*np.moveaxis(vxy - v, -1, 0)) > blacklist_radius
+    ray_cost = np.where(ok, dist[vr, vc] + (j + 1) * spec.resolution, np.inf)
+    best = ray_cost.argmin(1)
+    idx = np.arange(K)
+    cost = ray_cost[idx, best]
+    vp = np.stack([vr[idx, best], vc[idx, best]], -1)
+    return vp, cost, used
 
 
 def trusted_prediction_mask(layer, tri: np.ndarray, psi_trust: float = 0.8,
