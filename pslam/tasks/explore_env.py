@@ -9,6 +9,7 @@ import cv2
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 from pslam.core.geometry import GridSpec, Pose2D, wrap_angle
 from pslam.sim.slam_env import PSlamEnv, merge_config
@@ -16,6 +17,7 @@ from pslam.sim.slam_env import PSlamEnv, merge_config
 #: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
 EXPLORE_CONFIG: dict[str, Any] = {
     "sim": {},                    # PSlamEnv config overrides (sensors, robot, start, ...)
+    "slam": "rbpf",               # "rbpf": P-SLAM's particle filter; "oracle": map at the true pose (fast training)
     "particles": 30,              # RBPF particles
     "prediction": True,           # run the structure predictor
     "predict_every": 10,          # steps between predictor calls
@@ -43,6 +45,7 @@ EXPLORE_PREDICTOR = {"ends_fallback": True}
 
 MAP_CHANNELS = ("occupied", "unknown", "predicted_occupied", "predicted_free")
 STATE_FIELDS = ("speed_mps", "yaw_rate_rps", "gyro_rps", "explored_share", "predicted_share")
+SLAM_MODES = ("rbpf", "oracle")
 
 
 class PSlamExploreEnv(gym.Env):
@@ -54,6 +57,16 @@ class PSlamExploreEnv(gym.Env):
     and every ``predict_every`` steps the structure predictor on the best particle's map, with
     :data:`EXPLORE_PREDICTOR` under ``config["predictor"]``). The agent knows its start pose, so
     its map frame is the world frame.
+
+    ``config["slam"]`` picks the mapping: ``"rbpf"`` (default) the particle filter above;
+    ``"oracle"`` a fast training mode: the scans are integrated into one occupancy grid (the same
+    kind and :class:`~pslam.agent.slam.occupancy_grid.GridConfig`) at the simulator's *true* pose
+    (:class:`~pslam.agent.known_pose.KnownPoseAgent`, no particle filter, no S2), with the same
+    predictor on the same schedule. Observation, reward and info are defined as in RBPF mode
+    (``pose_estimate`` is then the true pose, ``pose_error_m`` 0); the reward and the map image are
+    updated in the window the scan (or a predictor call) changed, with the result of the full
+    recomputation. Several times the steps/s of RBPF mode; the predictor is then most of a step
+    (``benchmarks/bench_oracle.py``).
 
     ## Action Space
     As :class:`PSlamEnv`: ``Box(-1, 1, (2,), float32)``, normalised (v, ω).
@@ -98,7 +111,8 @@ class PSlamExploreEnv(gym.Env):
 
     ## Arguments
     ``world`` as :class:`PSlamEnv` (not ``"random"`` with ``prediction_factor`` changes);
-    ``config``: overrides of :data:`EXPLORE_CONFIG`; ``render_mode``: ``"rgb_array"`` or None.
+    ``config``: overrides of :data:`EXPLORE_CONFIG` (``slam``: ``"rbpf"`` or ``"oracle"``, see the
+    description); ``render_mode``: ``"rgb_array"`` or None.
 
     ## Version History
     * v0: initial release.
@@ -109,6 +123,8 @@ class PSlamExploreEnv(gym.Env):
     def __init__(self, world="office", config: dict | None = None, render_mode: str | None = None):
         super().__init__()
         self.config = config = merge_config(EXPLORE_CONFIG, config)
+        if config["slam"] not in SLAM_MODES:
+            raise ValueError(f"config.slam: expected 'rbpf' or 'oracle', got {config['slam']!r}")
         if config["reward"] not in ("prediction", "coverage"):
             raise ValueError(f"config.reward: expected 'prediction' or 'coverage', got {config['reward']!r}")
         if not (0 < config["coverage_goal"] <= 1):
@@ -126,6 +142,7 @@ class PSlamExploreEnv(gym.Env):
             "state": spaces.Box(-50.0, 50.0, (len(STATE_FIELDS),), np.float32),
         })
         self.agent = None
+        self._oracle = config["slam"] == "oracle"
 
     # ------------------------------------------------------------------ setup
     def _build_agent(self, start_pose):
@@ -146,10 +163,15 @@ class PSlamExploreEnv(gym.Env):
                                    s2=S2Config(weight=float(config["s2_weight"])))
         m = float(config["map_margin"])
         xmin, ymin, xmax, ymax = sim.world.bounds
-        self.agent = PSlamAgent(WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev),
-                                sim.lidar.config.angles(), sim.lidar.config.range_max, sim.control_period,
-                                start_pose, bounds=(xmin - m, ymin - m, xmax + m, ymax + m),
-                                config=agent_config, rng=self.np_random)
+        wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
+        bounds = (xmin - m, ymin - m, xmax + m, ymax + m)
+        if self._oracle:
+            from pslam.agent.known_pose import KnownPoseAgent
+            self.agent = KnownPoseAgent(wheel, sim.lidar.config.angles(), sim.lidar.config.range_max,
+                                        sim.control_period, start_pose, bounds=bounds, config=agent_config)
+        else:
+            self.agent = PSlamAgent(wheel, sim.lidar.config.angles(), sim.lidar.config.range_max, sim.control_period,
+                                    start_pose, bounds=bounds, config=agent_config, rng=self.np_random)
 
     def _build_truth(self, spec: GridSpec, start_pose) -> None:
         """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1)."""
@@ -168,13 +190,20 @@ class PSlamExploreEnv(gym.Env):
         self.eval_spec = spec
         self.cell_area = spec.cell_area
 
+    def _feed(self, obs, sim_info) -> None:
+        """One step of the agent: the sensors, and in oracle mode the true pose to map at."""
+        if self._oracle:
+            self.agent.observe(obs, sim_info["pose"])
+        else:
+            self.agent.observe(obs)
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         sim_seed = int(self.np_random.integers(2 ** 31 - 1))
         obs, info = self.sim.reset(seed=sim_seed)
         self._build_agent(info["pose"])
-        self.agent.observe(obs)
+        self._feed(obs, info)
         observed, predicted, spec = self.agent.combined()
         self._build_truth(spec, info["pose"])
         shape = spec.shape
@@ -192,9 +221,10 @@ class PSlamExploreEnv(gym.Env):
 
     def step(self, action):
         obs, _, _, truncated, info = self.sim.step(action)
-        self.agent.observe(obs)
+        self._feed(obs, info)
         observed, predicted, _ = self.agent.combined()
-        terms, cov = self._score(observed, predicted, info["collision"])
+        region = self.agent.changed_region() if self._oracle else None
+        terms, cov = self._score(observed, predicted, info["collision"], region)
         odom = self.agent.odometry_pose
         self._estimates.append(self.agent.pose.copy())
         out = self._observation(obs, observed, predicted, odom)
@@ -204,8 +234,14 @@ class PSlamExploreEnv(gym.Env):
         return out, reward, terminated, truncated, self._info(info, terms, cov, observed, predicted)
 
     # ------------------------------------------------------------------ reward
-    def _score(self, observed, predicted, collision: bool):
+    def _score(self, observed, predicted, collision: bool, region=None):
+        """The reward terms and coverages of the new maps; updates the per-cell bookkeeping, the
+        counts the observation and info report and (``region``) the map image. ``region``: ``(rows,
+        cols)`` slices outside which ``observed`` and ``predicted`` are those of the previous call
+        (then only that window is recomputed, with the same result); None: recompute everything."""
         config = self.config
+        if region is not None:
+            return self._score_window(observed, predicted, collision, region)
         ev = self.evaluated
         state = np.where(observed >= 0, observed, predicted)      # the combined map
         if config["reward"] == "prediction":
@@ -225,10 +261,36 @@ class PSlamExploreEnv(gym.Env):
             self._hits += int(np.count_nonzero(observed[now] == self._first_pred[now]))
             self._scored_n += int(np.count_nonzero(now))
             self._scored |= now
-        n_reach = max(1, int(self.reachable.sum()))
-        cov = (float(np.count_nonzero((state >= 0) & self.reachable)) / n_reach,
-               float(np.count_nonzero((observed >= 0) & self.reachable)) / n_reach,
-               float(np.count_nonzero((state == self.truth) & self.reachable)) / n_reach)
+        self._n_reach = max(1, int(self.reachable.sum()))
+        self._n_eval = max(1, int(self.evaluated.sum()))
+        known, pred_only = observed >= 0, (observed < 0) & (predicted >= 0)
+        self._counts = np.array([
+            np.count_nonzero((state >= 0) & self.reachable), np.count_nonzero(known & self.reachable),
+            np.count_nonzero((state == self.truth) & self.reachable), np.count_nonzero(known),
+            np.count_nonzero(pred_only), np.count_nonzero(known & ev), np.count_nonzero(pred_only & ev)], np.int64)
+        self._maps = (observed, predicted)
+        self._img = None                                           # rebuilt by _observation
+        return self._terms(new_correct, new_wrong, collision)
+
+    def _score_window(self, observed, predicted, collision: bool, region):
+        """:meth:`_score` on the ``region`` window only (one pass of :func:`_window_kernel`)."""
+        (r0, r1, _), (c0, c1, _) = (sl.indices(n) for sl, n in zip(region, observed.shape))
+        old_obs, old_pred = self._maps
+        if self._img is None:                                      # (a full _score without _observation)
+            self._img = _map_layers(old_obs, old_pred)
+        out = _window_kernel(r0, r1, c0, c1, observed, predicted, old_obs, old_pred, self.truth, self.evaluated,
+                             self.reachable, self._correct, self._wrong, self._first_pred, self._scored, self._img,
+                             self.config["reward"] == "coverage")
+        self._hits += int(out[2])
+        self._scored_n += int(out[3])
+        self._counts += out[4:]
+        self._maps = (observed, predicted)
+        return self._terms(int(out[0]), int(out[1]), collision)
+
+    def _terms(self, new_correct: int, new_wrong: int, collision: bool):
+        config = self.config
+        n_reach = self._n_reach
+        cov = (float(self._counts[0]) / n_reach, float(self._counts[1]) / n_reach, float(self._counts[2]) / n_reach)
         terms = {
             "correct": self.cell_area * new_correct,
             "wrong": -config["wrong_weight"] * self.cell_area * new_wrong,
@@ -240,9 +302,8 @@ class PSlamExploreEnv(gym.Env):
     # ------------------------------------------------------------------ observation
     def _observation(self, obs, observed, predicted, odom) -> dict:
         s = int(self.config["crop_size"])
-        layers = np.stack([observed == 1, (observed < 0) & (predicted < 0),
-                           (observed < 0) & (predicted == 1), (observed < 0) & (predicted == 0)], -1)
-        img = layers.astype(np.uint8) * 255
+        if self._img is None:
+            self._img = _map_layers(observed, predicted)
         x, y, th = (float(v) for v in self.agent.pose)
         spec = self.eval_spec
         res_c, res_m = float(self.config["crop_resolution"]), spec.resolution
@@ -257,17 +318,15 @@ class PSlamExploreEnv(gym.Env):
         col0 = col_r - a_u * cu - a_v * cv
         row0 = row_r - b_u * cu - b_v * cv
         M = np.array([[a_u, a_v, col0], [b_u, b_v, row0]], np.float64)
-        crop = cv2.warpAffine(img, M, (s, s), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+        crop = cv2.warpAffine(self._img, M, (s, s), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 255, 0, 0))
         dx, dy = odom[0] - self._prev_odom[0], odom[1] - self._prev_odom[1]
         dt = self.sim.control_period
         ds = dx * math.cos(self._prev_odom[2]) + dy * math.sin(self._prev_odom[2])
         dth = float(wrap_angle(odom[2] - self._prev_odom[2]))
-        ev = max(1, int(self.evaluated.sum()))
+        ev = self._n_eval
         state = np.array([ds / dt, dth / dt, float(np.mean(obs["gyro"])),
-                          np.count_nonzero((observed >= 0) & self.evaluated) / ev,
-                          np.count_nonzero((observed < 0) & (predicted >= 0) & self.evaluated) / ev],
-                         np.float32)
+                          int(self._counts[5]) / ev, int(self._counts[6]) / ev], np.float32)
         return {"map": np.ascontiguousarray(crop.transpose(2, 0, 1)), "state": np.clip(state, -50, 50)}
 
     def _info(self, sim_info, terms, cov, observed, predicted) -> dict:
@@ -279,8 +338,8 @@ class PSlamExploreEnv(gym.Env):
         return {
             "reward_terms": terms,
             "coverage": cov[0], "coverage_observed": cov[1], "coverage_correct": cov[2],
-            "explored_area_m2": a * float(np.count_nonzero(observed >= 0)),
-            "predicted_area_m2": a * float(np.count_nonzero((observed < 0) & (predicted >= 0))),
+            "explored_area_m2": a * float(self._counts[3]),
+            "predicted_area_m2": a * float(self._counts[4]),
             "first_prediction_hit_rate": self._hits / self._scored_n if self._scored_n else None,
             "cells_scored": self._scored_n,
             "hypotheses": counts,
@@ -309,3 +368,67 @@ class PSlamExploreEnv(gym.Env):
 
     def close(self):
         self.sim.close()
+
+
+def _map_layers(observed, predicted) -> np.ndarray:
+    """The (H, W, 4) uint8 map image (0/255) of the :data:`MAP_CHANNELS`, the egocentric crop's source."""
+    layers = np.stack([observed == 1, (observed < 0) & (predicted < 0),
+                       (observed < 0) & (predicted == 1), (observed < 0) & (predicted == 0)], -1)
+    return layers.astype(np.uint8) * 255
+
+
+@njit(cache=True)
+def _window_kernel(r0, r1, c0, c1, obs, pred, old_obs, old_pred, truth, evaluated, reachable, correct, wrong,
+                   first_pred, scored, img, coverage_only):
+    """One pass of :meth:`PSlamExploreEnv._score` over the window ``[r0:r1, c0:c1]`` of the
+    rasters: updates ``correct``, ``wrong``, ``first_pred``, ``scored`` and the map image ``img`` in
+    place; returns the newly correct and wrong cells, the hits and the cells first scored, and the
+    changes of the seven counts of ``PSlamExploreEnv._counts`` (from the old and the new maps).
+    Cells whose maps did not change are skipped: the previous call (this one or the full
+    recomputation) left them in the state this one would compute."""
+    out = np.zeros(11, np.int64)
+    for r in range(r0, r1):
+        for c in range(c0, c1):
+            o = obs[r, c]
+            p = pred[r, c]
+            oo = old_obs[r, c]
+            op = old_pred[r, c]
+            if o == oo and p == op:       # as the previous call left it: nothing of the cell can change
+                continue
+            t = truth[r, c]
+            ev = evaluated[r, c]
+            st = o if o >= 0 else p
+            if coverage_only:
+                cor = ev and o >= 0
+                wr = False
+            else:
+                cor = ev and st == t
+                wr = ev and st >= 0 and st != t
+            if cor and not correct[r, c]:
+                out[0] += 1
+            if wr and not wrong[r, c]:
+                out[1] += 1
+            correct[r, c] = cor
+            wrong[r, c] = wr
+            fp = first_pred[r, c]
+            if p >= 0 and fp < 0 and o < 0:
+                first_pred[r, c] = p
+            elif o >= 0 and fp >= 0 and not scored[r, c]:
+                out[3] += 1
+                if o == fp:
+                    out[2] += 1
+                scored[r, c] = True
+            ost = oo if oo >= 0 else op
+            re = reachable[r, c]
+            out[4] += (re and st >= 0) - (re and ost >= 0)
+            out[5] += (re and o >= 0) - (re and oo >= 0)
+            out[6] += (re and st == t) - (re and ost == t)
+            out[7] += (o >= 0) - (oo >= 0)
+            out[8] += (o < 0 and p >= 0) - (oo < 0 and op >= 0)
+            out[9] += (ev and o >= 0) - (ev and oo >= 0)
+            out[10] += (ev and o < 0 and p >= 0) - (ev and oo < 0 and op >= 0)
+            img[r, c, 0] = 255 if o == 1 else 0
+            img[r, c, 1] = 255 if (o < 0 and p < 0) else 0
+            img[r, c, 2] = 255 if (o < 0 and p == 1) else 0
+            img[r, c, 3] = 255 if (o < 0 and p == 0) else 0
+    return out

@@ -1,0 +1,263 @@
+"""Known-pose mapping agent: the P-SLAM agent's maps and predictor without the particle filter.
+
+A fast stand-in for :class:`~pslam.agent.agent.PSlamAgent` when the pose is given (e.g. a
+simulator's true pose, to train exploration policies quickly): each :meth:`KnownPoseAgent.observe`
+integrates the scan into **one** occupancy grid (:class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid`,
+the RBPF's :class:`~pslam.agent.slam.occupancy_grid.GridConfig`, so the map is the same kind a
+particle holds) at the pose the caller passes, and every ``predict_every`` steps runs the same
+structure predictor (:class:`~pslam.agent.prediction.predictor.StructurePredictor`) on the map
+coarsened to the prediction raster, as the P-SLAM agent does on its best particle. The encoders
+and gyro are still dead-reckoned (:attr:`KnownPoseAgent.odometry_pose`, with the P-SLAM agent's
+bumper rule), so a consumer of the odometry sees the same stream in both agents. The hypotheses'
+sensor model S2 is not used (it only weights particles).
+
+It exposes the P-SLAM agent's interface used by the exploration env and the evaluation code:
+:attr:`~KnownPoseAgent.pose`, :attr:`~KnownPoseAgent.odometry_pose`, :meth:`~KnownPoseAgent.tri_state`,
+:meth:`~KnownPoseAgent.coarse_tri_state`, :meth:`~KnownPoseAgent.combined`,
+:attr:`~KnownPoseAgent.predictor`, ``steps``, ``timing``, ``last_prediction``; plus
+:meth:`~KnownPoseAgent.changed_region`, what the last step may have changed on the prediction raster.
+
+Incremental views: a scan changes only cells inside the bounding box of the robot and the beams'
+endpoints, so the coarse observed map and the predicted states of its unknown cells are rebuilt in
+that box only, straight from the grid's tiles (:func:`coarse_window_kernel`); after a predictor
+call the predicted states are recomputed in full and the box grows to hold every cell whose
+prediction changed; the first scan (or a grown grid) recomputes everything. The arrays are the ones
+the full recomputation of :class:`~pslam.agent.agent.PSlamAgent` gives (``tests/tasks/test_oracle.py``
+checks), and :meth:`KnownPoseAgent.changed_region` hands the box on, so the env can update its
+reward and observation rasters there only.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+from numba import njit
+
+from pslam.agent.agent import AgentConfig
+from pslam.agent.prediction.predictor import StructurePredictor, downsample_tristate
+from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
+from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, MapStore, OccupancyGrid
+from pslam.core.geometry import GridSpec
+
+#: Cells of margin around a scan's bounding box (the numba ray kernel and numpy may round an
+#: endpoint's coordinate differently by an ulp; the box only needs to be a superset).
+BOX_MARGIN = 2
+
+
+class KnownPoseAgent:
+    """Mapping at given poses + structure prediction on the simulator's sensor stream (module docstring).
+
+    Args: as :class:`~pslam.agent.agent.PSlamAgent` (``config.particles``, ``rbpf`` other than its
+    ``grid``, ``s2``, ``texture`` are unused; no random draws are made).
+    """
+
+    def __init__(self, wheel: WheelParams, angles, max_range: float, control_period: float,
+                 start_pose, bounds=None, config: AgentConfig | None = None):
+        self.config = c = config or AgentConfig()
+        self.grid_config = replace(c.rbpf.grid, bounds=None if bounds is None else tuple(float(b) for b in bounds))
+        self.store = MapStore(self.grid_config)
+        self.grid: OccupancyGrid = self.store.new_grid()
+        self.odometry = EncoderGyroOdometry(wheel, pose=tuple(start_pose), use_gyro=c.use_gyro)
+        self.angles = np.asarray(angles, np.float64)
+        self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
+        self.max_range = float(max_range)
+        self.dt = float(control_period)
+        self.steps = 0
+        self._pose = np.asarray(start_pose, np.float64).reshape(3).copy()
+        self.predictor: StructurePredictor | None = None
+        self._pred_spec: GridSpec | None = None
+        self.last_prediction = None
+        self.timing = {"slam": 0.0, "predict": 0.0}     # "slam": mapping (scan integration + map views)
+        self._factor = int(c.prediction_factor)
+        self._lut = tristate_lut(int(round(self.grid_config.occupied_logodds * LOGODDS_SCALE)),
+                                 int(round(self.grid_config.free_logodds * LOGODDS_SCALE)))
+        self._version = None             # (store.version, spec) the coarse map was built on
+        self._observed: np.ndarray | None = None    # coarse observed map (int8), kept up to date
+        self._predicted: np.ndarray | None = None   # predicted states of its unknown cells
+        self._spec: GridSpec | None = None
+        self._region = None              # what the last step changed on the coarse raster (None: anything)
+        self._tri_cache = None
+        self._combined_cache = None
+
+    # ------------------------------------------------------------------ stream
+    def observe(self, obs: dict, pose) -> None:
+        """Feed one env observation (``encoder_ticks``, ``gyro``, ``lidar_ranges``, ``bumper``) and
+        the pose ``(x, y, θ)`` (world frame) the scan was taken at."""
+        t0 = time.perf_counter()
+        c = self.config
+        ticks = obs["encoder_ticks"]
+        if c.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
+            half = 0.5 * (float(ticks[1]) - float(ticks[0]))   # as PSlamAgent.observe: keep the turn only
+            ticks = np.array([-half, half])
+        if self.steps:
+            self.odometry.step(ticks, obs["gyro"], self.dt)
+        self._pose = np.asarray(pose, np.float64).reshape(3).copy()
+        ranges = np.asarray(obs["lidar_ranges"], np.float64)
+        self.grid.integrate_scan(self._pose, ranges, self.angles, self.max_range)
+        self._tri_cache = None
+        self._combined_cache = None
+        self._update_views(ranges)
+        t1 = time.perf_counter()
+        self.timing["slam"] += t1 - t0
+        if c.prediction and self.steps % max(1, c.predict_every) == 0:
+            coarse, spec = self.coarse_tri_state()
+            if self.predictor is None or spec != self._pred_spec:
+                self.predictor = StructurePredictor(spec, c.predictor)
+                self._pred_spec = spec
+            self.last_prediction = self.predictor.step(coarse, self._pose[:2], self.steps)
+            predicted = self._full_predicted(self._observed, spec)
+            box = _changed_box(self._predicted, predicted)
+            if box is not None and self._region is not None:
+                self._region = _bbox_union(self._region, box)
+            self._predicted = predicted
+            self.timing["predict"] += time.perf_counter() - t1
+        self.steps += 1
+
+    # ------------------------------------------------------------------ incremental views
+    def _scan_box(self, ranges: np.ndarray) -> tuple[int, int, int, int]:
+        """Fine cells ``(r0, r1, c0, c1)`` (half-open) the scan just integrated can have changed."""
+        gc = self.grid_config
+        spec = self.store.spec
+        reach = np.where((ranges >= self.max_range) | (ranges > gc.usable_range),
+                         min(gc.usable_range, self.max_range), ranges)
+        reach = np.where(ranges >= gc.min_range, reach, 0.0)      # skipped beams (and NaN)
+        x, y, th = self._pose
+        c, s = math.cos(th), math.sin(th)
+        ca = c * self._cos - s * self._sin           # cos(th + angle), sin(th + angle)
+        sa = s * self._cos + c * self._sin
+        inv = 1.0 / spec.resolution
+        fx = (x - spec.origin_x) * inv
+        fy = (y - spec.origin_y) * inv
+        ex = fx + reach * ca * inv
+        ey = fy + reach * sa * inv
+        c0 = math.floor(min(fx, float(ex.min()))) - BOX_MARGIN
+        c1 = math.floor(max(fx, float(ex.max()))) + BOX_MARGIN + 1
+        r0 = math.floor(min(fy, float(ey.min()))) - BOX_MARGIN
+        r1 = math.floor(max(fy, float(ey.max()))) + BOX_MARGIN + 1
+        return r0, r1, c0, c1
+
+    def _update_views(self, ranges: np.ndarray) -> None:
+        spec = self.store.spec
+        key = (self.store.version, spec)
+        f = self._factor
+        if key != self._version or self._observed is None:      # first scan or the grid grew: all of it
+            self._observed, self._spec = downsample_tristate(self.grid.tri_state(), f, spec)
+            self._predicted = self._full_predicted(self._observed, self._spec)
+            self._version = key
+            self._region = None
+            return
+        r0, r1, c0, c1 = self._scan_box(ranges)
+        H, W = self._observed.shape                               # coarse raster
+        r0, c0 = min(H, max(0, r0 // f)), min(W, max(0, c0 // f))
+        r1, c1 = max(r0, min(H, -(-r1 // f))), max(c0, min(W, -(-c1 // f)))
+        live = self.predictor is not None and self._pred_spec == self._spec
+        state = self.predictor.layer.state if live else self._predicted
+        coarse_window_kernel(self.grid.table, self.store.pool_lo, self.store.shift, f, self._lut,
+                             r0, r1, c0, c1, self._observed, state, self._predicted, live)
+        self._region = (slice(r0, r1), slice(c0, c1))
+
+    def _full_predicted(self, observed: np.ndarray, spec: GridSpec) -> np.ndarray:
+        """As :meth:`PSlamAgent.combined`: the live predictions in the unknown cells, -1 elsewhere."""
+        predicted = np.full(observed.shape, -1, np.int8)
+        if self.predictor is not None and self._pred_spec == spec:
+            view = self.predictor.view(observed)
+            unk = observed < 0
+            predicted[unk] = view[unk]
+        return predicted
+
+    def changed_region(self) -> tuple[slice, slice] | None:
+        """``(rows, cols)`` slices of the prediction raster outside which the last :meth:`observe`
+        changed neither :meth:`combined` array, or None when it may have changed anything (first
+        scan, grown grid, a predictor call)."""
+        return self._region
+
+    # ------------------------------------------------------------------ estimates and maps
+    @property
+    def pose(self) -> np.ndarray:
+        """The pose the last scan was integrated at ``(x, y, θ)`` (world frame)."""
+        return self._pose.copy()
+
+    @property
+    def odometry_pose(self) -> np.ndarray:
+        """Dead-reckoned pose from encoders + gyro alone."""
+        return self.odometry.pose.copy()
+
+    def tri_state(self) -> tuple[np.ndarray, GridSpec]:
+        """The map (int8 1/0/-1) at the SLAM resolution and its spec."""
+        if self._tri_cache is None:
+            self._tri_cache = (self.grid.tri_state(), self.grid.spec)
+        return self._tri_cache
+
+    def coarse_tri_state(self) -> tuple[np.ndarray, GridSpec]:
+        """The map at the prediction resolution (a copy)."""
+        if self._observed is None:
+            raise RuntimeError("no scan observed yet")
+        return self._observed.copy(), self._spec
+
+    def combined(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
+        """``(observed, predicted, spec)`` at the prediction resolution, as
+        :meth:`PSlamAgent.combined` (copies, made once per step; treat them as read-only)."""
+        if self._combined_cache is None:
+            if self._observed is None:
+                raise RuntimeError("no scan observed yet")
+            self._combined_cache = (self._observed.copy(), self._predicted.copy(), self._spec)
+        return self._combined_cache
+
+
+@njit(cache=True)
+def coarse_window_kernel(table, pool_lo, shift, f, lut, r0, r1, c0, c1, observed, state, predicted, use_state):
+    """Coarse cells ``[r0:r1, c0:c1]`` of the observed map straight from the grid's tiles — the
+    fine tri-state of :meth:`OccupancyGrid.tri_state` (``lut[log-odds + 128]``) coarsened by ``f``
+    as :func:`downsample_tristate` (max over the block) — and, with ``use_state``, the predicted
+    states (``state`` where the coarse cell is unknown, else -1)."""
+    mask = (1 << shift) - 1
+    for R in range(r0, r1):
+        for C in range(c0, c1):
+            v = -1
+            for i in range(f):
+                rr = R * f + i
+                trow = table[rr >> shift]
+                pr = rr & mask
+                for j in range(f):
+                    cc = C * f + j
+                    t = trow[cc >> shift]
+                    u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
+                    if u > v:
+                        v = u
+            observed[R, C] = v
+    if use_state:
+        for R in range(r0, r1):
+            for C in range(c0, c1):
+                p = state[R, C]
+                predicted[R, C] = p if (observed[R, C] < 0 and p >= 0) else -1
+
+
+def tristate_lut(occupied_q: int, free_q: int) -> np.ndarray:
+    """Tri-state of each int8 log-odds value (index ``lo + 128``), as :meth:`OccupancyGrid.tri_state`."""
+    lo = np.arange(-128, 128)
+    out = np.full(256, -1, np.int8)
+    out[lo > occupied_q] = 1
+    out[lo < free_q] = 0
+    return out
+
+
+def _changed_box(old: np.ndarray, new: np.ndarray):
+    """Bounding ``(rows, cols)`` slices of the cells where ``old`` and ``new`` differ (None if none)."""
+    d = old != new
+    rows = np.flatnonzero(d.any(axis=1))
+    if not len(rows):
+        return None
+    cols = np.flatnonzero(d.any(axis=0))
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+def _bbox_union(a, b):
+    """The bounding box of two ``(rows, cols)`` boxes (either may be empty)."""
+    if b[0].stop <= b[0].start or b[1].stop <= b[1].start:
+        return a
+    if a[0].stop <= a[0].start or a[1].stop <= a[1].start:
+        return b
+    return (slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
+            slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)))
