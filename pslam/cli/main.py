@@ -22,7 +22,7 @@ from pslam.cli.common import CommandError
 
 #: Modules that contribute subcommands through ``register(subparsers)``.
 SUBCOMMAND_MODULES = ("pslam.cli.drive_cmd", "pslam.cli.slam_cmd", "pslam.cli.predict_cmd", "pslam.cli.reproduce_cmd",
-                      "pslam.cli.compare_cmd", "pslam.cli.score_cmd")
+                      "pslam.cli.compare_cmd", "pslam.cli.score_cmd", "pslam.cli.train_cmd", "pslam.cli.evaluate_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:

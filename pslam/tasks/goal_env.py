@@ -24,7 +24,7 @@ from pslam.tasks.explore_env import STATE_FIELDS, PSlamExploreEnv
 GOAL_CONFIG: dict[str, Any] = {
     "explore": {},                # PSlamExploreEnv config (EXPLORE_CONFIG overrides), passed through as is
     "candidates": 8,              # K: candidate slots = actions
-    "macro_steps": 50,            # sim-step budget of one goal (one env step)
+    "macro_steps": 10,            # sim-step budget of one goal (one env step); = replan_every: see the docstring
     "replan_every": 10,           # sim steps between re-plans of the path to the goal (as FrontierExplorer)
     "max_sim_steps": 3000,        # truncate once the episode ran this many sim steps (0: no limit)
     "end_when_explored": True,    # end a goal early once its frontier is gone (end_reason "explored")
@@ -59,7 +59,13 @@ class PSlamGoalEnv(gym.Env):
     (:class:`~pslam.agent.navigation.planning.PathFollower` with the robot's limits) from the estimated
     pose, the path re-planned to the same goal on the updated map every ``replan_every`` sim steps,
     until the goal is reached, becomes unreachable, its frontier is gone (``end_when_explored``), the
-    ``macro_steps`` budget runs out or the underlying env ends. Goals tried for more than
+    ``macro_steps`` budget runs out or the underlying env ends. With ``macro_steps`` equal to
+    ``replan_every`` (the default, 10 sim steps = 1 s) the policy decides as often as the frontier
+    explorer re-decides, and choosing candidate 0 at every step reproduces the nearest-frontier
+    explorer's episode step for step (measured: identical travel, steps and coverage on the
+    L-corridor in oracle mode); a longer budget commits to a goal for longer, which is cheaper to
+    train but costs travel (candidate 0 with a 50-step budget: 37.4 m instead of 32.1 m on the
+    office). Goals tried for more than
     ``give_up_steps`` sim steps over consecutive steps without being reached are blacklisted, and a
     viewpoint is used once, as in :class:`~pslam.agent.navigation.exploration.FrontierExplorer`.
 

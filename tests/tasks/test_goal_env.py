@@ -5,6 +5,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import data_equivalence
 
 import pslam  # noqa: F401  (registers the environments)
 from pslam.agent.navigation.candidates import CANDIDATE_FEATURES
@@ -141,7 +142,7 @@ def test_seeded_goal_episodes_are_identical():
     a, b = run(), run()
     assert len(a) == len(b)
     for x, y in zip(a, b):
-        assert gym.utils.env_checker.data_equivalence(x, y, exact=True)
+        assert data_equivalence(x, y, exact=True)
 
 
 def test_candidate_zero_is_the_nearest_frontier_goal():

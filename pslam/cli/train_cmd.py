@@ -1,0 +1,60 @@
+"""``pslam train``: train a goal-selection exploration policy (sb3-contrib MaskablePPO).
+
+    pslam train --out DIR [--timesteps N] [--envs N] [--seed S] [--slam oracle|rbpf] [--resume]
+
+Trains on generated offices whose generator seeds lie in [1000, 10**6) (evaluation uses seeds
+below 1000), in the fast ``oracle`` mode by default (mapping with the true pose; the predictor and
+the reward are those of the real agent). Writes checkpoints, TensorBoard logs, the workers'
+episode logs, ``policy.zip``, ``train.json`` and ``learning_curve.png`` into ``DIR``
+(:mod:`pslam.learning.training`). ``--resume`` continues the run in ``DIR`` from its newest
+checkpoint up to ``--timesteps``.
+"""
+from __future__ import annotations
+
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("train", help="train a goal-selection exploration policy (MaskablePPO)",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--out", default="out/train", help="run folder (default: out/train)")
+    p.add_argument("--env", default="PSlam/RandomOffice-ExploreGoal-v0",
+                   help="goal-selection environment id (default: PSlam/RandomOffice-ExploreGoal-v0)")
+    p.add_argument("--timesteps", type=int, default=50_000, help="policy decisions in all (default: 50000)")
+    p.add_argument("--envs", type=int, default=None, help="worker processes (default: the CPU count)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (default: 0)")
+    p.add_argument("--slam", choices=("oracle", "rbpf"), default="oracle",
+                   help="mapping inside the env: oracle (true pose, fast; default) or rbpf (the real filter)")
+    p.add_argument("--particles", type=int, default=None, help="RBPF particles with --slam rbpf (default: the env's)")
+    p.add_argument("--checkpoint-every", type=int, default=2048, help="env steps between checkpoints (default: 2048)")
+    p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per worker (default: 256)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
+    p.set_defaults(handler=run_train)
+
+
+def run_train(args) -> int:
+    import os
+
+    from pslam.cli.common import CommandError
+
+    try:
+        from pslam.learning.curves import write_learning_curve
+        from pslam.learning.training import TrainConfig, train
+    except ImportError as e:
+        raise CommandError(f"pslam train needs the rl extra (pip install -e \".[rl]\"): {e}") from None
+    explore = {"slam": args.slam, "coverage_goal": 0.95}
+    if args.particles is not None:
+        if args.particles < 1:
+            raise CommandError(f"--particles must be >= 1, got {args.particles}")
+        explore["particles"] = args.particles
+    config = TrainConfig(env_id=args.env, env_config={"explore": explore}, total_timesteps=args.timesteps,
+                         n_envs=args.envs or os.cpu_count() or 1, seed=args.seed,
+                         checkpoint_every=args.checkpoint_every, n_steps=args.n_steps)
+    result = train(config, args.out, resume=args.resume)
+    png = write_learning_curve(result.out)
+    print(json.dumps({"out": str(result.out), "timesteps": result.timesteps, "episodes": result.episodes,
+                      "wall_s": round(result.seconds, 1), "resumed_from": result.resumed_from,
+                      "rss_start_mb": round(result.rss_start_mb, 1), "rss_end_mb": round(result.rss_end_mb, 1)}))
+    print(f"wrote {result.out / 'policy.zip'}, {png}, {result.out / 'train.json'}; "
+          f"tensorboard --logdir {result.out / 'tb'}")
+    return 0

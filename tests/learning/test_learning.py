@@ -1,0 +1,76 @@
+"""pslam.learning: a tiny training run saves, loads and resumes; evaluation tables; learning curves."""
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("sb3_contrib")
+
+from pslam.learning.curves import learning_curve, read_monitor, write_learning_curve  # noqa: E402
+from pslam.learning.evaluation import EvalSettings, evaluate, evaluation_table, policy_episode  # noqa: E402
+from pslam.learning.training import TrainConfig, train  # noqa: E402
+
+TINY = dict(env_id="PSlam/LCorridor-ExploreGoal-v0", n_envs=1, n_steps=16, batch_size=16, n_epochs=1,
+            checkpoint_every=16, max_episode_steps=20,
+            env_config={"explore": {"slam": "oracle", "particles": 1}, "candidates": 4})
+
+
+@pytest.mark.slow
+def test_tiny_training_saves_loads_and_resumes(tmp_path):
+    from sb3_contrib import MaskablePPO
+
+    out = tmp_path / "run"
+    r1 = train(TrainConfig(total_timesteps=32, **TINY), out, progress=False)
+    assert r1.timesteps == 32 and r1.resumed_from is None
+    assert (out / "policy.zip").is_file() and (out / "checkpoints" / "step_32.rng").is_file()
+    with pytest.raises(ValueError, match="--resume"):
+        train(TrainConfig(total_timesteps=48, **TINY), out, progress=False)
+    with pytest.raises(ValueError, match="another config"):
+        train(TrainConfig(total_timesteps=48, **{**TINY, "n_steps": 8}), out, resume=True, progress=False)
+    r2 = train(TrainConfig(total_timesteps=48, **TINY), out, resume=True, progress=False)
+    assert r2.resumed_from == 32 and r2.timesteps == 48          # the step counter continues
+    log = json.loads((out / "train.json").read_text())
+    assert [s["timesteps"] for s in log["sessions"]] == [32, 48]
+    model = MaskablePPO.load(out / "policy.zip")
+    assert model.num_timesteps == 48
+    png = write_learning_curve(out)
+    assert png.is_file() and json.loads(png.with_suffix(".json").read_text())["window"] == 20
+
+
+def test_learning_curve_is_a_running_mean(tmp_path):
+    (tmp_path / "rank_0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n1.0,10,0.5\n3.0,10,1.0\n')
+    (tmp_path / "rank_1.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n5.0,20,0.7\n9.0,5\n')  # cut short
+    eps = read_monitor(tmp_path)
+    assert eps.tolist() == [[0.5, 10, 1.0], [0.7, 20, 5.0], [1.0, 10, 3.0]]
+    x, y = learning_curve(eps, window=2)
+    assert x.tolist() == [10, 30, 40] and y.tolist() == [1.0, 3.0, 4.0]
+
+
+def test_evaluation_is_seeded_and_tabulated():
+    settings = EvalSettings(particles=2, max_sim_steps=60)
+    a = evaluate(None, ["l_corridor"], [0], settings, explorers=("frontier", "goal-0"), progress=False)
+    b = evaluate(None, ["l_corridor"], [0], settings, explorers=("frontier", "goal-0"), progress=False)
+    strip = [{k: v for k, v in m.items() if k != "seconds"} for n in ("frontier", "goal-0") for m in a["l_corridor"][n]]
+    again = [{k: v for k, v in m.items() if k != "seconds"} for n in ("frontier", "goal-0") for m in b["l_corridor"][n]]
+    assert strip == again
+    assert a["l_corridor"]["frontier"][0]["steps"] == 60
+    md = evaluation_table(a)
+    assert md[0] == "| worlds | metric | frontier | goal-0 |"
+    assert any("collision steps" in line for line in md)
+    with pytest.raises(ValueError, match="unknown explorer"):
+        evaluate(None, ["l_corridor"], [0], settings, explorers=("nope",), progress=False)
+
+
+@pytest.mark.slow
+def test_candidate_zero_every_step_is_the_nearest_frontier_explorer():
+    """With macro_steps = replan_every (the default), always choosing candidate 0 drives the same
+    episode as the nearest-frontier explorer, step for step."""
+    import gymnasium as gym
+
+    from pslam.eval.episodes import run_exploration
+
+    explore = {"slam": "oracle", "particles": 1, "coverage_goal": 1.0}
+    goal = gym.make("PSlam/LCorridor-ExploreGoal-v0", config={"explore": explore, "max_sim_steps": 800})
+    g = policy_episode(goal, None, 0, name="goal-0")
+    f = run_exploration(gym.make("PSlam/LCorridor-Explore-v0", config=explore), "frontier", seed=0, max_steps=800)
+    assert g.steps == f.steps and np.array_equal(g.travel, f.travel) and np.array_equal(g.coverage, f.coverage)
