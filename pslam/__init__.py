@@ -18,6 +18,7 @@
 Layers, each importing only those below it (checked by import-linter in CI, see pyproject.toml):
 
 * ``pslam.cli``: the ``pslam`` command line (argument parsing and printing);
+* ``pslam.learning``: training and evaluating goal-selection policies (the ``rl`` extra);
 * ``pslam.tasks``: the exploration and goal-selection environments, built on simulator + agent + evaluation;
 * ``pslam.eval``: runs, episodes, trajectory and map metrics, hit rates, figures;
 * ``pslam.agent`` (``slam``, ``prediction``, ``navigation``, the agent) and ``pslam.sim``
