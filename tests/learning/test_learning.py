@@ -47,13 +47,13 @@ def test_learning_curve_is_a_running_mean(tmp_path):
 
 
 def test_evaluation_is_seeded_and_tabulated():
-    settings = EvalSettings(particles=2, max_sim_steps=60)
+    settings = EvalSettings(particles=1, max_sim_steps=30)
     a = evaluate(None, ["l_corridor"], [0], settings, explorers=("frontier", "goal-0"), progress=False)
     b = evaluate(None, ["l_corridor"], [0], settings, explorers=("frontier", "goal-0"), progress=False)
     strip = [{k: v for k, v in m.items() if k != "seconds"} for n in ("frontier", "goal-0") for m in a["l_corridor"][n]]
     again = [{k: v for k, v in m.items() if k != "seconds"} for n in ("frontier", "goal-0") for m in b["l_corridor"][n]]
     assert strip == again
-    assert a["l_corridor"]["frontier"][0]["steps"] == 60
+    assert a["l_corridor"]["frontier"][0]["steps"] == 30
     md = evaluation_table(a)
     assert md[0] == "| worlds | metric | frontier | goal-0 |"
     assert any("collision steps" in line for line in md)

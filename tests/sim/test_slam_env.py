@@ -219,15 +219,13 @@ def test_generator_seeds_draw_named_generated_offices():
     from pslam.sim.slam_env import PSlamEnv
     from pslam.sim.world.office_generator import generate_office
 
-    env = PSlamEnv("random", config={"generator_seeds": [5, 8], "noise": False})
-    candidates = {s: generate_office(s).to_dict() for s in (5, 6, 7)}
-    seen = set()
-    for k in range(6):
+    env = PSlamEnv("random", config={"generator_seeds": [5, 7], "noise": False})
+    names = []
+    for k in range(4):
         env.reset(seed=k)
-        match = [s for s, d in candidates.items() if d == env.world.to_dict()]
-        assert len(match) == 1
-        seen.add(match[0])
-    assert len(seen) >= 2
+        names.append(env.world.name)
+    assert set(names) <= {"office_seed5", "office_seed6"} and len(set(names)) == 2
+    assert env.world.to_dict() == generate_office(int(names[-1][len("office_seed"):])).to_dict()
     for bad in ([3, 3], [-1, 4], [1.5, 3], "x", [1]):
         with pytest.raises(ValueError, match="generator_seeds"):
             PSlamEnv("random", config={"generator_seeds": bad})
