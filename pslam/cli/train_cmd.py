@@ -28,6 +28,12 @@ def register(sub) -> None:
     p.add_argument("--particles", type=int, default=None, help="RBPF particles with --slam rbpf (default: the env's)")
     p.add_argument("--checkpoint-every", type=int, default=2048, help="env steps between checkpoints (default: 2048)")
     p.add_argument("--n-steps", type=int, default=256, help="PPO rollout length per worker (default: 256)")
+    p.add_argument("--warm-start", choices=("nearest", "prediction-aware"), default=None,
+                   help="clone a frontier rule's choices before PPO (behaviour cloning), so that training starts "
+                        "from the explorer's level")
+    p.add_argument("--warm-start-steps", type=int, default=4000, help="decisions the warm start clones (default: 4000)")
+    p.add_argument("--learning-rate", type=float, default=3e-4, help="Adam learning rate (default: 3e-4)")
+    p.add_argument("--ent-coef", type=float, default=0.01, help="entropy bonus (default: 0.01)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
     p.set_defaults(handler=run_train)
 
@@ -49,7 +55,9 @@ def run_train(args) -> int:
         explore["particles"] = args.particles
     config = TrainConfig(env_id=args.env, env_config={"explore": explore}, total_timesteps=args.timesteps,
                          n_envs=args.envs or os.cpu_count() or 1, seed=args.seed,
-                         checkpoint_every=args.checkpoint_every, n_steps=args.n_steps)
+                         checkpoint_every=args.checkpoint_every, n_steps=args.n_steps, warm_start=args.warm_start,
+                         warm_start_steps=args.warm_start_steps, learning_rate=args.learning_rate,
+                         ent_coef=args.ent_coef)
     result = train(config, args.out, resume=args.resume)
     png = write_learning_curve(result.out)
     print(json.dumps({"out": str(result.out), "timesteps": result.timesteps, "episodes": result.episodes,

@@ -33,6 +33,8 @@ from pslam.io.atomic import atomic_path, write_text_atomic
 
 #: Generator seeds of the training floors, [lo, hi): never the evaluation seeds (< 1000).
 TRAIN_SEEDS = (1000, 1_000_000)
+#: Frontier rules a warm start can clone (see :func:`teacher_actions`).
+TEACHERS = ("nearest", "prediction-aware")
 
 
 def _default_env_config() -> dict:
@@ -48,6 +50,9 @@ class TrainConfig:
     of :data:`TRAIN_SEEDS` are set on the simulator when the world is random). ``total_timesteps``:
     policy decisions (macro steps) over all workers. ``n_envs``: worker processes
     (``SubprocVecEnv``; 1 = in-process). ``checkpoint_every``: env steps between checkpoints.
+    ``warm_start``: before PPO, clone a frontier rule's choices (:data:`TEACHERS`) on
+    ``warm_start_steps`` decisions for ``warm_start_epochs`` passes (cross-entropy on the masked
+    action distribution), so that PPO starts from the explorer's level instead of a random policy.
     The rest are MaskablePPO's hyper-parameters (``n_steps`` per worker and rollout).
     """
 
@@ -67,12 +72,17 @@ class TrainConfig:
     gae_lambda: float = 0.95
     ent_coef: float = 0.01
     clip_range: float = 0.2
+    warm_start: str | None = None
+    warm_start_steps: int = 4000
+    warm_start_epochs: int = 4
 
     def __post_init__(self):
         for name in ("total_timesteps", "n_envs", "checkpoint_every", "n_steps", "batch_size", "n_epochs",
                      "max_episode_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.warm_start is not None and self.warm_start not in TEACHERS:
+            raise ValueError(f"warm_start must be one of {', '.join(TEACHERS)} or None, got {self.warm_start!r}")
         lo, hi = self.train_seeds
         if not 0 <= lo < hi:
             raise ValueError(f"train_seeds must be [lo, hi) with 0 <= lo < hi, got {self.train_seeds!r}")
@@ -194,6 +204,88 @@ def _callbacks(out: Path, config: TrainConfig, total: int, progress: bool):
     return [Checkpoint(), Progress()]
 
 
+def teacher_actions(obs: dict, teacher: str, n_candidates: int):
+    """The frontier rule's choice per environment from a batch of goal-env observations.
+
+    ``nearest``: candidate 0 (the nearest-frontier explorer's goal). ``prediction-aware``: the
+    cheapest valid candidate whose frontier is less than half trusted-predicted (the
+    prediction-aware explorer skips frontiers whose unknown side a trusted hypothesis covers),
+    else candidate 0.
+    """
+    import numpy as np
+
+    from pslam.agent.navigation.candidates import CANDIDATE_FEATURES
+
+    mask = np.asarray(obs["mask"]).astype(bool)
+    actions = np.zeros(len(mask), np.int64)
+    if teacher == "prediction-aware":
+        feats = np.asarray(obs["candidates"]).reshape(len(mask), n_candidates, -1)
+        untrusted = mask & (feats[:, :, CANDIDATE_FEATURES.index("trusted_share")] < 0.5)
+        has = untrusted.any(1)
+        actions[has] = untrusted[has].argmax(1)
+    return actions
+
+
+def warm_start(model, vec, config: TrainConfig, progress: bool = True) -> dict:
+    """Behaviour cloning of ``config.warm_start`` on decisions collected in ``vec`` (the teacher
+    drives), and the value head fitted to the teacher's discounted returns (so that PPO's first
+    advantages are not noise that undoes the cloned choices); returns the final cross-entropy,
+    value error and the policy's agreement with the teacher."""
+    import numpy as np
+    import torch
+    from tqdm import tqdm
+
+    K = int(vec.action_space.n)
+    obs = vec.reset()
+    buf_obs, buf_act, buf_mask, buf_rew, buf_done = [], [], [], [], []
+    with tqdm(total=config.warm_start_steps, desc=f"warm start ({config.warm_start})", unit="step",
+              disable=not progress, mininterval=1.0) as bar:
+        while len(buf_act) * vec.num_envs < config.warm_start_steps:
+            act = teacher_actions(obs, config.warm_start, K)
+            buf_obs.append({k: np.array(v) for k, v in obs.items()})
+            buf_act.append(act)
+            buf_mask.append(np.asarray(obs["mask"]).astype(bool))
+            obs, rew, done, _ = vec.step(act)
+            buf_rew.append(np.asarray(rew, float))
+            buf_done.append(np.asarray(done, bool))
+            bar.update(vec.num_envs)
+    # discounted returns of the teacher's decisions (cut at episode ends; the unfinished tail is
+    # bootstrapped with nothing), the value head's regression target
+    rew, done = np.stack(buf_rew), np.stack(buf_done)          # (T, n_envs)
+    ret = np.zeros_like(rew)
+    running = np.zeros(rew.shape[1])
+    for t in range(len(rew) - 1, -1, -1):
+        running = rew[t] + config.gamma * running * ~done[t]
+        ret[t] = running
+    # (T, n_envs) -> time-major flattening, as the observations below
+    data = {k: np.concatenate([b[k] for b in buf_obs]) for k in buf_obs[0]}
+    actions = np.concatenate(buf_act)
+    masks = np.concatenate(buf_mask)
+    returns = ret.reshape(-1)
+    policy = model.policy
+    n = len(actions)
+    rng = np.random.default_rng(config.seed)
+    loss = value_loss = float("nan")
+    for _ in range(config.warm_start_epochs):
+        for idx in np.array_split(rng.permutation(n), max(1, n // config.batch_size)):
+            o, _ = policy.obs_to_tensor({k: v[idx] for k, v in data.items()})
+            values, log_prob, _ = policy.evaluate_actions(o, torch.as_tensor(actions[idx], device=policy.device),
+                                                          action_masks=masks[idx])
+            nll = -log_prob.mean()
+            vloss = torch.nn.functional.mse_loss(values.flatten(),
+                                                 torch.as_tensor(returns[idx], dtype=torch.float32))
+            policy.optimizer.zero_grad()
+            (nll + 0.5 * vloss / max(float(np.var(returns)), 1e-6)).backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+            policy.optimizer.step()
+            loss, value_loss = float(nll.detach()), float(vloss.detach())
+    with torch.no_grad():
+        o, _ = policy.obs_to_tensor(data)
+        chosen = policy.get_distribution(o, action_masks=masks).get_actions(deterministic=True).cpu().numpy()
+    return {"decisions": int(n), "cross_entropy": round(loss, 4), "value_mse": round(value_loss, 3),
+            "return_var": round(float(np.var(returns)), 3), "agreement": round(float(np.mean(chosen == actions)), 4)}
+
+
 def save_checkpoint(model, folder: Path, step: int) -> Path:
     """``folder/step_N.zip`` (model, optimizer) and ``step_N.rng`` (RNG state), each atomic; the
     ``.rng`` file is written last, so a checkpoint counts only once both are complete."""
@@ -261,6 +353,9 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
                             seed=config.seed, tensorboard_log=str(out / "tb"), verbose=0)
     remaining = config.total_timesteps - model.num_timesteps
     try:
+        if config.warm_start and not ckpt:
+            cloned = warm_start(model, vec, config, progress)
+            write_text_atomic(out / "warm_start.json", json.dumps(cloned, indent=1))
         if remaining > 0:
             model.learn(remaining, callback=_callbacks(out, config, config.total_timesteps, progress),
                         reset_num_timesteps=not ckpt, tb_log_name="run")
