@@ -74,3 +74,19 @@ def test_candidate_zero_every_step_is_the_nearest_frontier_explorer():
     g = policy_episode(goal, None, 0, name="goal-0")
     f = run_exploration(gym.make("PSlam/LCorridor-Explore-v0", config=explore), "frontier", seed=0, max_steps=800)
     assert g.steps == f.steps and np.array_equal(g.travel, f.travel) and np.array_equal(g.coverage, f.coverage)
+
+
+def test_teacher_actions_follow_the_frontier_rules():
+    from pslam.agent.navigation.candidates import CANDIDATE_FEATURES
+    from pslam.learning.training import teacher_actions
+
+    K, F = 3, len(CANDIDATE_FEATURES)
+    t = CANDIDATE_FEATURES.index("trusted_share")
+    feats = np.zeros((2, K, F), np.float32)
+    feats[0, :, t] = [0.9, 0.2, 0.0]          # env 0: the nearest frontier is already predicted
+    feats[1, :, t] = [0.9, 0.8, 0.7]          # env 1: all are; fall back to the nearest
+    obs = {"candidates": feats.reshape(2, -1), "mask": np.array([[1, 1, 1], [1, 1, 0]], np.int8)}
+    assert teacher_actions(obs, "nearest", K).tolist() == [0, 0]
+    assert teacher_actions(obs, "prediction-aware", K).tolist() == [1, 0]
+    with pytest.raises(ValueError, match="warm_start"):
+        TrainConfig(warm_start="oracle")
