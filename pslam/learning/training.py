@@ -52,7 +52,8 @@ class TrainConfig:
     (``SubprocVecEnv``; 1 = in-process). ``checkpoint_every``: env steps between checkpoints.
     ``warm_start``: before PPO, clone a frontier rule's choices (:data:`TEACHERS`) on
     ``warm_start_steps`` decisions for ``warm_start_epochs`` passes (cross-entropy on the masked
-    action distribution), so that PPO starts from the explorer's level instead of a random policy.
+    action distribution, Adam at ``warm_start_lr``), so that PPO starts from the explorer's level
+    instead of a random policy.
     The rest are MaskablePPO's hyper-parameters (``n_steps`` per worker and rollout).
     """
 
@@ -74,7 +75,8 @@ class TrainConfig:
     clip_range: float = 0.2
     warm_start: str | None = None
     warm_start_steps: int = 4000
-    warm_start_epochs: int = 4
+    warm_start_epochs: int = 10
+    warm_start_lr: float = 1e-3
 
     def __post_init__(self):
         for name in ("total_timesteps", "n_envs", "checkpoint_every", "n_steps", "batch_size", "n_epochs",
@@ -263,6 +265,7 @@ def warm_start(model, vec, config: TrainConfig, progress: bool = True) -> dict:
     masks = np.concatenate(buf_mask)
     returns = ret.reshape(-1)
     policy = model.policy
+    optimizer = torch.optim.Adam(policy.parameters(), lr=config.warm_start_lr)   # its own, not PPO's
     n = len(actions)
     rng = np.random.default_rng(config.seed)
     loss = value_loss = float("nan")
@@ -274,10 +277,10 @@ def warm_start(model, vec, config: TrainConfig, progress: bool = True) -> dict:
             nll = -log_prob.mean()
             vloss = torch.nn.functional.mse_loss(values.flatten(),
                                                  torch.as_tensor(returns[idx], dtype=torch.float32))
-            policy.optimizer.zero_grad()
+            optimizer.zero_grad()
             (nll + 0.5 * vloss / max(float(np.var(returns)), 1e-6)).backward()
-            torch.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
-            policy.optimizer.step()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+            optimizer.step()
             loss, value_loss = float(nll.detach()), float(vloss.detach())
     with torch.no_grad():
         o, _ = policy.obs_to_tensor(data)
