@@ -3,9 +3,11 @@
 :func:`run_exploration` drives a ``PSlam/*-Explore-v0`` environment with a frontier explorer
 that plans on the P-SLAM agent's own map from its *estimated* pose (plain nearest-frontier, or
 prediction-aware: frontiers whose unknown side a trusted hypothesis already predicts are
-skipped) — or with ``explorer="route"``, a scripted drive along one of the world's named routes
-(true pose, as the paper's Pioneer was driven from A to C) — and records per step what the
-metrics need. Travel is the true path length (m).
+skipped, and once no other frontier is left the edges of the trusted predicted-free space onto
+unknown space are visited, with given-up goals retried before it stops; see
+:mod:`pslam.agent.navigation.exploration`) — or with ``explorer="route"``, a scripted drive
+along one of the world's named routes (true pose, as the paper's Pioneer was driven from A to C)
+— and records per step what the metrics need. Travel is the true path length (m).
 
 The episode metrics carry the environment's ``first_prediction_hit_rate`` (of the cells predicted
 before they were first observed, the share whose first predicted state matched the state first
@@ -107,11 +109,12 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         steps = drive_route(env, driver, obs, info, limit, step_stop_action=False)
     else:
         rp = base.sim.robot_params
+        aware = explorer == "prediction-aware"
         if explorer_config is None:             # plan and follow with the simulated robot's own limits
-            explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius))
+            explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius), retry_given_up=aware)
         driver = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
                                                                 max_accel=rp.max_accel))
-        steps = _explore(env, driver, info, limit, explorer == "prediction-aware", psi_trust, psi_trust_chained)
+        steps = _explore(env, driver, info, limit, aware, psi_trust, psi_trust_chained)
     return record_episode(env, steps, info, explorer, seed, limit, progress=progress, frame_every=frame_every,
                           stop_at=stop_at, done=lambda: bool(driver.done if explorer == "route" else driver.finished))
 
@@ -173,16 +176,18 @@ def record_episode(env, steps, info, name: str, seed: int, limit: int, *, progre
 def _explore(env, explorer: FrontierExplorer, info, limit: int, aware: bool, psi_trust: float,
              psi_trust_chained: float | None):
     """Step ``env`` with ``explorer`` (planning on the agent's map from its estimated pose; ``aware``:
-    skipping frontiers that trusted predictions cover) and yield each step's ``(obs, reward,
+    skipping frontiers that trusted predictions cover, with the trusted predicted-free cells given
+    as ``predicted_free`` for the frontiers behind predictions) and yield each step's ``(obs, reward,
     terminated, truncated, info)``, at most ``limit``; ends before stepping when the explorer runs
     out of frontiers (``explorer.finished``)."""
     agent = env.unwrapped.agent
     for _ in range(limit):
         observed, predicted, spec = agent.combined()
-        mask = None
+        mask = free = None
         if aware and agent.predictor is not None:
             mask = trusted_prediction_mask(agent.predictor.layer, observed, psi_trust, psi_trust_chained)
-        action = explorer(observed, spec, info["pose_estimate"], mask)
+            free = mask & (predicted == 0)          # frontiers behind trusted predictions count too
+        action = explorer(observed, spec, info["pose_estimate"], mask, free)
         if explorer.finished:
             return
         obs, reward, terminated, truncated, info = env.step(action)

@@ -18,7 +18,10 @@ the single nearest goal it returns one candidate per frontier cluster:
 Candidates are sorted by travel cost (ties: the order in which the explorer scans the cells), so
 **candidate 0 is the nearest-frontier explorer's goal** on the same map and pose; two candidates with
 the same goal cell are merged (the cheaper kept). The blacklist and used-viewpoint lists play the
-roles of the explorer's ``_blacklist`` / ``_looked``.
+roles of the explorer's ``_blacklist`` / ``_looked``. With ``skip_trusted`` the frontiers are the
+prediction-aware explorer's, frontiers behind trusted predictions included (the edges of the trusted
+predicted-free space onto unknown space; with ``behind_predictions="last"`` only once no other
+candidate is left, as the explorer; see :mod:`pslam.agent.navigation.exploration`).
 
 Features (:data:`CANDIDATE_FEATURES`, one float32 row per candidate):
 
@@ -45,9 +48,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pslam.agent.navigation.exploration import ExplorerConfig, viewpoints
+from pslam.agent.navigation.exploration import ExplorerConfig, aware_frontiers, viewpoints
 from pslam.agent.navigation.planning import GridPlanner
-from pslam.agent.prediction.frontier import Frontier, find_frontiers
+from pslam.agent.prediction.frontier import Frontier
 from pslam.agent.prediction.hypothesis import RETIRED
 from pslam.core.geometry import GridSpec
 
@@ -114,7 +117,7 @@ class CandidateSet:
 def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.ndarray | None = None,
                     layer=None, *, heading: float = 0.0, max_candidates: int = 8,
                     config: ExplorerConfig | None = None, skip_trusted: bool = False,
-                    blacklist=(), looked=()) -> CandidateSet:
+                    blacklist=(), looked=(), trusted_free: np.ndarray | None = None) -> CandidateSet:
     """Up to ``max_candidates`` goals on ``tri`` from the estimated ``position_xy`` (module docstring).
 
     ``trusted``: bool mask of unknown cells covered by trusted predictions (``trusted_share``);
@@ -123,25 +126,49 @@ def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.nd
     predictor's :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer` on the same raster
     (``psi_mean``). ``heading``: estimated heading (rad) for the bearing features. ``config``: the
     explorer's rules (default :class:`ExplorerConfig`). ``blacklist`` / ``looked``: world points of
-    failed goals and of used viewpoints (the explorer's lists).
+    failed goals and of used viewpoints (the explorer's lists). ``trusted_free``: with
+    ``skip_trusted``, the trusted cells predicted free, whose edges onto unknown space are frontiers
+    too (frontiers behind predictions, when ``config.behind_predictions`` says, as the explorer's
+    ``predicted_free``); default: ``trusted`` cells the ``layer`` predicts free (none without a layer).
     """
     c = config or ExplorerConfig()
     tri = np.asarray(tri)
     raw_unknown = tri < 0
-    unknown = raw_unknown
-    trusted_mask = None
+    trusted_mask = skip = free = None
     if trusted is not None:
         trusted_mask = np.asarray(trusted, bool)
         if trusted_mask.shape != tri.shape:
             raise ValueError(f"trusted: shape {trusted_mask.shape} != map shape {tri.shape}")
         if skip_trusted:
-            unknown = unknown & ~trusted_mask
+            skip = trusted_mask
+            if trusted_free is not None:
+                free = np.asarray(trusted_free, bool)
+                if free.shape != tri.shape:
+                    raise ValueError(f"trusted_free: shape {free.shape} != map shape {tri.shape}")
+            elif layer is not None and tuple(layer.shape) == tri.shape:
+                free = trusted_mask & (layer.state == 0)
     if layer is not None and tuple(layer.shape) != tri.shape:
         raise ValueError(f"layer: shape {tuple(layer.shape)} != map shape {tri.shape}")
-    frontiers = find_frontiers(tri, min_size=c.min_frontier, predictable=unknown)
+    # the explorer's tiers (FrontierExplorer.choose_goal): frontiers behind predictions last, or with the others
+    tiers = [None] if free is None else ([None, free] if c.behind_predictions == "last" else [free])
+    used: list[np.ndarray] = []
+    for tier in tiers:
+        frontiers = aware_frontiers(tri, c.min_frontier, skip, tier)
+        out = _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading,
+                          max_candidates, c, blacklist, [*looked, *used])
+        used.extend(out.used_viewpoints)
+        if len(out):
+            break
+    out.used_viewpoints = used
+    return out
+
+
+def _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading, max_candidates,
+                c: ExplorerConfig, blacklist, looked) -> CandidateSet:
+    """:func:`goal_candidates` on one set of frontier clusters."""
     if not frontiers:
         return CandidateSet([])
-    # --- the explorer's per-cell rules (FrontierExplorer.choose_goal), kept cell for cell
+    # --- the explorer's per-cell rules (FrontierExplorer._goal_among), kept cell for cell
     planner = GridPlanner(tri, spec, c.planner)
     dist = planner.distance_from(position_xy)
     cells = np.concatenate([f.cells for f in frontiers])

@@ -18,7 +18,24 @@ nothing new).
 **Prediction-aware** variant: cells already covered by a trusted prediction (a confirmed or
 high-Ψ hypothesis, supplied as a boolean mask) no longer count as unknown when frontiers are
 found, so frontiers whose unknown side is predicted are skipped: the robot only travels where
-prediction cannot help.
+prediction cannot help. A prediction rarely covers a whole room, though: where it ends, unknown
+floor goes on, and that edge touches no observed-free cell, so it is no frontier of the observed
+map (a room seen through its door is predicted a metre deep, and the rest of it is hidden behind the
+prediction). With the mask of the trusted cells predicted *free* (``predicted_free``), the
+trusted-free cells next to unknown cells outside the mask are frontier cells too — **frontiers behind
+predictions**; the robot drives into the predicted space towards them (the planner crosses unknown
+cells) until it sees what lies beyond. ``behind_predictions="last"`` (default) uses them only when
+no other frontier is left, so that the explorer first does exactly what it did without them;
+``"nearest"`` ranks them with the others. A hypothesis that is retired leaves the layer, so its
+cells are unknown again and their frontiers come back.
+
+**Retrying given-up goals** (``retry_given_up``, on for the prediction-aware explorer of
+:func:`pslam.eval.episodes.run_exploration`): ``give_up_steps`` is a time budget, so a goal farther
+than the robot drives in that time is given up although the robot was getting there, and its
+frontier is lost for the rest of the episode. With the option, when no goal is left, the given-up
+goals are forgiven once (the blacklist is cleared) and tried again; from then on a goal is given up
+only after ``give_up_steps`` without getting :data:`PROGRESS_M` closer to it (travel cost), and a
+goal given up near a forgiven one stays given up.
 """
 from __future__ import annotations
 
@@ -27,8 +44,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
-from pslam.agent.prediction.frontier import find_frontiers
+from pslam.agent.prediction.frontier import Frontier, find_frontiers
 from pslam.core.geometry import GridSpec
+
+#: when the prediction-aware explorer drives to frontiers behind its trusted predictions (module docstring)
+BEHIND_PREDICTIONS = ("last", "nearest")
 
 
 @dataclass(frozen=True)
@@ -37,7 +57,10 @@ class ExplorerConfig:
     (cells). ``min_goal_distance``: frontier cells nearer than this (m) to the robot are skipped
     (it is standing on them). ``blacklist_radius``: goals the robot failed to reach within
     ``give_up_steps`` are excluded within this radius (m). ``view_range``: unreachable frontier
-    cells up to this far (m) from a reachable cell get a viewpoint (module docstring); 0 = off."""
+    cells up to this far (m) from a reachable cell get a viewpoint (module docstring); 0 = off.
+    ``behind_predictions``: ``"last"`` or ``"nearest"``, when frontiers behind trusted predictions
+    count (module docstring; only with a ``predicted_free`` mask). ``retry_given_up``: retry the
+    given-up goals once before finishing (module docstring)."""
 
     replan_every: int = 10
     min_frontier: int = 6
@@ -45,11 +68,19 @@ class ExplorerConfig:
     give_up_steps: int = 150
     blacklist_radius: float = 0.5
     view_range: float = 4.0
+    behind_predictions: str = "last"
+    retry_given_up: bool = False
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+
+    def __post_init__(self):
+        if self.behind_predictions not in BEHIND_PREDICTIONS:
+            raise ValueError(f"behind_predictions must be one of {BEHIND_PREDICTIONS}, got {self.behind_predictions!r}")
 
 
 #: directions marched from an unreachable frontier cell to find its viewpoints
 VIEW_DIRECTIONS = 48
+#: travel cost (m) the robot must gain on a retried goal to keep trying it (``retry_given_up``)
+PROGRESS_M = 0.2
 
 
 class FrontierExplorer:
@@ -69,21 +100,33 @@ class FrontierExplorer:
         self._blacklist: list[np.ndarray] = []
         self._looked: list[np.ndarray] = []     # viewpoints already used
         self._looking = False                   # the current goal is a viewpoint
+        self._forgiven: list[np.ndarray] = []   # blacklisted goals retried (retry_given_up)
+        self._goal_cost = self._best_cost = np.inf   # travel cost to the goal: at the last decision, lowest
+        self._stalled = 0                       # steps since the goal last got PROGRESS_M closer
         self.follower.set_path(None)
 
     def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
-                    predicted: np.ndarray | None = None) -> np.ndarray | None:
+                    predicted: np.ndarray | None = None,
+                    predicted_free: np.ndarray | None = None) -> np.ndarray | None:
         """The nearest reachable frontier cell (world metres) and its path, or None.
 
         ``predicted``: boolean mask of cells covered by trusted predictions (same shape as ``tri``).
+        ``predicted_free``: those of them predicted free (module docstring: frontiers behind
+        predictions); None: none.
         """
         c = self.config
-        unknown = np.asarray(tri) < 0
-        if predicted is not None:
-            unknown = unknown & ~np.asarray(predicted, bool)
-        frontiers = find_frontiers(tri, min_size=c.min_frontier, predictable=unknown)
-        if not frontiers:
-            return None
+        tiers = [None]                            # frontiers behind predictions: last, or with the others
+        if predicted_free is not None:
+            tiers = [None, predicted_free] if c.behind_predictions == "last" else [predicted_free]
+        for free in tiers:
+            frontiers = aware_frontiers(tri, c.min_frontier, predicted, free)
+            goal = self._goal_among(frontiers, tri, spec, position_xy) if frontiers else None
+            if goal is not None:
+                return goal
+        return None
+
+    def _goal_among(self, frontiers, tri, spec: GridSpec, position_xy) -> np.ndarray | None:
+        c = self.config
         planner = GridPlanner(tri, spec, c.planner)
         dist = planner.distance_from(position_xy)
         cells = np.concatenate([f.cells for f in frontiers])
@@ -113,29 +156,75 @@ class FrontierExplorer:
         path = planner.path_to_cell(goal[i])
         self.follower.set_path(simplify_path(path))
         self._looking = bool(look[i])
+        self._goal_cost = float(d[i])
         return spec.cell_to_world(goal[i][None])[0] if look[i] else xy[i]
 
-    def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None) -> np.ndarray:
-        """One action from the current map and the *estimated* pose ``(x, y, θ)``."""
+    def __call__(self, tri: np.ndarray, spec: GridSpec, pose_xyt, predicted: np.ndarray | None = None,
+                 predicted_free: np.ndarray | None = None) -> np.ndarray:
+        """One action from the current map and the *estimated* pose ``(x, y, θ)``; ``predicted`` /
+        ``predicted_free`` as :meth:`choose_goal`."""
         c = self.config
         self._since_plan += 1
         self._goal_steps += 1
-        if self.goal_xy is not None and self._goal_steps > c.give_up_steps:
+        self._stalled += 1
+        if self.goal_xy is not None and self._gave_up():
             (self._looked if self._looking else self._blacklist).append(self.goal_xy)  # stop trying it
             self.goal_xy = None
         if self.goal_xy is not None and self._looking and self.follower.done:
             self._looked.append(self.goal_xy)        # arrived at a viewpoint: it has been used
         if self.goal_xy is None or self.follower.done or self._since_plan >= c.replan_every:
             previous = self.goal_xy
-            self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted)
+            self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted, predicted_free)
+            if self.goal_xy is None and c.retry_given_up and self._forgive():
+                self.goal_xy = self.choose_goal(tri, spec, pose_xyt[:2], predicted, predicted_free)
             self._since_plan = 0
             if self.goal_xy is None:
                 self.finished = True
                 return np.zeros(2, np.float32)
             if previous is None or np.hypot(*(self.goal_xy - previous)) > c.blacklist_radius:
-                self._goal_steps = 0
+                self._goal_steps = self._stalled = 0
+                self._best_cost = self._goal_cost
+            elif self._goal_cost < self._best_cost - PROGRESS_M:
+                self._stalled, self._best_cost = 0, self._goal_cost
         self.finished = False
         return self.follower(pose_xyt)
+
+    def _gave_up(self) -> bool:
+        """Whether to stop trying the current goal: ``give_up_steps`` on it — or, once given-up goals
+        are being retried, ``give_up_steps`` without getting :data:`PROGRESS_M` closer to it."""
+        budget = self.config.give_up_steps
+        return self._goal_steps > budget and (not self._forgiven or self._stalled > budget)
+
+    def _forgive(self) -> bool:
+        """Retry the given-up goals (``retry_given_up``): clear the blacklist, except points within
+        ``blacklist_radius`` of ones forgiven before (those stay given up); False if none is left."""
+        r = self.config.blacklist_radius
+        again = [b for b in self._blacklist if any(np.hypot(*(b - f)) <= r for f in self._forgiven)]
+        fresh = [b for b in self._blacklist if not any(np.hypot(*(b - f)) <= r for f in self._forgiven)]
+        if not fresh:
+            return False
+        self._blacklist = again
+        self._forgiven.extend(fresh)
+        return True
+
+
+def aware_frontiers(tri, min_size: int, predicted=None, predicted_free=None) -> list[Frontier]:
+    """The explorer's frontier clusters (at least ``min_size`` cells): free cells of ``tri`` next to
+    unknown cells, where the cells of ``predicted`` (the trusted-prediction mask) do not count as
+    unknown, and the unknown cells of ``predicted_free`` (trusted and predicted free) count as free
+    — frontiers behind predictions (module docstring). Both None: the plain frontiers."""
+    tri = np.asarray(tri)
+    unknown = tri < 0
+    if predicted is not None:
+        unknown &= ~np.asarray(predicted, bool)
+    view = tri
+    if predicted_free is not None:
+        free = np.asarray(predicted_free, bool) & (tri < 0)
+        unknown &= ~free
+        if free.any():
+            view = tri.astype(np.int8, copy=True)
+            view[free] = 0
+    return find_frontiers(view, min_size=min_size, predictable=unknown)
 
 
 def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_goal_distance: float = 0.4,
