@@ -50,6 +50,8 @@ class TrainConfig:
     of :data:`TRAIN_SEEDS` are set on the simulator when the world is random). ``total_timesteps``:
     policy decisions (macro steps) over all workers. ``n_envs``: worker processes
     (``SubprocVecEnv``; 1 = in-process). ``checkpoint_every``: env steps between checkpoints.
+    ``policy``: ``"candidate"`` (:class:`~pslam.learning.policy.CandidateScorer`: one network
+    scores every candidate) or ``"multi-input"`` (SB3's default CNN + MLP over the whole Dict).
     ``warm_start``: before PPO, clone a frontier rule's choices (:data:`TEACHERS`) on
     ``warm_start_steps`` decisions for ``warm_start_epochs`` passes (cross-entropy on the masked
     action distribution, Adam at ``warm_start_lr``), so that PPO starts from the explorer's level
@@ -73,6 +75,7 @@ class TrainConfig:
     gae_lambda: float = 0.95
     ent_coef: float = 0.01
     clip_range: float = 0.2
+    policy: str = "candidate"
     warm_start: str | None = None
     warm_start_steps: int = 4000
     warm_start_epochs: int = 10
@@ -83,6 +86,8 @@ class TrainConfig:
                      "max_episode_steps"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if self.policy not in ("candidate", "multi-input"):
+            raise ValueError(f"policy must be 'candidate' or 'multi-input', got {self.policy!r}")
         if self.warm_start is not None and self.warm_start not in TEACHERS:
             raise ValueError(f"warm_start must be one of {', '.join(TEACHERS)} or None, got {self.warm_start!r}")
         lo, hi = self.train_seeds
@@ -350,10 +355,15 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
         model = MaskablePPO.load(ckpt[0], env=vec, tensorboard_log=str(out / "tb"))
         _set_rng_state(pickle.loads(ckpt[0].with_suffix(".rng").read_bytes()))
     else:
+        from pslam.learning.policy import pass_scores_through, policy_kwargs
+
+        extra = {"policy_kwargs": policy_kwargs()} if config.policy == "candidate" else {}
         model = MaskablePPO("MultiInputPolicy", vec, n_steps=config.n_steps, batch_size=config.batch_size,
                             n_epochs=config.n_epochs, learning_rate=config.learning_rate, gamma=config.gamma,
                             gae_lambda=config.gae_lambda, ent_coef=config.ent_coef, clip_range=config.clip_range,
-                            seed=config.seed, tensorboard_log=str(out / "tb"), verbose=0)
+                            seed=config.seed, tensorboard_log=str(out / "tb"), verbose=0, **extra)
+        if config.policy == "candidate":
+            pass_scores_through(model)
     remaining = config.total_timesteps - model.num_timesteps
     try:
         if config.warm_start and not ckpt:
