@@ -26,6 +26,7 @@ def register(sub) -> None:
     p.add_argument("--max-steps", type=int, default=4000, help="simulator steps per episode (default: 4000)")
     p.add_argument("--explorers", nargs="*", default=["frontier", "prediction-aware"],
                    help="baselines: frontier, prediction-aware, goal-0 (default: frontier prediction-aware)")
+    p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes (default: 1)")
     p.add_argument("--run", default=None, help="training run folder whose learning curve to draw")
     p.add_argument("--out", default="out/evaluate", help="output folder (default: out/evaluate)")
     p.set_defaults(handler=run_evaluate)
@@ -59,7 +60,7 @@ def run_evaluate(args) -> int:
         raise CommandError(f"--out {out}: {e.strerror or e}") from None
     sources = expand_sources(args.worlds)
     settings = EvalSettings(particles=args.particles, max_sim_steps=args.max_steps)
-    results = evaluate(policy, sources, args.seeds, settings, explorers=args.explorers)
+    results = evaluate(policy, sources, args.seeds, settings, explorers=args.explorers, workers=max(1, args.workers))
     header = (f"`pslam evaluate {args.policy or '(shipped policy)'} --worlds {args.worlds} --seeds "
               f"{' '.join(map(str, args.seeds))} --particles {args.particles} --max-steps {args.max_steps}` "
               f"(mean ± std over episodes; travel = true path length; {results['_meta']['seconds']:.0f} s)")

@@ -102,46 +102,64 @@ def policy_episode(goal_env, model, seed: int, progress: bool = False, name: str
         steps.close()
 
 
-def evaluate(policy_path, sources: list[str], seeds: list[int], settings: EvalSettings | None = None,
-             explorers=BASELINES[:2], progress: bool = True) -> dict:
-    """Episodes of the policy at ``policy_path`` (None: none) and of ``explorers`` on every source ×
-    seed; ``{source: {explorer: [episode metrics]}}`` plus ``"_meta"`` (settings, seconds)."""
+def _episode(policy_path, source: str, seed: int, name: str, settings: EvalSettings, progress: bool) -> dict:
+    """The metrics of one episode of ``name`` on ``source`` with ``seed`` (one evaluation cell)."""
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
     from pslam.eval.episodes import run_exploration
 
+    world = world_arg(source)
+    if name in ("policy", "goal-0"):
+        model = None
+        if name == "policy":
+            from sb3_contrib import MaskablePPO
+            model = MaskablePPO.load(policy_path, device="cpu")
+        env = gym.make("PSlam/Office-ExploreGoal-v0", world=world,
+                       config={"explore": settings.explore_config(), "max_sim_steps": settings.max_sim_steps},
+                       max_episode_steps=settings.max_sim_steps)
+        res = policy_episode(env, model, seed, progress, name)
+    else:
+        env = gym.make("PSlam/Office-Explore-v0", world=world, config=settings.explore_config(),
+                       max_episode_steps=settings.max_sim_steps)
+        res = run_exploration(env, name, seed=seed, max_steps=settings.max_sim_steps, progress=progress)
+    env.close()
+    return res.metrics()
+
+
+def evaluate(policy_path, sources: list[str], seeds: list[int], settings: EvalSettings | None = None,
+             explorers=BASELINES[:2], progress: bool = True, workers: int = 1) -> dict:
+    """Episodes of the policy at ``policy_path`` (None: none) and of ``explorers`` on every source ×
+    seed; ``{source: {explorer: [episode metrics]}}`` plus ``"_meta"`` (settings, seconds).
+
+    ``workers`` > 1 runs the episodes in that many processes; every episode is seeded on its own,
+    so the results are those of a serial run."""
     settings = settings or EvalSettings()
     unknown = [e for e in explorers if e not in BASELINES]
     if unknown:
         raise ValueError(f"unknown explorer(s) {', '.join(unknown)}; known: {', '.join(BASELINES)}")
-    model = None
-    if policy_path is not None:
-        from sb3_contrib import MaskablePPO
-        model = MaskablePPO.load(policy_path, device="cpu")
-    names = (["policy"] if model is not None else []) + list(explorers)
+    bad = [s for s in sources if s.startswith("gen:") and not s[4:].isdigit()]
+    if bad:                                                          # before any episode runs
+        raise ValueError(f"bad generated-office source(s) {', '.join(bad)}: expected gen:N")
+    names = (["policy"] if policy_path is not None else []) + list(explorers)
+    cells = [(source, seed, name) for source in sources for seed in seeds for name in names]
     t0 = time.perf_counter()
+    if workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from tqdm import tqdm
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_episode, policy_path, s, k, n, settings, False) for s, k, n in cells]
+            metrics = [f.result() for f in tqdm(futures, desc="evaluate", unit="episode", disable=not progress)]
+    else:
+        metrics = [_episode(policy_path, s, k, n, settings, progress) for s, k, n in cells]
     out: dict = {}
-    for source in sources:
-        world = world_arg(source)
-        per = out.setdefault(source, {n: [] for n in names})
-        for seed in seeds:
-            for name in names:
-                if name in ("policy", "goal-0"):
-                    env = gym.make("PSlam/Office-ExploreGoal-v0", world=world,
-                                   config={"explore": settings.explore_config(),
-                                           "max_sim_steps": settings.max_sim_steps},
-                                   max_episode_steps=settings.max_sim_steps)
-                    res = policy_episode(env, model if name == "policy" else None, seed, progress, name)
-                else:
-                    env = gym.make("PSlam/Office-Explore-v0", world=world, config=settings.explore_config(),
-                                   max_episode_steps=settings.max_sim_steps)
-                    res = run_exploration(env, name, seed=seed, max_steps=settings.max_sim_steps, progress=progress)
-                env.close()
-                per[name].append(res.metrics())
+    for (source, _, name), m in zip(cells, metrics):
+        out.setdefault(source, {n: [] for n in names})[name].append(m)
     out["_meta"] = {"policy": None if policy_path is None else str(policy_path), "sources": sources,
                     "seeds": list(seeds), "particles": settings.particles, "max_sim_steps": settings.max_sim_steps,
-                    "explorers": names, "seconds": round(time.perf_counter() - t0, 1)}
+                    "explorers": names, "seconds": round(time.perf_counter() - t0, 1), "workers": workers}
     return out
 
 

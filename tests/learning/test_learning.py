@@ -90,3 +90,16 @@ def test_teacher_actions_follow_the_frontier_rules():
     assert teacher_actions(obs, "prediction-aware", K).tolist() == [1, 0]
     with pytest.raises(ValueError, match="warm_start"):
         TrainConfig(warm_start="oracle")
+
+
+@pytest.mark.slow
+def test_evaluation_in_worker_processes_equals_the_serial_run():
+    settings = EvalSettings(particles=1, max_sim_steps=20)
+    serial = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False)
+    pooled = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False,
+                      workers=2)
+
+    def strip(r):
+        return [{k: v for k, v in m.items() if k != "seconds"}
+                for n in ("frontier", "goal-0") for m in r["l_corridor"][n]]
+    assert strip(serial) == strip(pooled)
