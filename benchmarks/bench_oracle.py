@@ -14,28 +14,14 @@ Rows: oracle, oracle without the predictor, rbpf. One core (pslam's numba kernel
 from __future__ import annotations
 
 import argparse
-import functools
 import time
 
 import gymnasium as gym
 import numpy as np
+from bench_explore import timed  # noqa: E402  (the same method timer; benchmarks/ is on sys.path when run)
 
 import pslam  # noqa: F401  (registers the environments)
 from pslam.agent.navigation.exploration import FrontierExplorer
-
-
-def timed(obj, name, bucket, key):
-    fn = getattr(obj, name)
-
-    @functools.wraps(fn)
-    def wrapper(*a, **k):
-        t = time.perf_counter()
-        try:
-            return fn(*a, **k)
-        finally:
-            bucket[key] = bucket.get(key, 0.0) + time.perf_counter() - t
-
-    setattr(obj, name, wrapper)
 
 
 def run(env_id: str, config: dict, steps: int, policy: str, seed: int) -> dict:

@@ -44,11 +44,10 @@ def test_seeded_explore_episodes_are_identical():
         np.testing.assert_array_equal(a[3], b[3])
 
 
-def test_reward_formula_on_a_hand_made_case():
-    env = make(wrong_weight=2.0, time_penalty=0.01, collision_penalty=1.0)
+def _strip(env):
+    """The env's scorer on a 1 x 6 strip: truth wall, floor, floor, floor, floor, don't-care."""
     env.reset(seed=0)
     e = env.unwrapped
-    # a 1 x 6 strip: truth wall, floor, floor, floor, floor, don't-care
     e.truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
     e.evaluated = e.truth >= 0
     e.reachable = e.truth == 0
@@ -56,6 +55,12 @@ def test_reward_formula_on_a_hand_made_case():
     e._wrong = np.zeros((1, 6), bool)
     e._first_pred = np.full((1, 6), -1, np.int8)
     e._scored = np.zeros((1, 6), bool)
+    return e
+
+
+def test_reward_formula_on_a_hand_made_case():
+    env = make(wrong_weight=2.0, time_penalty=0.01, collision_penalty=1.0)
+    e = _strip(env)
     a = e.cell_area
     unknown = np.full((1, 6), -1, np.int8)
     # the agent observes nothing, but predicts the wall and two floor cells correctly, one floor cell wrongly
@@ -79,15 +84,7 @@ def test_reward_formula_on_a_hand_made_case():
 
 def test_coverage_reward_option_ignores_predictions():
     env = make(reward="coverage")
-    env.reset(seed=0)
-    e = env.unwrapped
-    e.truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
-    e.evaluated = e.truth >= 0
-    e.reachable = e.truth == 0
-    e._correct = np.zeros((1, 6), bool)
-    e._wrong = np.zeros((1, 6), bool)
-    e._first_pred = np.full((1, 6), -1, np.int8)
-    e._scored = np.zeros((1, 6), bool)
+    e = _strip(env)
     a = e.cell_area
     unknown = np.full((1, 6), -1, np.int8)
     predicted = np.array([[1, 0, 0, 1, -1, 0]], np.int8)     # right and wrong predictions: neither counts
