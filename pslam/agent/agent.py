@@ -54,6 +54,32 @@ class AgentConfig:
     slip_sd: float = 0.1
 
 
+def odometry_ticks(obs: dict, config: AgentConfig) -> tuple[np.ndarray, float]:
+    """``(encoder ticks, extra xy sd in m)`` for the odometry from one observation: on a step with
+    the bumper pressed (and ``config.trust_bumper``) the slipping translation is dropped and the turn
+    kept (with the gyro on, yaw comes from it), and the motion prior widened by ``slip_sd``."""
+    ticks = obs["encoder_ticks"]
+    if config.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
+        half = 0.5 * (float(ticks[1]) - float(ticks[0]))
+        return np.array([-half, half]), config.slip_sd
+    return ticks, 0.0
+
+
+def predict_if_due(agent, position_xy) -> bool:
+    """Run ``agent``'s structure predictor on its coarse map when ``config.predict_every`` says so
+    (making the predictor on the first call or when the coarse grid changed); True when it ran.
+    ``agent``: a :class:`PSlamAgent` or :class:`~pslam.agent.known_pose.KnownPoseAgent`."""
+    c = agent.config
+    if not (c.prediction and agent.steps % max(1, c.predict_every) == 0):
+        return False
+    coarse, spec = agent.coarse_tri_state()
+    if agent.predictor is None or spec != agent._pred_spec:
+        agent.predictor = StructurePredictor(spec, c.predictor)
+        agent._pred_spec = spec
+    agent.last_prediction = agent.predictor.step(coarse, position_xy, agent.steps)
+    return True
+
+
 class PSlamAgent:
     """RBPF SLAM + structure prediction on the simulator's sensor stream (see module docstring).
 
@@ -94,12 +120,7 @@ class PSlamAgent:
         """Feed one env observation (``encoder_ticks``, ``gyro``, ``lidar_ranges``, ``lidar_colors``,
         ``bumper``)."""
         t0 = time.perf_counter()
-        ticks = obs["encoder_ticks"]
-        slip_sd = 0.0
-        if self.config.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
-            half = 0.5 * (float(ticks[1]) - float(ticks[0]))   # keep the turn, drop the slipping translation
-            ticks = np.array([-half, half])                       # (with the gyro on, yaw comes from it)
-            slip_sd = self.config.slip_sd
+        ticks, slip_sd = odometry_ticks(obs, self.config)
         odom = self.odometry.step(ticks, obs["gyro"], self.dt) if self.steps else self.odometry.pose
         colors = obs.get("lidar_colors")
         if colors is not None:
@@ -111,12 +132,7 @@ class PSlamAgent:
         t1 = time.perf_counter()
         self.timing["slam"] += t1 - t0
         c = self.config
-        if c.prediction and self.steps % max(1, c.predict_every) == 0:
-            coarse, spec = self.coarse_tri_state()
-            if self.predictor is None or spec != self._pred_spec:
-                self.predictor = StructurePredictor(spec, c.predictor)
-                self._pred_spec = spec
-            self.last_prediction = self.predictor.step(coarse, self.pose[:2], self.steps)
+        if predict_if_due(self, self.pose[:2]):
             self._combined_cache = None
             self.timing["predict"] += time.perf_counter() - t1
         if c.prediction and c.s2.weight > 0 and self.predictor is not None:

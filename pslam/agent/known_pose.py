@@ -35,7 +35,7 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from pslam.agent.agent import AgentConfig
+from pslam.agent.agent import AgentConfig, odometry_ticks, predict_if_due
 from pslam.agent.prediction.predictor import StructurePredictor, downsample_tristate
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
 from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, MapStore, OccupancyGrid
@@ -87,10 +87,7 @@ class KnownPoseAgent:
         the pose ``(x, y, θ)`` (world frame) the scan was taken at."""
         t0 = time.perf_counter()
         c = self.config
-        ticks = obs["encoder_ticks"]
-        if c.trust_bumper and int(np.asarray(obs.get("bumper", 0)).reshape(-1)[0]):
-            half = 0.5 * (float(ticks[1]) - float(ticks[0]))   # as PSlamAgent.observe: keep the turn only
-            ticks = np.array([-half, half])
+        ticks, _ = odometry_ticks(obs, c)                     # no motion prior to widen here
         if self.steps:
             self.odometry.step(ticks, obs["gyro"], self.dt)
         self._pose = np.asarray(pose, np.float64).reshape(3).copy()
@@ -101,12 +98,8 @@ class KnownPoseAgent:
         self._update_views(ranges)
         t1 = time.perf_counter()
         self.timing["slam"] += t1 - t0
-        if c.prediction and self.steps % max(1, c.predict_every) == 0:
-            coarse, spec = self.coarse_tri_state()
-            if self.predictor is None or spec != self._pred_spec:
-                self.predictor = StructurePredictor(spec, c.predictor)
-                self._pred_spec = spec
-            self.last_prediction = self.predictor.step(coarse, self._pose[:2], self.steps)
+        if predict_if_due(self, self._pose[:2]):
+            spec = self._pred_spec
             predicted = self._full_predicted(self._observed, spec)
             box = _changed_box(self._predicted, predicted)
             if box is not None and self._region is not None:

@@ -10,6 +10,7 @@ world files and ROS map YAMLs.
 """
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -102,6 +103,15 @@ def policy_episode(goal_env, model, seed: int, progress: bool = False, name: str
         steps.close()
 
 
+@functools.lru_cache(maxsize=2)
+def load_policy(path: str):
+    """The MaskablePPO at ``path``, loaded once per process (every policy episode would otherwise
+    read and unpickle it again); ``predict`` does not change it."""
+    from sb3_contrib import MaskablePPO
+
+    return MaskablePPO.load(path, device="cpu")
+
+
 def _episode(policy_path, source: str, seed: int, name: str, settings: EvalSettings, progress: bool) -> dict:
     """The metrics of one episode of ``name`` on ``source`` with ``seed`` (one evaluation cell)."""
     import gymnasium as gym
@@ -111,10 +121,7 @@ def _episode(policy_path, source: str, seed: int, name: str, settings: EvalSetti
 
     world = world_arg(source)
     if name in ("policy", "goal-0"):
-        model = None
-        if name == "policy":
-            from sb3_contrib import MaskablePPO
-            model = MaskablePPO.load(policy_path, device="cpu")
+        model = load_policy(str(policy_path)) if name == "policy" else None
         env = gym.make("PSlam/Office-ExploreGoal-v0", world=world,
                        config={"explore": settings.explore_config(), "max_sim_steps": settings.max_sim_steps},
                        max_episode_steps=settings.max_sim_steps)

@@ -183,12 +183,20 @@ class PSlamExploreEnv(gym.Env):
         truth = np.where(occ, 1, np.where(outside, -1, 0)).astype(np.int8)
         if (truth == 0).sum() == 0:                      # no closed building: all non-wall cells count
             truth = np.where(occ, 1, 0).astype(np.int8)
-        self.truth = truth
-        self.evaluated = truth >= 0
-        self.reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
-                                                  start=Pose2D.from_array(start_pose))
+        reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
+                                             start=Pose2D.from_array(start_pose))
         self.eval_spec = spec
         self.cell_area = spec.cell_area
+        self._set_truth(truth, reachable)
+
+    def _set_truth(self, truth: np.ndarray, reachable: np.ndarray) -> None:
+        """The scored raster (1 wall, 0 floor, -1 don't-care), the reachable floor mask and the
+        coverages' denominators, which depend on nothing else (computed once, not every step)."""
+        self.truth = truth
+        self.evaluated = truth >= 0
+        self.reachable = reachable
+        self._n_reach = max(1, int(reachable.sum()))
+        self._n_eval = max(1, int(self.evaluated.sum()))
 
     def _feed(self, obs, sim_info) -> None:
         """One step of the agent: the sensors, and in oracle mode the true pose to map at."""
@@ -261,8 +269,6 @@ class PSlamExploreEnv(gym.Env):
             self._hits += int(np.count_nonzero(observed[now] == self._first_pred[now]))
             self._scored_n += int(np.count_nonzero(now))
             self._scored |= now
-        self._n_reach = max(1, int(self.reachable.sum()))
-        self._n_eval = max(1, int(self.evaluated.sum()))
         known, pred_only = observed >= 0, (observed < 0) & (predicted >= 0)
         self._counts = np.array([
             np.count_nonzero((state >= 0) & self.reachable), np.count_nonzero(known & self.reachable),

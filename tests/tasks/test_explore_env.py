@@ -48,9 +48,8 @@ def _strip(env):
     """The env's scorer on a 1 x 6 strip: truth wall, floor, floor, floor, floor, don't-care."""
     env.reset(seed=0)
     e = env.unwrapped
-    e.truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
-    e.evaluated = e.truth >= 0
-    e.reachable = e.truth == 0
+    truth = np.array([[1, 0, 0, 0, 0, -1]], np.int8)
+    e._set_truth(truth, truth == 0)
     e._correct = np.zeros((1, 6), bool)
     e._wrong = np.zeros((1, 6), bool)
     e._first_pred = np.full((1, 6), -1, np.int8)
