@@ -4,8 +4,10 @@
 
 ``EST`` is a TUM trajectory (from ``pslam slam``, GMapping, Cartographer, ...) or a CARMEN log, whose
 laser odometry (dead reckoning) is scored. Poses are associated by nearest timestamp within
-``--max-dt`` s (out-of-order poses dropped); ATE = position RMSE without alignment (both must start
-in the same frame); RPE = mean relative-pose error over each pose and the first later one
+``--max-dt`` s (out-of-order poses dropped), or by order where a log has no usable time stamps (one
+constant value, a clock running backwards; a note says so); ATE = position RMSE without alignment (both
+must start in the same frame), aligned ATE = the same after the best rigid 2-D alignment (Umeyama
+without scale, as evo's ``--align``); RPE = mean relative-pose error over each pose and the first later one
 ``--delta`` m of reference path away (translation m, rotation deg); see :mod:`pslam.eval.metrics`.
 Prints one JSON line.
 """
@@ -48,9 +50,9 @@ def run_score(args) -> int:
         from pslam.io.carmen import read_carmen
         log = read_carmen(name)
         t, poses, kind = log.scan_timestamps(), log.scan_odometry(), "log odometry"
-    from pslam.eval.slam_report import require_matching_timestamps
-    require_matching_timestamps(t, ref.timestamps, name, args.reference, args.max_dt)
-    s = trajectory_scores(t, poses, ref.timestamps, ref.poses, delta=args.delta, max_dt=args.max_dt)
+    from pslam.eval.slam_report import require_matching_reference
+    how = require_matching_reference(t, ref.timestamps, name, args.reference, args.max_dt)
+    s = trajectory_scores(t, poses, ref.timestamps, ref.poses, delta=args.delta, max_dt=args.max_dt, matching=how)
     out = {"estimate": name, "kind": kind, "reference": args.reference, **s.as_dict()}
     print(json.dumps({k: (round(v, 4) if isinstance(v, float) and np.isfinite(v) else v) for k, v in out.items()}))
     return 0

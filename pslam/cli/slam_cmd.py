@@ -80,14 +80,14 @@ def run_slam(args) -> int:
 
 def _run_log(args, config, tqdm) -> dict:
     from pslam.eval.runs import run_log
-    from pslam.eval.slam_report import log_run_metrics, require_matching_timestamps
+    from pslam.eval.slam_report import log_run_metrics, require_matching_reference
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum
 
     ref = read_tum(args.ref) if args.ref else None       # fail early on a bad reference
     log = read_carmen(args.source, max_scans=args.max_scans)
     if ref is not None:
-        require_matching_timestamps(log.scan_timestamps(), ref.timestamps, args.source, f"--ref {args.ref}")
+        require_matching_reference(log.scan_timestamps(), ref.timestamps, args.source, f"--ref {args.ref}")
     bar = tqdm(total=len(log.scans), desc=f"slam {Path(args.source).name}", unit="scan")
     try:
         r = run_log(log, config, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return)

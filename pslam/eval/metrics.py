@@ -7,8 +7,16 @@ intel-noisy 9.24 m / 0.047 m / 2.28 deg, freiburg-079-noisy 21.98 m / 0.044 m / 
   within ``max_dt``). Poses whose timestamp is out of order in their file (a timestamp larger than a
   later one or smaller than an earlier one, as happens 4 times in the intel log) cannot be associated
   unambiguously and are dropped on both sides, *both* members of each inverted pair.
+* **Order matching** (:func:`match_poses`): logs whose messages carry one constant time stamp (the
+  data sets' ``belgioioso``) or a clock that runs backwards (``infinite-corridor``) cannot be
+  associated by time; when fewer than half of the poses associate by time and both trajectories
+  have the same number of poses, pose ``k`` is matched with reference pose ``k`` (``matching:
+  "order"`` in the scores).
 * **ATE** (:func:`ate`): RMSE of the position difference over associated pairs, with *no* alignment
-  (SLAM and reference start at the same pose, so the frames coincide).
+  (SLAM and reference start at the same pose, so the frames coincide). **Aligned ATE**
+  (:func:`ate_aligned`): the same after the best rigid 2-D alignment of the estimate onto the
+  reference (Umeyama 1991 without scale: rotation + translation minimising the squared position
+  error), which is what evo's ``evo_ape --align`` reports.
 * **RPE** (:func:`rpe`): for every associated reference pose ``i`` the partner ``j`` is the first
   later pose whose cumulative reference path length from ``i`` is ``>= delta`` (1 m). The error is
   ``(ref_i^-1 ref_j)^-1 (est_i^-1 est_j)``; the reported numbers are the *mean* translation norm (m)
@@ -99,6 +107,28 @@ def relative_motion(poses: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarr
     return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[j, 2] - p[i, 2])], axis=-1)
 
 
+def align_rigid_2d(est_xy, ref_xy) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, t)``, the 2x2 rotation and translation (m) minimising ``sum |R e_k + t - r_k|^2`` over
+    associated positions (Umeyama, IEEE PAMI 1991, without scale; a reflection is never returned)."""
+    e = np.asarray(est_xy, np.float64)[:, :2]
+    r = np.asarray(ref_xy, np.float64)[:, :2]
+    if len(e) == 0:
+        return np.eye(2), np.zeros(2)
+    me, mr = e.mean(0), r.mean(0)
+    cov = (r - mr).T @ (e - me) / len(e)
+    u, _, vt = np.linalg.svd(cov)
+    d = np.diag([1.0, np.sign(np.linalg.det(u @ vt)) or 1.0])
+    rot = u @ d @ vt
+    return rot, mr - rot @ me
+
+
+def ate_aligned(est_xy, ref_xy) -> float:
+    """ATE (m) after :func:`align_rigid_2d` of the estimate onto the reference."""
+    e = np.asarray(est_xy, np.float64)[:, :2]
+    rot, t = align_rigid_2d(e, ref_xy)
+    return ate(e @ rot.T + t, ref_xy)
+
+
 def ate(est_xy, ref_xy) -> float:
     """Absolute trajectory error: position RMSE (m) of already associated poses, no alignment."""
     d = np.asarray(est_xy, np.float64)[:, :2] - np.asarray(ref_xy, np.float64)[:, :2]
@@ -136,26 +166,61 @@ def rpe(est: np.ndarray, ref: np.ndarray, delta: float = 1.0) -> tuple[float, fl
 
 @dataclass
 class TrajectoryScores:
+    """ATE without and with rigid alignment (m), mean RPE (m, deg), the number of associated pose
+    pairs and of RPE pairs, and how poses were matched (``"time"`` or ``"order"``)."""
+
     ate_m: float
+    ate_aligned_m: float
     rpe_trans_m: float
     rpe_rot_deg: float
     pairs: int
     rpe_pairs: int
+    matching: str = "time"
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def trajectory_scores(t_est, est, t_ref, ref, *, delta: float = 1.0, max_dt: float = 0.02) -> TrajectoryScores:
-    """Associate by timestamp, then ATE and RPE (see the module docstring)."""
+def clock_usable(timestamps) -> bool:
+    """Whether time stamps can associate poses: at least half of the consecutive differences are
+    positive (False for one constant time stamp, or a clock that runs backwards)."""
+    d = np.diff(np.asarray(timestamps, np.float64).ravel())
+    return len(d) == 0 or np.count_nonzero(d > 0) >= 0.5 * len(d)
+
+
+def match_poses(t_est, t_ref, max_dt: float = 0.02, matching: str = "auto") -> tuple[np.ndarray, np.ndarray, str]:
+    """``(i_est, i_ref, how)``: associated pose indices and ``how`` they were matched.
+
+    ``matching="time"``: :func:`associate`; ``"order"``: estimate pose ``k`` with reference pose ``k``
+    (the estimate may be a prefix: a run over the first ``K`` scans); ``"auto"``: by time when both
+    clocks are usable (:func:`clock_usable`), otherwise by order. The caller should say so when
+    ``how`` is ``"order"``.
+    """
+    t_est = np.asarray(t_est, np.float64).ravel()
+    t_ref = np.asarray(t_ref, np.float64).ravel()
+    if matching not in ("auto", "time", "order"):
+        raise ValueError(f"matching must be 'auto', 'time' or 'order', got {matching!r}")
+    if matching == "time" or (matching == "auto" and clock_usable(t_est) and clock_usable(t_ref)):
+        ie, ir = associate(t_est, t_ref, max_dt)
+        return ie, ir, "time"
+    if len(t_est) > len(t_ref):
+        raise ValueError(f"matching by order needs at most as many estimate poses as reference poses, "
+                         f"got {len(t_est)} and {len(t_ref)}")
+    k = np.arange(len(t_est))
+    return k, k.copy(), "order"
+
+
+def trajectory_scores(t_est, est, t_ref, ref, *, delta: float = 1.0, max_dt: float = 0.02,
+                      matching: str = "auto") -> TrajectoryScores:
+    """Match poses (:func:`match_poses`), then ATE, aligned ATE and RPE (see the module docstring)."""
     est = np.asarray(est, np.float64).reshape(-1, 3)
     ref = np.asarray(ref, np.float64).reshape(-1, 3)
-    ie, ir = associate(t_est, t_ref, max_dt)
+    ie, ir, how = match_poses(t_est, t_ref, max_dt, matching)
     if len(ie) == 0:
         raise ValueError("no estimate pose could be associated with the reference by timestamp")
     e, r = est[ie], ref[ir]
     tr, rr, n = rpe(e, r, delta)
-    return TrajectoryScores(ate(e, r), tr, rr, int(len(ie)), n)
+    return TrajectoryScores(ate(e, r), ate_aligned(e, r), tr, rr, int(len(ie)), n, how)
 
 
 # ---------------------------------------------------------------------------------------------

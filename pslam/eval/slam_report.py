@@ -9,11 +9,12 @@ robot observed.
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from pslam.eval.metrics import associate, map_scores, resample_to, trajectory_scores
+from pslam.eval.metrics import map_scores, match_poses, resample_to, trajectory_scores
 from pslam.io.atomic import write_text_atomic
 
 
@@ -21,14 +22,22 @@ class ReferenceMismatchError(ValueError):
     """A reference trajectory whose timestamps do not match the estimate's (another log's, another clock)."""
 
 
-def require_matching_timestamps(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> int:
-    """Number of estimate timestamps associated with the reference within ``max_dt`` s; a
-    :class:`ReferenceMismatchError` when fewer than half are (a reference of another log, or another clock)."""
-    n_ok = len(associate(t_est, t_ref, max_dt)[0])
-    if n_ok < 0.5 * len(t_est):
-        raise ReferenceMismatchError(f"{ref_name}: only {n_ok} of the {len(t_est)} poses of {est_name} have a "
+def require_matching_reference(t_est, t_ref, est_name: str, ref_name: str, max_dt: float = 0.02) -> str:
+    """How the estimate's poses will be matched with the reference (:func:`~pslam.eval.metrics.match_poses`):
+    ``"time"``, or ``"order"`` (printed as a note: a log with one constant time stamp or a clock that
+    runs backwards). A :class:`ReferenceMismatchError` when fewer than half of the poses associate by
+    time (a reference of another log, or another clock) or, by order, the reference is shorter."""
+    try:
+        ie, _, how = match_poses(t_est, t_ref, max_dt)
+    except ValueError as e:
+        raise ReferenceMismatchError(f"{ref_name}: {e}; is it the reference of another log?") from None
+    if how == "order":
+        print(f"note: {est_name} or {ref_name} has no usable time stamps (one constant value, or a clock "
+              f"running backwards): poses are matched with the reference by order", file=sys.stderr)
+    elif len(ie) < 0.5 * len(t_est):
+        raise ReferenceMismatchError(f"{ref_name}: only {len(ie)} of the {len(t_est)} poses of {est_name} have a "
                                      f"reference pose within {max_dt:g} s; is it the reference of another log?")
-    return n_ok
+    return how
 
 
 def log_run_metrics(r, ref, source: str, seed: int) -> tuple[dict, dict | None]:
@@ -43,7 +52,8 @@ def log_run_metrics(r, ref, source: str, seed: int) -> tuple[dict, dict | None]:
     so = trajectory_scores(r.timestamps, r.online_poses, ref.timestamps, ref.poses)
     d = trajectory_scores(r.timestamps, r.odometry, ref.timestamps, ref.poses)
     return info, {"run": info, "slam": s.as_dict(), "slam_online": so.as_dict(), "dead_reckoning": d.as_dict(),
-                  "summary": {"ate_m": round(s.ate_m, 4), "rpe_trans_m": round(s.rpe_trans_m, 4),
+                  "summary": {"ate_m": round(s.ate_m, 4), "ate_aligned_m": round(s.ate_aligned_m, 4),
+                              "matching": s.matching, "rpe_trans_m": round(s.rpe_trans_m, 4),
                               "rpe_rot_deg": round(s.rpe_rot_deg, 3), "ms_per_scan": info["ms_per_scan"]}}
 
 

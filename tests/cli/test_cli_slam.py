@@ -144,3 +144,14 @@ def test_predictor_overrides_parse_and_reject():
                        (["features=1"], "only scalar"), (["window_m=-1"], "window_m"), (["max_targets=2.5"], "int")):
         with pytest.raises(CommandError, match=words):
             predictor_overrides(bad)
+
+
+def test_slam_cli_matches_a_constant_time_stamp_log_by_order_and_says_so(tmp_path, capsys, carmen_dir):
+    out = tmp_path / "b"
+    rc = _main(["slam", str(carmen_dir / "belgioioso-noisy.log.gz"), "--particles", "5", "--out", str(out),
+                "--ref", str(carmen_dir / "belgioioso-ref.tum"), "--max-scans", "30"])
+    assert rc == 0
+    assert "matched with the reference by order" in capsys.readouterr().err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["slam"]["matching"] == "order" and m["slam"]["pairs"] == 30
+    assert m["slam"]["ate_aligned_m"] <= m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]

@@ -4,7 +4,16 @@ import numpy as np
 import pytest
 
 from pslam.core.geometry import GridSpec
-from pslam.eval.metrics import associate, ate, map_scores, rpe, trajectory_scores
+from pslam.eval.metrics import (
+    align_rigid_2d,
+    associate,
+    ate,
+    ate_aligned,
+    map_scores,
+    match_poses,
+    rpe,
+    trajectory_scores,
+)
 
 
 def test_ate_rpe_on_known_errors():
@@ -46,15 +55,60 @@ def test_map_scores():
     assert map_scores(est_f, fine, gt, spec).iou == 1.0
 
 
-@pytest.mark.parametrize("name,expect", [("intel", (9.24, 0.047, 2.28)),
-                                         ("freiburg-079", (21.98, 0.044, 3.38))])
-def test_dead_reckoning_matches_readme(name, expect, carmen_dir):
+# the data sets' README dead-reckoning table: ATE, ATE aligned, RPE translation, RPE rotation
+README_DEAD_RECKONING = {"intel": (9.24, 6.79, 0.047, 2.28), "freiburg-079": (21.98, 8.41, 0.044, 3.38),
+                         "infinite-corridor": (184.5, 49.3, 0.016, 0.99), "edmonton": (39.97, 15.39, 0.032, 1.88),
+                         "belgioioso": (7.35, 3.10, 0.044, 2.33)}
+
+
+@pytest.mark.parametrize("name", sorted(README_DEAD_RECKONING))
+def test_dead_reckoning_matches_readme(name, carmen_dir):
+    """All five logs, two of them (infinite-corridor, belgioioso) without usable time stamps: matched by order."""
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum
     log = read_carmen(carmen_dir / f"{name}-noisy.log.gz")
     ref = read_tum(carmen_dir / f"{name}-ref.tum")
     s = trajectory_scores(log.scan_timestamps(), log.scan_odometry(), ref.timestamps, ref.poses)
-    assert (round(s.ate_m, 2), round(s.rpe_trans_m, 3), round(s.rpe_rot_deg, 2)) == expect
+    ate_, aligned, rpe_t, rpe_r = README_DEAD_RECKONING[name]
+    assert s.matching == ("order" if name in ("infinite-corridor", "belgioioso") else "time")
+    assert s.ate_m == pytest.approx(ate_, abs=0.006 if ate_ < 100 else 0.06)
+    assert s.ate_aligned_m == pytest.approx(aligned, abs=0.006 if aligned < 40 else 0.06)
+    assert round(s.rpe_trans_m, 3) == rpe_t and round(s.rpe_rot_deg, 2) == rpe_r
+
+
+def test_aligned_ate_of_a_rotated_noisy_copy_matches_the_closed_form():
+    """A rigidly moved copy with white noise of sd s per axis: aligned ATE -> sqrt(2) s (up to the
+    3 fitted parameters), unaligned ATE = the displacement's RMS."""
+    rng = np.random.default_rng(0)
+    n, sd = 4000, 0.05
+    ref = np.c_[rng.uniform(-20, 20, (n, 2)), np.zeros(n)]
+    th, t = 0.7, np.array([3.0, -2.0])
+    rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    est = ref.copy()
+    est[:, :2] = ref[:, :2] @ rot.T + t + rng.normal(0, sd, (n, 2))
+    r_hat, t_hat = align_rigid_2d(est, ref)
+    assert np.allclose(r_hat, rot.T, atol=1e-3)                       # the inverse motion
+    assert ate_aligned(est, ref) == pytest.approx(np.sqrt(2 * (n - 1.5) / n) * sd, rel=0.03)
+    noiseless = ref[:, :2] @ rot.T + t
+    assert ate_aligned(noiseless, ref) < 1e-9
+    assert ate(noiseless, ref) == pytest.approx(np.sqrt(np.mean(np.sum((noiseless - ref[:, :2]) ** 2, 1))))
+    mirrored = ref[:, :2] * [1, -1]                                   # never "aligned" by a reflection
+    assert ate_aligned(mirrored, ref) > 1.0
+
+
+def test_constant_or_backwards_clocks_are_matched_by_order():
+    t_const = np.full(6, 1018930000.0)
+    assert match_poses(t_const, t_const)[2] == "order"
+    t_back = -np.arange(6) * 0.4                                      # infinite-corridor's clock
+    ie, ir, how = match_poses(t_back[:4], t_back)                     # a run over the first 4 scans
+    assert how == "order" and list(ie) == list(ir) == [0, 1, 2, 3]
+    t = np.arange(6.0)
+    assert match_poses(t, t)[2] == "time"
+    with pytest.raises(ValueError, match="at most as many"):
+        match_poses(t_const, t_const[:3])
+    ref = np.c_[np.arange(6) * 0.5, np.zeros(6), np.zeros(6)]
+    s = trajectory_scores(t_const, ref + [0, 0.1, 0], t_const, ref)
+    assert s.matching == "order" and s.ate_m == pytest.approx(0.1) and s.ate_aligned_m < 1e-9
 
 
 def test_cell_count_helpers():
