@@ -24,6 +24,11 @@ Timestamps are the *logger* timestamp (the last field), which is what the refere
 ``shared/datasets`` use. Lines that cannot be parsed (truncated, non-numeric, wrong field count) are
 counted and reported once through :func:`warnings.warn` with their line numbers; every other line is
 still used.
+
+Scans stay in file order, whatever their time stamps say: ``belgioioso`` carries one constant time
+stamp on every message and ``infinite-corridor``'s clock runs *backwards* over the whole log
+(-0.45, -0.91, -1.34, ... s); sorting by time stamp would reverse that log.
+:func:`pslam.eval.metrics.match_poses` matches such logs to a reference by order.
 """
 from __future__ import annotations
 
