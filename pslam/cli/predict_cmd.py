@@ -7,12 +7,12 @@
     pslam eval exactness [--worlds ...]      registration vs brute-force search on sampled targets
 
 A source is a built-in world name (``office``, ``l_corridor``), a world or ROS map YAML, ``gen:N``
-(the procedural office of seed N; ``gen:0-4`` expands to five in ``eval``), ``intel`` (the
-Intel Research Lab corrected log in ``shared/datasets/carmen``) or a CARMEN log path.
+(the procedural office of seed N; ``gen:0-4`` expands to five in ``eval``), the name of a
+corrected log of the data sets (``intel``, ``freiburg-079``, ``infinite-corridor``, ``edmonton``,
+``belgioioso``: ``carmen/NAME-corrected.log.gz``, found by :mod:`pslam.io.datasets`) or a CARMEN log path.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,6 +21,7 @@ import numpy as np
 from pslam.cli.common import write_outputs
 from pslam.eval.sources import expand_sources, load_source
 from pslam.eval.tables import json_safe
+from pslam.io.json_out import to_json
 
 
 def _eval_config(args, log: bool, psi: float | None = None):
@@ -72,7 +73,9 @@ def register(sub) -> None:
                        description="Map a simulated route (exact sensors, true poses) or a CARMEN log "
                                    "(its corrected poses), run the P-SLAM structure predictor as the map "
                                    "grows and score its predictions against later scans and ground truth.")
-    p.add_argument("source", nargs="?", default="office", help="world, gen:N, intel or a CARMEN log (default: office)")
+    p.add_argument("source", nargs="?", default="office",
+                   help="world, gen:N, a data-set log name (intel, edmonton, ...) or a CARMEN log path "
+                        "(default: office)")
     p.add_argument("--out", default="out/predict", help="output folder (default: out/predict)")
     p.add_argument("--scale", type=int, default=3, help="PNG pixels per cell (default: 3)")
     _common(p)
@@ -137,7 +140,7 @@ def run_predict(args) -> int:
     write_text_atomic(out / "hitrate.md", table)
     metrics = dict(res.metrics)
     metrics["hypotheses_list"] = [h.summary() for h in res.predictor.hypotheses]
-    write_text_atomic(out / "metrics.json", json.dumps(json_safe(metrics), indent=1))
+    write_text_atomic(out / "metrics.json", to_json(metrics, digits=6, indent=1))
     print(table, end="")
     t = res.metrics["timing"]
     print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "

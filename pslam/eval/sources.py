@@ -11,12 +11,25 @@ LOG_SUFFIXES = (".log", ".log.gz", ".gz", ".clf")
 WORLD_SUFFIXES = (".yaml", ".yml", ".json")
 
 
+def dataset_log_name(source: str) -> Path | None:
+    """The corrected data-set log a bare name stands for (``intel``, ``freiburg-079``,
+    ``infinite-corridor``, ``edmonton``, ``belgioioso``, or any ``carmen/NAME-corrected.log.gz`` of
+    the data-set folder: :func:`pslam.io.datasets.dataset_log`), unless a file of that name exists;
+    ``FileNotFoundError`` for one of the five when the data sets are not found."""
+    from pslam.io.datasets import dataset_log
+
+    source = str(source)
+    return None if Path(source).exists() else dataset_log(source)
+
+
 def is_log(source: str) -> bool:
-    """True when ``source`` is a CARMEN log rather than a world: ``intel`` (the Intel Research Lab
-    corrected log of the data sets), a name ending in one of :data:`LOG_SUFFIXES`, or any other
+    """True when ``source`` is a CARMEN log rather than a world: the name of a corrected data-set
+    log (:func:`dataset_log_name`), a name ending in one of :data:`LOG_SUFFIXES`, or any other
     existing file that is not a world file (:data:`WORLD_SUFFIXES`)."""
     source = str(source)
-    if source == "intel" or source.lower().endswith(LOG_SUFFIXES):
+    from pslam.io.datasets import DATASET_NAMES
+
+    if source.lower().endswith(LOG_SUFFIXES) or source in DATASET_NAMES or dataset_log_name(source) is not None:
         return True
     p = Path(source)
     return p.is_file() and p.suffix.lower() not in WORLD_SUFFIXES
@@ -48,17 +61,13 @@ def expand_sources(spec: str) -> list[str]:
 def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, max_steps: int = 8000,
                 route: str | None = None, progress=None):
     """The known-pose :class:`~pslam.eval.prediction_runs.RunData` of ``source``: a CARMEN log
-    (``intel``: the Intel Research Lab corrected log, found by :mod:`pslam.io.datasets`), read
+    (a path, or a data-set name such as ``intel`` or ``edmonton``: :func:`dataset_log_name`), read
     with its corrected poses (at most ``max_scans``, every ``stride``-th), or a world driven along
     ``route`` with exact sensors (at most ``max_steps``)."""
     from pslam.eval.prediction_runs import carmen_run, simulate_run
 
     if is_log(source):
-        if source == "intel":
-            from pslam.io.datasets import find_dataset
-            path = find_dataset("intel-corrected.log.gz")
-        else:
-            path = Path(source)
+        path = dataset_log_name(source) or Path(source)
         return carmen_run(path, max_scans=max_scans, stride=stride)
     if source.startswith("gen:"):
         from pslam.sim.world.office_generator import generate_office

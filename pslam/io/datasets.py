@@ -12,6 +12,8 @@ import os
 from pathlib import Path
 
 ENV_VAR = "PSLAM_DATASETS"
+#: The logs of the data sets' README (``carmen/NAME-corrected.log.gz``, ``-noisy``, ``-ref.tum``).
+DATASET_NAMES = ("intel", "freiburg-079", "infinite-corridor", "edmonton", "belgioioso")
 
 
 def _candidates() -> list[Path]:
@@ -40,3 +42,17 @@ def find_dataset(name: str) -> Path:
     looked = ", ".join(str(c) for c in _candidates())
     raise FileNotFoundError(f"data set {name} not found (looked in {looked}; set {ENV_VAR} to the folder "
                             f"holding carmen/)")
+
+
+def dataset_log(name: str, kind: str = "corrected") -> Path | None:
+    """The data-set log ``carmen/NAME-KIND.log.gz`` (``kind``: ``corrected`` or ``noisy``):
+    ``dataset_log("edmonton")`` is the Edmonton Convention Centre's corrected log. ``None`` when
+    ``name`` is neither one of :data:`DATASET_NAMES` nor a log of the data-set folder;
+    ``FileNotFoundError`` (naming where it looked) for one of :data:`DATASET_NAMES` not found."""
+    if "/" in name or "\\" in name:
+        return None
+    base = datasets_dir()
+    file = f"{name}-{kind}.log.gz"
+    if base is not None and (base / "carmen" / file).is_file():
+        return base / "carmen" / file
+    return find_dataset(file) if name in DATASET_NAMES else None

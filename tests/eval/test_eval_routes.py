@@ -66,3 +66,19 @@ def test_is_log(tmp_path):
     (tmp_path / "scans").write_text("")                  # an existing file that is no world file
     (tmp_path / "w.yml").write_text("")
     assert is_log(str(tmp_path / "scans")) and not is_log(str(tmp_path / "w.yml"))
+
+
+def test_every_data_set_log_is_a_source_by_name_or_path(carmen_dir, monkeypatch, tmp_path):
+    from pslam.eval.sources import dataset_log_name, load_source
+    for name in ("intel", "freiburg-079", "infinite-corridor", "edmonton", "belgioioso"):
+        assert is_log(name) and dataset_log_name(name) == carmen_dir / f"{name}-corrected.log.gz"
+    by_name = load_source("edmonton", max_scans=5)
+    by_path = load_source(str(carmen_dir / "edmonton-corrected.log.gz"), max_scans=5)
+    assert len(by_name.poses) == len(by_path.poses) == 5
+    assert np.array_equal(by_name.poses, by_path.poses)
+    monkeypatch.setenv("PSLAM_DATASETS", str(tmp_path))              # an empty folder, no carmen/ in it
+    monkeypatch.chdir(tmp_path)
+    import pslam.io.datasets as ds
+    monkeypatch.setattr(ds, "_candidates", lambda: [tmp_path])
+    with pytest.raises(FileNotFoundError, match="edmonton-corrected.log.gz not found"):
+        load_source("edmonton")
