@@ -50,6 +50,7 @@ class VerificationConfig:
     confirm_observed_frac: float = 0.5
     confirm_agreement: float = 0.9
     min_cells: int = 20
+    grazing_guard: bool = False
 
     def __post_init__(self):
         for name in ("retire_observed_frac", "retire_agreement", "confirm_observed_frac", "confirm_agreement"):
@@ -180,7 +181,19 @@ class HypothesisLayer:
     # ------------------------------------------------------------------ verification
     def agreement_masks(self, tri) -> tuple[np.ndarray, np.ndarray]:
         """``(observed, agrees)`` bool rasters for every layer cell, with the rules of the module
-        docstring (``agrees`` is only meaningful where ``observed``)."""
+        docstring (``agrees`` is only meaningful where ``observed``).
+
+        With ``grazing_guard``, a predicted-occupied cell the map shows *free* counts as observed
+        only when no unknown cell lies within ``tolerance`` cells of it: free evidence against a
+        wall needs the space behind it seen. A wall ahead seen at a grazing angle is freed along
+        its face (and, off by a fraction of a cell, along itself) before a beam hits it, while the
+        space behind it stays unknown. Measured (``python benchmarks/retired_hypotheses.py``, known
+        poses): with a 4 m lidar the guard cuts the retirements of hypotheses >= 85 % right from
+        12 to 1 (office), 3 to 1, 10 to 3, 7 to 2 (generated seeds 0-2); with the default 80 m
+        lidar it lowers the pooled predicted-occupied precision on generated offices 0-4 from 87.6
+        to 86.8 % (``pslam eval hitrate --worlds office,gen:0-4``: wrong walls next to unexplored
+        space stand longer), so it is off by default.
+        """
         tri = check_tristate(tri, "map", self.shape)
         tol = int(self.config.tolerance)
         occ = (tri == OCCUPIED).astype(np.uint8)
@@ -192,6 +205,10 @@ class HypothesisLayer:
         else:
             occ_near, pocc_near = occ.astype(bool), pocc.astype(bool)
         observed = tri >= 0
+        if self.config.grazing_guard:
+            k_unknown = np.ones((2 * tol + 1, 2 * tol + 1), np.uint8)
+            unknown_near = cv2.dilate((tri < 0).astype(np.uint8), k_unknown).astype(bool)
+            observed &= ~((self.state == OCCUPIED) & (tri == FREE) & unknown_near)
         agrees = np.where(self.state == OCCUPIED, occ_near,
                           (tri == FREE) | ((tri == OCCUPIED) & pocc_near))
         return observed, agrees

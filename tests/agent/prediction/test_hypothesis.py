@@ -91,3 +91,31 @@ def test_layer_errors():
         layer.add(np.full((5, 5), -1, np.int8), [0], [0], [2], 0.5, TF, (0, 0, 1, 1), (0, 0))
     with pytest.raises(ValueError, match="retire_agreement"):
         VerificationConfig(retire_agreement=1.5)
+
+
+def _wall_ahead(seen_behind: bool):
+    """A predicted wall (row 20, cols 5-44) and the floor before it (rows 10-19); the robot's beams
+    grazed the wall and freed its row; ``seen_behind``: the space behind it (rows 21-30) seen free too."""
+    shape = (40, 50)
+    tri = np.full(shape, -1, np.int8)
+    rows, cols = np.mgrid[20:21, 5:45]
+    layer = HypothesisLayer(shape, VerificationConfig(grazing_guard=True, min_observed=10, min_observed_class=10))
+    h = layer.add(tri, rows.ravel(), cols.ravel(), np.ones(rows.size, np.int8), 0.9, TF, (10, 0, 20, 50), (25, 20))
+    tri[10:21, 5:45] = 0                       # the face and the wall's own row freed at a grazing angle
+    if seen_behind:
+        tri[21:31, 5:45] = 0
+    return layer, h, tri
+
+
+def test_grazing_guard_keeps_a_wall_freed_along_its_face_and_retires_one_seen_through():
+    layer, h, tri = _wall_ahead(seen_behind=False)
+    layer.verify(tri)
+    assert h.status == "active" and h.n_observed == 0          # no evidence yet: the space behind is unknown
+    plain = HypothesisLayer(tri.shape, VerificationConfig(min_observed=10, min_observed_class=10))
+    h_plain = plain.add(np.full(tri.shape, -1, np.int8), h.rows, h.cols, h.states, 0.9, TF, h.window,
+                        h.source_centre)
+    plain.verify(tri)
+    assert h_plain.status == RETIRED                          # without the guard the right wall goes
+    layer, h, tri = _wall_ahead(seen_behind=True)
+    layer.verify(tri)
+    assert h.status == RETIRED                                # seen through: there is no wall
