@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pslam.cli.common import predictor_overrides, write_outputs
+from pslam.cli.common import add_overwrite_option, predictor_overrides, write_outputs, writes_out
+from pslam.experiments.engine import add_executor_options, make_executor
 
 
 def register(sub) -> None:
@@ -41,6 +42,8 @@ def register(sub) -> None:
     e.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
                    help="PredictorConfig overrides, e.g. chain=true max_targets=6 (default: the env's)")
     e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
+    add_overwrite_option(e)
+    add_executor_options(e)
     e.set_defaults(handler=run_compare_explorers)
     f = what.add_parser("filters", help="P-SLAM (S2 on) vs plain RBPF (S2 off) along a scripted route",
                         description="Pose error (ATE) and map accuracy of P-SLAM (hypotheses in the particle "
@@ -51,7 +54,9 @@ def register(sub) -> None:
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30])
     f.add_argument("--max-steps", type=int, default=1500, help="steps of the route to drive (default: 1500)")
-    f.add_argument("--out", default="out/compare-filters")
+    f.add_argument("--out", default="out/compare-filters", help="folder for results.json and table.md")
+    add_overwrite_option(f)
+    add_executor_options(f)
     f.set_defaults(handler=run_compare_filters)
 
 
@@ -63,39 +68,31 @@ def _write(out: Path, header: str, md: list[str], results) -> int:
     return 0
 
 
-def _prepare(out: str) -> None:
-    """Create ``out`` before the episodes run, so that a bad ``--out`` fails at once."""
-    from pslam.cli.common import CommandError
-
-    try:
-        Path(out).mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CommandError(f"--out {out}: {e.strerror or e}") from None
-
-
-def run_compare_explorers(args) -> int:
+@writes_out("compare explorers")                  # --out checked before the episodes
+def run_compare_explorers(args, run) -> int:
     from pslam.eval.comparison import compare_explorers
 
-    _prepare(args.out)
-    md, results = compare_explorers(args.worlds, args.seeds, particles=args.particles, max_steps=args.max_steps,
-                                    psi_trust=args.psi_trust, psi_trust_chained=args.psi_trust_chained,
-                                    predict_every=args.predict_every,
-                                    predictor=predictor_overrides(args.predictor))
+    with make_executor(args.workers, args.ray) as executor:
+        md, results = compare_explorers(args.worlds, args.seeds, particles=args.particles, max_steps=args.max_steps,
+                                        psi_trust=args.psi_trust, psi_trust_chained=args.psi_trust_chained,
+                                        predict_every=args.predict_every,
+                                        predictor=predictor_overrides(args.predictor), executor=executor)
     header = (f"`pslam compare explorers --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--psi-trust {args.psi_trust} " +
               (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") +
               (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
               f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
-    return _write(Path(args.out), header, md, results)
+    return _write(run.staging, header, md, results)
 
 
-def run_compare_filters(args) -> int:
+@writes_out("compare filters")
+def run_compare_filters(args, run) -> int:
     from pslam.eval.comparison import compare_filters
 
-    _prepare(args.out)
-    md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps)
+    with make_executor(args.workers, args.ray) as executor:
+        md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps, executor=executor)
     header = (f"`pslam compare filters --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
               f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps}` "
               f"(mean ± std over seeds; IoU of occupied cells, 1-cell tolerance, over observed cells)")
-    return _write(Path(args.out), header, md, results)
+    return _write(run.staging, header, md, results)

@@ -1,10 +1,12 @@
 """``pslam drive`` and ``pslam worlds``: run the simulator with a scripted driver and save the render."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+
+from pslam.cli.common import add_overwrite_option, output_folder
+from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
@@ -14,6 +16,7 @@ def register(sub) -> None:
     p.add_argument("world", nargs="?", default="office",
                    help="built-in world name, world YAML/JSON, ROS map YAML, or 'random' (default: office)")
     p.add_argument("--out", default="out/drive", help="output folder (default: out/drive)")
+    add_overwrite_option(p)
     p.add_argument("--steps", type=int, default=None,
                    help="control steps of 0.1 s (default: until the route ends, at most 8000; 600 for wall/random)")
     p.add_argument("--driver", choices=("route", "wall", "random"), default=None,
@@ -31,17 +34,27 @@ def register(sub) -> None:
 
 
 def run_drive(args) -> int:
+    from pslam.cli.common import CommandError
+
+    if args.steps is not None and args.steps < 1:
+        raise CommandError(f"--steps must be >= 1, got {args.steps}")
+    with output_folder(args, "drive") as run:         # --out checked before the drive
+        print(to_json(_drive(args, run.staging)))
+    return 0
+
+
+def _drive(args, out: Path) -> dict:
+    """Drive as ``args`` say; write ``drive.png``, ``drive.mp4`` and ``summary.json`` into ``out``
+    and return the summary."""
     import cv2
     from tqdm import tqdm
 
     from pslam.cli.common import CommandError
     from pslam.eval.routes import choose_route, route_follower
-    from pslam.io.atomic import write_text_atomic
+    from pslam.io.atomic import write_image_atomic, write_text_atomic
     from pslam.sim.drivers import RandomWalk, WallFollower
     from pslam.sim.slam_env import PSlamEnv
 
-    if args.steps is not None and args.steps < 1:
-        raise CommandError(f"--steps must be >= 1, got {args.steps}")
     env = PSlamEnv(args.world, config={"noise": not args.noiseless}, render_mode="rgb_array")
     obs, info = env.reset(seed=args.seed)
     angles = env.lidar.config.angles()
@@ -57,8 +70,6 @@ def run_drive(args) -> int:
         driver = (WallFollower(angles, side=args.side) if kind == "wall"
                   else RandomWalk(angles, np.random.default_rng(args.seed)))
         steps = args.steps or 600
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     video = None
     total_reward, collisions = 0.0, 0
     path_length, last = 0.0, info["pose"][:2].copy()
@@ -82,17 +93,15 @@ def run_drive(args) -> int:
     if video is not None:
         video.release()
     frame = env.render()
-    cv2.imwrite(str(out / "drive.png"), frame[:, :, ::-1])
+    write_image_atomic(out / "drive.png", np.ascontiguousarray(frame[:, :, ::-1]))
     summary = {
         "world": env.world.name, "steps": t + 1, "seed": args.seed, "driver": kind,
         "path_length_m": round(path_length, 3), "seen_area_m2": round(info["seen_area"], 3),
         "floor_area_m2": round(env.coverage.floor_area, 3), "total_reward": round(total_reward, 3),
         "collision_steps": collisions, "final_pose": [round(float(v), 4) for v in info["pose"]],
     }
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1))
-    print(json.dumps(summary))
-    print(f"wrote {out / 'drive.png'}" + (f", {out / 'drive.mp4'}" if args.video_every else ""))
-    return 0
+    write_text_atomic(out / "summary.json", to_json(summary, indent=1))
+    return summary
 
 
 def run_worlds(args) -> int:

@@ -10,8 +10,11 @@ and writes ``table.md`` and ``results.json`` (:mod:`pslam.learning.evaluation`);
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
+
+from pslam.cli.common import add_overwrite_option, output_folder
+from pslam.experiments.engine import add_executor_options, make_executor
+from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
@@ -26,9 +29,10 @@ def register(sub) -> None:
     p.add_argument("--max-steps", type=int, default=4000, help="simulator steps per episode (default: 4000)")
     p.add_argument("--explorers", nargs="*", default=["frontier", "prediction-aware"],
                    help="baselines: frontier, prediction-aware, goal-0 (default: frontier prediction-aware)")
-    p.add_argument("--workers", type=int, default=1, help="episodes run in this many processes (default: 1)")
+    add_executor_options(p)
     p.add_argument("--run", default=None, help="training run folder whose learning curve to draw")
     p.add_argument("--out", default="out/evaluate", help="output folder (default: out/evaluate)")
+    add_overwrite_option(p)
     p.set_defaults(handler=run_evaluate)
 
 
@@ -53,24 +57,20 @@ def run_evaluate(args) -> int:
         policy = Path(args.policy)
         if not policy.is_file():
             raise CommandError(f"{policy}: no such policy file")
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise CommandError(f"--out {out}: {e.strerror or e}") from None
     sources = expand_sources(args.worlds)
     settings = EvalSettings(particles=args.particles, max_sim_steps=args.max_steps)
-    results = evaluate(policy, sources, args.seeds, settings, explorers=args.explorers, workers=max(1, args.workers))
-    header = (f"`pslam evaluate {args.policy or '(shipped policy)'} --worlds {args.worlds} --seeds "
-              f"{' '.join(map(str, args.seeds))} --particles {args.particles} --max-steps {args.max_steps}` "
-              f"(mean ± std over episodes; travel = true path length; {results['_meta']['seconds']:.0f} s)")
-    table = header + "\n\n" + "\n".join(evaluation_table(results)) + "\n"
-    print(table, end="")
-    write_outputs(out, "table", table, "results", results)
-    run = Path(args.run) if args.run else (policy.parent if policy is not None and
-                                           (Path(policy).parent / "monitor").is_dir() else None)
-    if run is not None:
-        png = write_learning_curve(run, out / "learning_curve.png")
-        print(f"wrote {png}")
-    print(json.dumps({"seconds": results["_meta"]["seconds"]}))
+    train_run = Path(args.run) if args.run else (policy.parent if policy is not None and
+                                                 (Path(policy).parent / "monitor").is_dir() else None)
+    with output_folder(args, "evaluate") as out:      # --out checked before the episodes
+        with make_executor(args.workers, args.ray) as executor:
+            results = evaluate(policy, sources, args.seeds, settings, explorers=args.explorers, executor=executor)
+        header = (f"`pslam evaluate {args.policy or '(shipped policy)'} --worlds {args.worlds} --seeds "
+                  f"{' '.join(map(str, args.seeds))} --particles {args.particles} --max-steps {args.max_steps}` "
+                  f"(mean ± std over episodes; travel = true path length; {results['_meta']['seconds']:.0f} s)")
+        table = header + "\n\n" + "\n".join(evaluation_table(results)) + "\n"
+        print(table, end="")
+        write_outputs(out.staging, "table", table, "results", results)
+        if train_run is not None:
+            write_learning_curve(train_run, out.staging / "learning_curve.png")
+        print(to_json({"seconds": results["_meta"]["seconds"]}))
     return 0

@@ -6,11 +6,16 @@
     pslam predict WORLD_OR_LOG ...     structure prediction and its hit rates
     pslam eval hitrate|threshold|exactness   prediction tables
     pslam compare explorers|filters    frontier vs prediction-aware; P-SLAM vs RBPF
+    pslam sweep SPEC.yaml              a grid of cells (worlds × seeds × ...), resumable; processes or Ray
     pslam drive WORLD --out DIR        drive the robot with a scripted driver, save frames/video
     pslam worlds                       list the built-in worlds
 
-Bad input (a malformed world or log, a bad option) ends with one ``pslam: error: ...`` line and
-exit status 2, never a traceback.
+Bad input (a malformed world or log, a bad option, a size that does not fit in memory) ends with one
+``pslam: error: ...`` line and exit status 2, never a traceback: every input error is a ``ValueError``
+subclass (``WorldFileError``, ``MapFileError``, ``CarmenFormatError``, ``TumFormatError``, ...) or an
+``OSError`` naming the file, line or field. Recoverable problems in a stream (malformed or
+out-of-order log lines, invalid beams, odometry jumps) are one counted warning each, and the rest is
+processed.
 """
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ from pslam.cli.common import CommandError
 
 #: Modules that contribute subcommands through ``register(subparsers)``.
 SUBCOMMAND_MODULES = ("pslam.cli.drive_cmd", "pslam.cli.slam_cmd", "pslam.cli.predict_cmd", "pslam.cli.reproduce_cmd",
-                      "pslam.cli.compare_cmd", "pslam.cli.score_cmd", "pslam.cli.train_cmd", "pslam.cli.evaluate_cmd")
+                      "pslam.cli.compare_cmd", "pslam.cli.score_cmd", "pslam.cli.train_cmd", "pslam.cli.evaluate_cmd",
+                      "pslam.cli.train_predictor_cmd", "pslam.cli.sweep_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +59,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.handler(args) or 0)
     except (CommandError, WorldFileError, MapFileError, OSError, ValueError, GymError) as e:
         print(f"pslam: error: {e}", file=sys.stderr)
+        return 2
+    except MemoryError as e:  # the last line of defence: sizes are checked up front where they can be
+        print(f"pslam: error: out of memory{': ' + str(e) if str(e) else ''} (fewer particles, a coarser "
+              f"--resolution or a smaller world need less)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pslam: interrupted", file=sys.stderr)

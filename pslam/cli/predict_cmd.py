@@ -13,43 +13,25 @@ corrected log of the data sets (``intel``, ``freiburg-079``, ``infinite-corridor
 """
 from __future__ import annotations
 
-from dataclasses import replace
-from pathlib import Path
-
 import numpy as np
 
-from pslam.cli.common import write_outputs
+from pslam.cli.common import add_overwrite_option, write_outputs, writes_out
 from pslam.eval.sources import expand_sources, load_source
 from pslam.eval.tables import json_safe
+from pslam.experiments.engine import add_executor_options
 from pslam.io.json_out import to_json
 
 
 def _eval_config(args, log: bool, psi: float | None = None):
-    from pslam.agent.prediction.predictor import PredictorConfig
     from pslam.cli.common import CommandError, predictor_overrides
-    from pslam.eval.hitrate import EvalConfig
+    from pslam.eval.hitrate import hitrate_config
 
-    pc = PredictorConfig()
-    over = {}
-    if psi is not None:
-        over["psi_threshold"] = psi
-    elif args.psi is not None:
-        over["psi_threshold"] = args.psi
-    if args.window is not None:
-        over["window_m"] = args.window
-    if args.include_walls:
-        over["include_occupied_frontiers"] = True
-    over.update(predictor_overrides(args.predictor))
     try:
-        pc = replace(pc, **over)
+        return hitrate_config(every=args.every, psi=args.psi if psi is None else psi, window=args.window,
+                              include_walls=args.include_walls, predictor=predictor_overrides(args.predictor),
+                              phase=args.phase, log=log)
     except ValueError as e:
         raise CommandError(str(e)) from None
-    if args.every < 1:
-        raise CommandError(f"--every must be >= 1, got {args.every}")
-    offset = (0, 0) if log else (1, 1)
-    if args.phase is not None:
-        offset = (args.phase, args.phase)
-    return EvalConfig(predict_every=args.every, offset=offset, predictor=pc)
 
 
 def _common(p) -> None:
@@ -77,6 +59,7 @@ def register(sub) -> None:
                    help="world, gen:N, a data-set log name (intel, edmonton, ...) or a CARMEN log path "
                         "(default: office)")
     p.add_argument("--out", default="out/predict", help="output folder (default: out/predict)")
+    add_overwrite_option(p)
     p.add_argument("--scale", type=int, default=3, help="PNG pixels per cell (default: 3)")
     _common(p)
     p.set_defaults(handler=run_predict)
@@ -88,12 +71,15 @@ def register(sub) -> None:
     h.add_argument("--worlds", default="office,l_corridor,gen:0-4,intel", help="comma list of sources "
                    "(default: office,l_corridor,gen:0-4,intel)")
     h.add_argument("--out", default=None, help="also write table.md and metrics.json here")
+    add_overwrite_option(h)
     _common(h)
+    add_executor_options(h)
     h.set_defaults(handler=run_eval_hitrate)
     t = esub.add_parser("threshold", help="pooled hit rates for several Ψ thresholds")
     t.add_argument("--worlds", default="office,gen:0-4", help="comma list of sources (default: office,gen:0-4)")
     t.add_argument("--values", default="0.5,0.6,0.7,0.8,0.9", help="Ψ thresholds (default: 0.5,...,0.9)")
     t.add_argument("--out", default=None, help="also write threshold.md and threshold.json here")
+    add_overwrite_option(t)
     _common(t)
     t.set_defaults(handler=run_eval_threshold)
     x = esub.add_parser("exactness", help="registration vs brute-force search (Ψ and time)")
@@ -103,6 +89,7 @@ def register(sub) -> None:
     x.add_argument("--subcell", type=int, default=1, help="brute-force translation step 1/K cell (default: 1)")
     x.add_argument("--seed", type=int, default=0, help="seed of the target sampling (default: 0)")
     x.add_argument("--out", default=None, help="also write exactness.md and exactness.json here")
+    add_overwrite_option(x)
     _common(x)
     x.set_defaults(handler=run_eval_exactness)
 
@@ -123,19 +110,15 @@ def _evaluate(source: str, args, psi: float | None = None, keep_snapshots: bool 
     return res
 
 
-def run_predict(args) -> int:
-    import cv2
-
+@writes_out("predict")
+def run_predict(args, run) -> int:
     from pslam.eval.tables import table_header, table_row
     from pslam.eval.visualize import render_overlay
-    from pslam.io.atomic import atomic_path, write_text_atomic
+    from pslam.io.atomic import write_image_atomic, write_text_atomic
 
     res = _evaluate(args.source, args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    png = out / "predict.png"
-    with atomic_path(png) as tmp:
-        cv2.imwrite(str(tmp), render_overlay(res, max(1, args.scale)))
+    out = run.staging
+    write_image_atomic(out / "predict.png", render_overlay(res, max(1, args.scale)))
     table = table_header() + "\n" + table_row(res.name, res.metrics) + "\n"
     write_text_atomic(out / "hitrate.md", table)
     metrics = dict(res.metrics)
@@ -145,32 +128,40 @@ def run_predict(args) -> int:
     t = res.metrics["timing"]
     print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "
           f"1 call per {args.every} scans)")
-    print(f"wrote {png}, {out / 'hitrate.md'}, {out / 'metrics.json'}")
     return 0
 
 
-def run_eval_hitrate(args) -> int:
+@writes_out("eval hitrate")
+def run_eval_hitrate(args, run) -> int:
+    from pslam.cli.common import predictor_overrides
     from pslam.eval.tables import pooled, table_header, table_row
+    from pslam.experiments.commands import hitrate_runs
+    from pslam.experiments.engine import make_executor
 
     rows, allm = [], {}
     sources = expand_sources(args.worlds)
     gen = []
-    for src in sources:
-        res = _evaluate(src, args)
-        allm[res.name] = res.metrics
-        rows.append(table_row(res.name, res.metrics))
-        if src.startswith("gen:"):
-            gen.append(res.metrics)
+    _eval_config(args, False)                     # bad options fail before any run
+    options = {k: getattr(args, k) for k in ("every", "psi", "window", "include_walls", "phase", "route", "max_steps",
+                                             "max_scans", "stride")}
+    with make_executor(args.workers, args.ray) as executor:
+        for src, name, metrics in hitrate_runs(sources, {**options, "predictor": predictor_overrides(args.predictor)},
+                                               executor, lambda s: _evaluate(s, args)):
+            allm[name] = metrics
+            rows.append(table_row(name, metrics))
+            if src.startswith("gen:"):
+                gen.append(metrics)
     if len(gen) > 1:
         rows.append(table_row(f"generated offices pooled ({len(gen)})", pooled(gen)))
     table = table_header() + "\n" + "\n".join(rows) + "\n"
     print(table, end="")
-    if args.out:
-        write_outputs(Path(args.out), "table", table, "metrics", json_safe(allm))
+    if run:
+        write_outputs(run.staging, "table", table, "metrics", json_safe(allm))
     return 0
 
 
-def run_eval_threshold(args) -> int:
+@writes_out("eval threshold")
+def run_eval_threshold(args, run) -> int:
     from pslam.cli.common import CommandError
     from pslam.eval.tables import pooled, table_header, table_row
 
@@ -190,12 +181,13 @@ def run_eval_threshold(args) -> int:
         print(rows[-1], flush=True)
     table = (f"pooled over {', '.join(sources)}\n\n" + table_header() + "\n" + "\n".join(rows) + "\n")
     print(table, end="")
-    if args.out:
-        write_outputs(Path(args.out), "threshold", table, "threshold", json_safe(allm))
+    if run:
+        write_outputs(run.staging, "threshold", table, "threshold", json_safe(allm))
     return 0
 
 
-def run_eval_exactness(args) -> int:
+@writes_out("eval exactness")
+def run_eval_exactness(args, run) -> int:
     from tqdm import tqdm
 
     from pslam.cli.common import CommandError
@@ -224,6 +216,6 @@ def run_eval_exactness(args) -> int:
         lines.append(exactness_pooled_row(all_rows, _eval_config(args, False).predictor.psi_threshold))
     table = f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n"
     print(table, end="")
-    if args.out:
-        write_outputs(Path(args.out), "exactness", table, "exactness", json_safe(allr))
+    if run:
+        write_outputs(run.staging, "exactness", table, "exactness", json_safe(allr))
     return 0

@@ -14,6 +14,7 @@ figure), ``trajectory.png`` (true, estimated and dead-reckoned paths), ``traject
 """
 from __future__ import annotations
 
+from pslam.cli.common import add_overwrite_option, output_folder
 from pslam.eval.reproduce import EXPERIMENTS
 
 
@@ -22,6 +23,7 @@ def register(sub) -> None:
                        description=__doc__.split("\n\n")[0])
     p.add_argument("experiment", choices=sorted(EXPERIMENTS), help="which experiment")
     p.add_argument("--out", default=None, help="output folder (default: out/reproduce-EXPERIMENT)")
+    add_overwrite_option(p)
     p.add_argument("--particles", type=int, default=30, help="RBPF particles (default: 30)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     p.add_argument("--max-steps", type=int, default=None, help="step limit (default: the env's)")
@@ -45,14 +47,14 @@ def run_reproduce(args) -> int:
         raise CommandError(f"--max-steps must be >= 1, got {args.max_steps}")
     if args.video_every < 0:
         raise CommandError(f"--video-every must be >= 0, got {args.video_every}")
-    out = args.out or f"out/reproduce-{args.experiment}"
+    args.out = args.out or f"out/reproduce-{args.experiment}"
     overrides = predictor_overrides(args.predictor)
     options = ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
         ("" if not args.predictor else " --predictor " + " ".join(args.predictor))
     command = f"pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}{options}"
-    m = reproduce(args.experiment, out, particles=args.particles, seed=args.seed, max_steps=args.max_steps,
-                  lidar_range=args.lidar_range, predictor=overrides, video_every=args.video_every, command=command)
-    print("\n".join(m["table"]))
-    print(f"\nwrote {out}/: map.png trajectory.png metrics.md metrics.json trajectory_*.tum map.yaml/pgm"
-          + (" run.mp4" if m["video"] else ""))
+    with output_folder(args, "reproduce") as run:     # --out checked before the experiment
+        m = reproduce(args.experiment, run.staging, particles=args.particles, seed=args.seed,
+                      max_steps=args.max_steps, lidar_range=args.lidar_range, predictor=overrides,
+                      video_every=args.video_every, command=command)
+        print("\n".join(m["table"]) + "\n")
     return 0

@@ -9,14 +9,15 @@ constant value, a clock running backwards; a note says so); ATE = position RMSE 
 must start in the same frame), aligned ATE = the same after the best rigid 2-D alignment (Umeyama
 without scale, as evo's ``--align``); RPE = mean relative-pose error over each pose and the first later one
 ``--delta`` m of reference path away (translation m, rotation deg); see :mod:`pslam.eval.metrics`.
-Prints one JSON line.
+Prints one JSON line (strict JSON: an undefined RPE, when the associated reference poses span less
+than ``--delta`` m, is ``null`` with ``rpe_null_reason`` beside it and a note on stderr).
 """
 from __future__ import annotations
 
-import json
+import sys
 from pathlib import Path
 
-import numpy as np
+from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
@@ -54,5 +55,9 @@ def run_score(args) -> int:
     how = require_matching_reference(t, ref.timestamps, name, args.reference, args.max_dt)
     s = trajectory_scores(t, poses, ref.timestamps, ref.poses, delta=args.delta, max_dt=args.max_dt, matching=how)
     out = {"estimate": name, "kind": kind, "reference": args.reference, **s.as_dict()}
-    print(json.dumps({k: (round(v, 4) if isinstance(v, float) and np.isfinite(v) else v) for k, v in out.items()}))
+    if s.rpe_pairs == 0:  # RPE undefined, not zero: printed as null with the reason (exit status 0: ATE stands)
+        out["rpe_null_reason"] = (f"no RPE pair: the {s.pairs} associated reference poses span less than "
+                                  f"--delta {args.delta:g} m of path")
+        print(f"pslam score: note: {out['rpe_null_reason']}", file=sys.stderr)
+    print(to_json(out, digits=4))
     return 0

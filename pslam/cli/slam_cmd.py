@@ -15,12 +15,13 @@ reckoning), ``map.png`` (occupancy probability, white = free, black = occupied, 
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
+from pslam.cli.common import add_overwrite_option, output_folder
 from pslam.eval.sources import is_log
+from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
@@ -31,12 +32,18 @@ def register(sub) -> None:
                    help="CARMEN log (.log / .log.gz) or a world (built-in name, YAML/JSON file)")
     p.add_argument("--particles", type=int, default=30, help="number of particles (default: 30)")
     p.add_argument("--out", default="out/slam", help="output folder (default: out/slam)")
+    add_overwrite_option(p)
     p.add_argument("--ref", default=None, help="reference trajectory (TUM) to score a log against")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--max-scans", type=int, default=None, metavar="K",
                    help="process only the first K scans (log) or control steps (simulator)")
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution in m (default: 0.05)")
     p.add_argument("--route", default=None, help="simulator: route to drive (default: tour, or the first)")
+    p.add_argument("--backend", choices=("rbpf", "graph"), default="rbpf",
+                   help="log: 'rbpf' = the filter's final best particle (default); 'graph' = plus a "
+                        "loop-closing pose-graph back end (docs/slam.md, seed 0: infinite corridor aligned "
+                        "ATE 0.49 m instead of 6.0 m; intel 0.057 instead of 0.051 m, belgioioso 0.20 "
+                        "instead of 0.17 m; 1.1-1.4x the CPU time)")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
@@ -60,19 +67,14 @@ def run_slam(args) -> int:
         raise CommandError(f"--resolution must be > 0, got {args.resolution}")
     config = RBPFConfig(n_particles=args.particles)
     config = replace(config, grid=replace(config.grid, resolution=float(args.resolution)))
-    out = Path(args.out)
-    if is_log(args.source):
-        result = _run_log(args, config, tqdm)
-    else:
-        if args.ref:
-            raise CommandError("--ref is for logs; a simulated run is scored against the true pose")
-        result = _run_world(args, config, tqdm)
-    out.mkdir(parents=True, exist_ok=True)
-    written = write_slam_outputs(out, result)
-    m = result.get("metrics")
-    if m:
-        print(json.dumps(m.get("summary", m)))
-    print("wrote " + ", ".join(str(p) for p in written))
+    if args.ref and not is_log(args.source):
+        raise CommandError("--ref is for logs; a simulated run is scored against the true pose")
+    with output_folder(args, "slam") as run:          # --out checked before the run
+        result = (_run_log if is_log(args.source) else _run_world)(args, config, tqdm)
+        write_slam_outputs(run.staging, result)
+        m = result.get("metrics")
+        if m:
+            print(to_json(m.get("summary", m)))
     return 0
 
 
@@ -90,12 +92,13 @@ def _run_log(args, config, tqdm) -> dict:
         require_matching_reference(log.scan_timestamps(), ref.timestamps, args.source, f"--ref {args.ref}")
     bar = tqdm(total=len(log.scans), desc=f"slam {Path(args.source).name}", unit="scan")
     try:
-        r = run_log(log, config, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return)
+        r = run_log(log, config, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return,
+                    backend=args.backend)
     finally:
         bar.close()
     info, metrics = log_run_metrics(r, ref, args.source, args.seed)
     if metrics is None:
-        print(json.dumps(info))
+        print(to_json(info))
     return {"slam": r.slam, "timestamps": r.timestamps, "poses": r.poses, "online": r.online_poses,
             "odometry": r.odometry, "ref": ref, "colors": False, "metrics": metrics}
 

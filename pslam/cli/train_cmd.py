@@ -11,7 +11,8 @@ checkpoint up to ``--timesteps``.
 """
 from __future__ import annotations
 
-import json
+from pslam.cli.common import output_folder
+from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
@@ -45,7 +46,7 @@ def run_train(args) -> int:
 
     try:
         from pslam.learning.curves import write_learning_curve
-        from pslam.learning.training import TrainConfig, train
+        from pslam.learning.training import TrainConfig, check_run_folder, train
     except ImportError as e:
         raise CommandError(f"pslam train needs the rl extra (pip install -e \".[rl]\"): {e}") from None
     explore = {"slam": args.slam, "coverage_goal": 0.95}
@@ -58,11 +59,13 @@ def run_train(args) -> int:
                          checkpoint_every=args.checkpoint_every, n_steps=args.n_steps, warm_start=args.warm_start,
                          warm_start_steps=args.warm_start_steps, learning_rate=args.learning_rate,
                          ent_coef=args.ent_coef)
-    result = train(config, args.out, resume=args.resume)
-    png = write_learning_curve(result.out)
-    print(json.dumps({"out": str(result.out), "timesteps": result.timesteps, "episodes": result.episodes,
-                      "wall_s": round(result.seconds, 1), "resumed_from": result.resumed_from,
-                      "rss_start_mb": round(result.rss_start_mb, 1), "rss_end_mb": round(result.rss_end_mb, 1)}))
-    print(f"wrote {result.out / 'policy.zip'}, {png}, {result.out / 'train.json'}; "
-          f"tensorboard --logdir {result.out / 'tb'}")
+    # the run lives in its folder (checkpoints, --resume): checked up front, manifest at the end
+    with output_folder(args, "train", in_place_marker="config.json",
+                       check=lambda out: check_run_folder(config, out, args.resume)) as run:
+        result = train(config, run.staging, resume=args.resume)
+        write_learning_curve(result.out)
+        print(to_json({"out": str(result.out), "timesteps": result.timesteps, "episodes": result.episodes,
+                       "wall_s": round(result.seconds, 1), "resumed_from": result.resumed_from,
+                       "rss_start_mb": round(result.rss_start_mb, 1), "rss_end_mb": round(result.rss_end_mb, 1)}))
+    print(f"tensorboard --logdir {result.out / 'tb'}")
     return 0

@@ -94,6 +94,23 @@ def point_segment_distance(points, seg_a, seg_b) -> np.ndarray:
     return np.linalg.norm(p - closest, axis=-1)
 
 
+def segment_segment_distance(a1, a2, b1, b2) -> np.ndarray:
+    """Distances (metres) between ``(P, 2)``-``(P, 2)`` segments and ``(S, 2)``-``(S, 2)`` segments, ``(P, S)``.
+
+    Zero where two segments cross or touch; otherwise the smallest endpoint-to-segment distance.
+    """
+    a1, a2 = np.asarray(a1, float).reshape(-1, 2), np.asarray(a2, float).reshape(-1, 2)
+    b1, b2 = np.asarray(b1, float).reshape(-1, 2), np.asarray(b2, float).reshape(-1, 2)
+    d = np.minimum.reduce([point_segment_distance(a1, b1, b2), point_segment_distance(a2, b1, b2),
+                           point_segment_distance(b1, a1, a2).T, point_segment_distance(b2, a1, a2).T])
+
+    def cross(o, u, p):  # z of (u - o) x (p - o), broadcast (P, S)
+        return (u[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
+    A1, A2, B1, B2 = a1[:, None], a2[:, None], b1[None], b2[None]
+    crosses = ((cross(B1, B2, A1) * cross(B1, B2, A2) < 0) & (cross(A1, A2, B1) * cross(A1, A2, B2) < 0))
+    return np.where(crosses, 0.0, d)
+
+
 @dataclass(frozen=True)
 class GridSpec:
     """Geometry of a regular raster over the world plane.

@@ -194,14 +194,15 @@ def _explore(env, explorer: FrontierExplorer, info, limit: int, aware: bool, psi
         yield obs, reward, terminated, truncated, info
 
 
-def summarize(results: list[EpisodeResult], keys=("travel_to_85_observed_m", "travel_to_90_observed_m",
+def summarize(results: list[EpisodeResult] | list[dict], keys=("travel_to_85_observed_m", "travel_to_90_observed_m",
                                                    "steps_to_85_observed", "travel_to_85_combined_m",
                                                    "final_coverage", "ate_m", "first_prediction_hit_rate",
                                                    "hypothesis_hit_rate")) -> dict:
-    """Mean ± std over episodes for each of ``keys`` (episodes that never reached a level are
-    left out of that mean and counted in ``<key>_missing``)."""
+    """Mean ± std over episodes (:class:`EpisodeResult` objects or their :meth:`~EpisodeResult.metrics`)
+    for each of ``keys`` (episodes that never reached a level are left out of that mean and counted
+    in ``<key>_missing``)."""
     out = {}
-    ms = [r.metrics() for r in results]
+    ms = [r if isinstance(r, dict) else r.metrics() for r in results]
     for k in keys:
         vals = [m[k] for m in ms if m.get(k) is not None and not (isinstance(m[k], float) and math.isnan(m[k]))]
         out[k] = {"mean": float(np.mean(vals)) if vals else None, "std": float(np.std(vals)) if vals else None,

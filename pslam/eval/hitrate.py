@@ -39,7 +39,7 @@ registration vs brute force: :mod:`pslam.eval.exactness`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -251,7 +251,53 @@ def evaluate_run(run: RunData, config: EvalConfig | None = None, progress=None, 
     metrics["config"] = {"map_resolution": config.map_resolution, "prediction_resolution": spec.resolution,
                          "offset": list(config.offset), "predict_every": config.predict_every,
                          "window_m": config.predictor.window_m, "psi_threshold": config.predictor.psi_threshold,
+                         "method": config.predictor.method,
                          "ground_truth": "world occupancy raster" if gt_occ is not None else "final map"}
     metrics["run"] = {"name": run.name, "scans": len(run), **run.meta}
     return EvalResult(run.name, metrics, spec, tri, rec.first_pred, pred.layer.state.copy(), gt_occ, pred, run,
                       timing, snapshots)
+
+
+def hitrate_config(*, every: int = 10, psi: float | None = None, window: float | None = None,
+                   include_walls: bool = False, predictor: dict | None = None, phase: int | None = None,
+                   log: bool = False) -> EvalConfig:
+    """The :class:`EvalConfig` of ``pslam eval`` options: predictor calls every ``every`` scans,
+    ``psi`` (Ψ threshold), ``window`` (d_s, m), ``include_walls`` (occupied frontiers too) and
+    further ``predictor`` overrides on the :class:`PredictorConfig` defaults; the coarse-grid
+    ``phase`` (default 1 for a simulated world, 0 for a ``log``). ``ValueError`` for a bad value."""
+    over = {}
+    if psi is not None:
+        over["psi_threshold"] = psi
+    if window is not None:
+        over["window_m"] = window
+    if include_walls:
+        over["include_occupied_frontiers"] = True
+    over.update(predictor or {})
+    pc = replace(PredictorConfig(), **over)
+    if every < 1:
+        raise ValueError(f"--every must be >= 1, got {every}")
+    offset = (0, 0) if log else (1, 1)
+    if phase is not None:
+        offset = (phase, phase)
+    return EvalConfig(predict_every=every, offset=offset, predictor=pc)
+
+
+#: The options of one hit-rate run (a cell of ``pslam eval hitrate`` or of a ``hitrate`` sweep) and
+#: their defaults (``pslam eval``'s).
+HITRATE_CELL = {"world": "office", "every": 10, "psi": None, "window": None, "include_walls": False, "phase": None,
+                "predictor": {}, "route": None, "max_steps": 8000, "max_scans": None, "stride": 1}
+
+
+def hitrate_cell(cell: dict) -> dict:
+    """The metrics of one hit-rate run from its plain-data description (:data:`HITRATE_CELL`'s
+    keys; ``world``: any source of :func:`pslam.eval.sources.load_source`), JSON-ready (NaN: ``None``)."""
+    from pslam.eval.sources import load_source
+    from pslam.io.json_out import json_safe
+
+    c = {**HITRATE_CELL, **cell}
+    run = load_source(c["world"], max_scans=c["max_scans"], stride=c["stride"], max_steps=c["max_steps"],
+                      route=c["route"])
+    config = hitrate_config(every=c["every"], psi=c["psi"], window=c["window"], include_walls=c["include_walls"],
+                            predictor=c["predictor"], phase=c["phase"], log=run.world is None)
+    res = evaluate_run(run, config)
+    return {"name": res.name, **json_safe(res.metrics)}

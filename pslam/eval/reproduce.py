@@ -13,10 +13,11 @@ L-corridor experiment).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
+
+from pslam.io.json_out import to_json
 
 #: Output files of :func:`reproduce` (``run.mp4`` only with a video).
 OUTPUTS = ("map.png", "trajectory.png", "trajectory_est.tum", "trajectory_true.tum", "map.yaml", "map.pgm",
@@ -40,7 +41,7 @@ EXPERIMENTS = {
 def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_steps: int | None = None,
               lidar_range: float | None = None, predictor: dict | None = None, video_every: int = 3,
               command: str = "") -> dict:
-    """Run ``experiment`` (a key of :data:`EXPERIMENTS`) and write its files into ``out``.
+    """Run ``experiment`` (a key of :data:`EXPERIMENTS`) and write its files into ``out``, each atomically.
 
     ``lidar_range`` (m) replaces the simulator's lidar range; ``predictor`` holds
     ``PredictorConfig`` overrides on top of the experiment's; ``video_every``: keep every K-th
@@ -54,7 +55,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     from pslam.eval.episodes import run_exploration
     from pslam.eval.metrics import ate
     from pslam.eval.visualize import PRED_FREE, PRED_OCC, legend, map_image
-    from pslam.io.atomic import write_text_atomic
+    from pslam.io.atomic import atomic_path, write_image_atomic, write_text_atomic
     from pslam.io.rosmap import write_ros_map
     from pslam.io.tum import write_tum
 
@@ -78,7 +79,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     fig = map_image(observed, predicted, spec, scale, {"estimate": (res.trajectory_est[:, :2], (40, 90, 220))})
     fig = legend(fig, [("observed wall", (0, 0, 0)), ("free", (255, 255, 255)), ("predicted wall", PRED_OCC),
                        ("predicted free", PRED_FREE), ("estimated path", (40, 90, 220))])
-    cv2.imwrite(str(out / "map.png"), fig[:, :, ::-1])
+    write_image_atomic(out / "map.png", np.ascontiguousarray(fig[:, :, ::-1]))
     # trajectories over the true walls
     traj = map_image(np.where(truth_walls, 1, np.where(base.truth == 0, 0, -1)).astype(np.int8), None, spec, scale,
                      {"dead reckoning": (res.trajectory_odom[:, :2], (150, 150, 150)),
@@ -86,7 +87,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
                       "estimate": (res.trajectory_est[:, :2], (40, 90, 220))})
     traj = legend(traj, [("true", (40, 160, 60)), ("P-SLAM estimate", (40, 90, 220)),
                          ("dead reckoning (encoders + gyro)", (150, 150, 150))])
-    cv2.imwrite(str(out / "trajectory.png"), traj[:, :, ::-1])
+    write_image_atomic(out / "trajectory.png", np.ascontiguousarray(traj[:, :, ::-1]))
     t = np.arange(len(res.trajectory_est)) * base.sim.control_period
     write_tum(out / "trajectory_est.tum", t, res.trajectory_est)
     write_tum(out / "trajectory_true.tum", t, res.trajectory_true)
@@ -94,11 +95,14 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     write_ros_map(out / "map", fine, fine_spec)
     if res.frames:
         h, w = res.frames[0].shape[:2]
-        video = cv2.VideoWriter(str(out / "run.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                                base.metadata["render_fps"] / video_every, (w, h))   # real time
-        for f in res.frames:
-            video.write(np.ascontiguousarray(f[:, :, ::-1]))
-        video.release()
+        with atomic_path(out / "run.mp4") as tmp:
+            video = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"),
+                                    base.metadata["render_fps"] / video_every, (w, h))   # real time
+            try:
+                for f in res.frames:
+                    video.write(np.ascontiguousarray(f[:, :, ::-1]))
+            finally:
+                video.release()
 
     m = res.metrics()
     m["dead_reckoning_ate_m"] = round(ate(res.trajectory_odom, res.trajectory_true), 4)
@@ -133,7 +137,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
           f"`{command or 'pslam reproduce ' + experiment}`; explorer: {exp['explorer']}, "
           f"{res.seconds:.0f} s wall time.", "",
           "| metric | value |", "|---|---|"] + [f"| {k} | {v} |" for k, v in rows]
-    write_text_atomic(out / "metrics.json", json.dumps(m, indent=1))
+    write_text_atomic(out / "metrics.json", to_json(m, indent=1))
     write_text_atomic(out / "metrics.md", "\n".join(md) + "\n")
     m["table"] = md
     m["video"] = bool(res.frames)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pslam.agent.slam.map_memory import check_map_memory
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
 from pslam.eval.routes import choose_route, drive_route, route_follower
 
@@ -29,8 +30,47 @@ class RunResult:
         return 1000.0 * self.seconds / max(self.n_scans, 1)
 
 
+BACKENDS = ("rbpf", "graph")
+
+
+class GraphSlamView:
+    """The filter as the report code sees it (``best_map``, ``config``, ``texture`` ...), with the
+    map re-rendered from the back end's optimised poses instead of the best particle's map."""
+
+    def __init__(self, slam: RBPF, backend):
+        self._slam, self.backend = slam, backend
+        self._map = None
+
+    @property
+    def best_map(self):
+        if self._map is None:
+            self._map = self.backend.render_map()
+        return self._map
+
+    def __getattr__(self, name):
+        return getattr(self._slam, name)
+
+
+def _check_log_memory(scans, config: RBPFConfig) -> None:
+    """Refuse (:class:`~pslam.core.resources.ResourceLimitError`) a log run whose maps cannot fit
+    in memory, before it starts: the extent is the odometry's path (increments beyond
+    ``max_odometry_jump_m`` dropped, as the filter drops them) plus the grid's usable range."""
+    if not scans:
+        return
+    xy = np.array([s.pose[:2] for s in scans], np.float64).reshape(-1, 2)
+    step = np.diff(xy, axis=0)
+    jump = ~np.isfinite(step).all(1) | (np.hypot(*step.T) > config.max_odometry_jump_m)
+    step[jump] = 0.0
+    path = np.vstack([np.zeros(2), np.cumsum(step, axis=0)])
+    reach = min(config.grid.usable_range, max(float(s.max_range) for s in scans))
+    bounds = (*(path.min(0) - reach), *(path.max(0) + reach))
+    check_map_memory(bounds, config.grid.resolution, config.n_particles, "--resolution or --particles",
+                     scan_reach_m=reach)
+
+
 def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int | None = None,
-            progress=None, drop_no_return: bool = False) -> RunResult:
+            progress=None, drop_no_return: bool = False, backend: str = "rbpf",
+            backend_config=None) -> RunResult:
     """Run SLAM over the scans of a :class:`pslam.io.carmen.CarmenLog` (laser pose = robot pose:
     the filter estimates the laser's trajectory, which is what the reference TUM files hold).
 
@@ -40,9 +80,25 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
     gives maps without the fans of free space seen through windows, but on freiburg-079 it costs
     accuracy (30 particles, seeds 0-2: ATE 0.47-0.61 m instead of 0.10-0.18 m; the clearing beams
     remove people and glass reflections from the map), so the default keeps them.
+
+    ``backend``: ``"rbpf"`` (the filter alone: the final best particle's path and map) or
+    ``"graph"`` (:class:`~pslam.agent.slam.graph_backend.GraphBackend` beside the filter: loop
+    closures on submaps and a pose graph; ``poses`` are the optimised nodes, ``online_poses`` the
+    back end's estimate as it was at each scan, ``slam.best_map`` the map re-rendered from the
+    optimised poses, ``extra["backend"]`` its statistics; ``backend_config`` a
+    :class:`~pslam.agent.slam.graph_backend.BackendConfig`). See docs/slam.md for the measured
+    difference.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     scans = log.scans if max_scans is None else log.scans[:max_scans]
+    _check_log_memory(scans, config or RBPFConfig())
     slam = RBPF(config, seed=seed)
+    graph = None
+    online_graph = []
+    if backend == "graph":
+        from pslam.agent.slam.graph_backend import GraphBackend
+        graph = GraphBackend(backend_config, slam.config.grid)
     angles_cache = {}
     t0 = time.perf_counter()
     for s in scans:
@@ -54,13 +110,23 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
         if drop_no_return:
             ranges = np.where(ranges >= s.max_range, 0.0, ranges)
         slam.process(s.pose, ranges, a, s.max_range, s.timestamp)
+        if graph is not None:
+            graph.add_scan(slam, ranges, a, s.max_range, s.timestamp)
+            online_graph.append(graph.graph.poses[-1].copy())
         if progress is not None:
             progress(1)
+    if graph is not None:
+        graph.finish(slam)
     dt = time.perf_counter() - t0
-    ts, poses = slam.trajectory()
-    _, online = slam.online_trajectory()
     odo = np.array([s.pose for s in scans]).reshape(-1, 3)
-    return RunResult(slam, ts, poses, online, odo, dt, len(scans))
+    if graph is None:
+        ts, poses = slam.trajectory()
+        _, online = slam.online_trajectory()
+        return RunResult(slam, ts, poses, online, odo, dt, len(scans))
+    ts, poses = graph.trajectory()
+    online = np.array(online_graph).reshape(-1, 3)
+    return RunResult(GraphSlamView(slam, graph), ts, poses, online, odo, dt, len(scans),
+                     {"backend": graph.stats()})
 
 
 @dataclass
@@ -108,6 +174,8 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     rp = env.robot_params
     wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
     config = config or RBPFConfig()
+    check_map_memory(env.world.bounds, config.grid.resolution, config.n_particles, "--resolution or --particles",
+                     scan_reach_m=config.grid.usable_range)
     # the same agent as the exploration envs (bumper-aware odometry → RBPF), without prediction
     agent = PSlamAgent(wheel, env.lidar.config.angles(), env.lidar.config.range_max, env.control_period,
                        info["pose"], config=AgentConfig(particles=config.n_particles, rbpf=config, prediction=False),

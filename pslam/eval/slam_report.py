@@ -8,14 +8,14 @@ robot observed.
 """
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from pslam.eval.metrics import map_scores, match_poses, resample_to, trajectory_scores
-from pslam.io.atomic import write_text_atomic
+from pslam.io.atomic import write_image_atomic, write_text_atomic
+from pslam.io.json_out import to_json
 
 
 class ReferenceMismatchError(ValueError):
@@ -101,7 +101,7 @@ def _rtf(ts, seconds) -> float:
 
 
 def write_slam_outputs(out: Path, res: dict) -> list[Path]:
-    """Write a run's files into ``out`` (which must exist) and return their paths.
+    """Write a run's files into ``out`` (which must exist), each atomically, and return their paths.
 
     ``res``: ``slam`` (the filter), ``timestamps``, ``poses`` (the estimate), ``online``,
     ``odometry``, ``ref`` (a :class:`~pslam.io.tum.Trajectory` or ``None``), ``colors`` (write
@@ -124,7 +124,7 @@ def write_slam_outputs(out: Path, res: dict) -> list[Path]:
     known = tri >= 0
     img[known] = np.clip(255.0 * (1.0 - prob[known]), 0, 255).astype(np.uint8)
     img = np.ascontiguousarray(np.flipud(img))
-    cv2.imwrite(str(out / "map.png"), img)
+    write_image_atomic(out / "map.png", img)
     written.append(out / "map.png")
     yml, pgm = write_ros_map(out / "map", tri, sub)
     written += [yml, pgm]
@@ -140,15 +140,15 @@ def write_slam_outputs(out: Path, res: dict) -> list[Path]:
     if res.get("ref") is not None:
         draw(res["ref"].poses, (0, 160, 0))
     draw(res["poses"], (0, 0, 255))
-    cv2.imwrite(str(out / "trajectory.png"), rgb)
+    write_image_atomic(out / "trajectory.png", rgb)
     written.append(out / "trajectory.png")
     tex = slam.texture
     if res.get("colors") and tex is not None and tex.has_data:
         tex.fit(grid.spec)
         timg = grid.crop(tex.image(), sub)
-        cv2.imwrite(str(out / "texture.png"), np.ascontiguousarray(np.flipud(timg)[:, :, ::-1]))
+        write_image_atomic(out / "texture.png", np.ascontiguousarray(np.flipud(timg)[:, :, ::-1]))
         written.append(out / "texture.png")
     if res.get("metrics"):
-        write_text_atomic(out / "metrics.json", json.dumps(res["metrics"], indent=1))
+        write_text_atomic(out / "metrics.json", to_json(res["metrics"], indent=1))
         written.append(out / "metrics.json")
     return written

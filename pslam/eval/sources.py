@@ -69,13 +69,18 @@ def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, m
     if is_log(source):
         path = dataset_log_name(source) or Path(source)
         return carmen_run(path, max_scans=max_scans, stride=stride)
-    if source.startswith("gen:"):
-        from pslam.sim.world.office_generator import generate_office
-        try:
-            seed = int(source[4:])
-        except ValueError:
-            raise ValueError(f"bad generated-office source {source!r}: expected gen:N") from None
-        world = generate_office(seed)
-    else:
-        world = source
-    return simulate_run(world, lidar=None, max_steps=max_steps, progress=progress, route=route)
+    return simulate_run(world_of(source), lidar=None, max_steps=max_steps, progress=progress, route=route)
+
+
+def world_of(source: str):
+    """The ``world=`` argument of a world source: the generated office
+    (:func:`~pslam.sim.world.office_generator.generate_office`) for ``gen:N``, else ``source`` itself
+    (a built-in name or a world / ROS map file, loaded by the environment)."""
+    if not str(source).startswith("gen:"):
+        return source
+    from pslam.sim.world.office_generator import generate_office
+    try:
+        seed = int(source[4:])
+    except ValueError:
+        raise ValueError(f"bad generated-office source {source!r}: expected gen:N") from None
+    return generate_office(seed)

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from pslam.eval.metrics import fraction, precision_counts, prf_counts
+from pslam.io.json_out import json_safe as _json_safe
 
 
 def _f(v, pct=True) -> str:
@@ -74,17 +73,5 @@ def table_row(name: str, m: dict) -> str:
 
 
 def json_safe(o):
-    """A copy of ``o`` that ``json.dumps`` writes as strict JSON: NaN and ±inf become ``None``,
-    numpy scalars and arrays Python numbers and lists, floats rounded to 6 digits."""
-    if isinstance(o, dict):
-        return {str(k): json_safe(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [json_safe(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        v = float(o)
-        return None if math.isnan(v) or math.isinf(v) else round(v, 6)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.ndarray):
-        return json_safe(o.tolist())
-    return o
+    """:func:`pslam.io.json_out.json_safe` with floats rounded to 6 digits (NaN / ±inf → ``None``)."""
+    return _json_safe(o, digits=6)

@@ -2,7 +2,8 @@
 
 Each writer goes to a new temporary file beside the target (same folder, so the same file
 system) and ``os.replace`` puts it in place; an exception or interrupt removes the temporary file
-and leaves the target untouched.
+and leaves the target untouched. Temporary names start with ``.`` and hold ``.tmp``
+(:func:`is_temporary`), so that a folder listing can leave out the debris of a killed process.
 """
 from __future__ import annotations
 
@@ -12,13 +13,20 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+_TMP = ".tmp"
+
+
+def is_temporary(name: str) -> bool:
+    """Whether the file name ``name`` is one of :func:`atomic_path`'s temporary names."""
+    return name.startswith(".") and _TMP in name
+
 
 @contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix, so that writers choosing a format by
     suffix, such as ``cv2.imwrite``, still do); on success it replaces ``path``."""
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{_TMP}{path.suffix}")
     try:
         yield tmp
         os.replace(tmp, path)
@@ -32,4 +40,15 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         with open(tmp, "x", encoding="utf-8") as f:
             f.write(text)
+    return Path(path)
+
+
+def write_image_atomic(path: str | Path, image) -> Path:
+    """Write ``image`` (an array ``cv2.imwrite`` takes: grey, BGR or BGRA) to ``path`` atomically,
+    in the format of its suffix; raises ``OSError`` when OpenCV cannot encode it. Returns ``path``."""
+    import cv2
+
+    with atomic_path(path) as tmp:
+        if not cv2.imwrite(str(tmp), image):
+            raise OSError(f"could not write {path}")
     return Path(path)

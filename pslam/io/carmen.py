@@ -23,18 +23,28 @@ rem_1..rem_m ipc_timestamp host logger_timestamp``
 Timestamps are the *logger* timestamp (the last field), which is what the reference TUM files of
 ``shared/datasets`` use. Lines that cannot be parsed (truncated, non-numeric, wrong field count) are
 counted and reported once through :func:`warnings.warn` with their line numbers; every other line is
-still used.
+still used. Two more stream problems are each one counted :class:`CarmenLogWarning`, and handled:
 
-Scans stay in file order, whatever their time stamps say: ``belgioioso`` carries one constant time
-stamp on every message and ``infinite-corridor``'s clock runs *backwards* over the whole log
-(-0.45, -0.91, -1.34, ... s); sorting by time stamp would reverse that log.
-:func:`pslam.eval.metrics.match_poses` matches such logs to a reference by order.
+* **Invalid ranges**: a negative reading becomes 0 (invalid, as a dropout: range consumers ignore
+  readings below their minimum range); a scan with no positive reading at all (an all-zero scan)
+  is kept for its pose, with no measurement.
+* **Scans out of time order** (stamped earlier than a scan before them; the intel log has 4): when
+  the log's clock is usable (more than half of the consecutive scans have increasing stamps) the
+  scans are sorted stably by timestamp, so that a trajectory written from them never runs
+  backwards. A log without a usable clock keeps file order, silently: ``belgioioso`` carries one
+  constant time stamp on every message, ``infinite-corridor``'s runs backwards (-0.45, -0.91,
+  -1.34, -1.82 s) and then stays constant; sorting would reverse its start.
+  :func:`pslam.eval.metrics.match_poses` matches such logs to a reference by order.
+
+A file that is not a CARMEN log at all (binary data, a corrupt gzip stream) or holds no usable
+scan raises :class:`CarmenFormatError` naming the file.
 """
 from __future__ import annotations
 
 import gzip
 import math
 import warnings
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,7 +71,8 @@ class LaserScan:
     """One laser scan.
 
     ``pose`` is the laser's pose in the odometry frame (``x, y, theta``), ``odom_pose`` the robot's
-    odometry pose at the same time. ``ranges`` are metres; values ``>= max_range`` mean no return.
+    odometry pose at the same time. ``ranges`` are metres; values ``>= max_range`` mean no return,
+    0 an invalid reading (a negative value in the file).
     Beam ``i`` points at ``angle_min + i * angle_increment`` (radians, CCW from the laser heading).
     """
 
@@ -103,6 +114,10 @@ class CarmenLog:
     odometry: list[OdomReading] = field(default_factory=list)
     params: dict[str, str] = field(default_factory=dict)
     malformed: list[tuple[int, str]] = field(default_factory=list)
+    #: negative readings set to 0 (invalid), scans with no positive reading, scans found out of time order
+    n_negative_ranges: int = 0
+    n_empty_scans: int = 0
+    n_out_of_order: int = 0
 
     def scan_timestamps(self) -> np.ndarray:
         return np.array([s.timestamp for s in self.scans], np.float64)
@@ -179,12 +194,25 @@ def _parse_new_laser(t, kind):
     return LaserScan(ts[1], ranges, start, res, maxr, lp, rp, kind, remissions=rem)
 
 
+#: Exceptions of a damaged gzip stream (bad header or CRC, truncated, corrupt deflate data).
+GZIP_ERRORS = (OSError, EOFError, zlib.error)
+
+
 def _open_text(path: Path):
+    """The log as text lines; :class:`CarmenFormatError` if its start is binary (NUL bytes, which
+    no text log holds) or a gzip stream that cannot be decompressed."""
     with open(path, "rb") as f:
         magic = f.read(2)
-    if magic == b"\x1f\x8b":
-        return gzip.open(path, "rt", errors="replace")
-    return open(path, errors="replace")
+    opener = gzip.open if magic == b"\x1f\x8b" else open
+    try:
+        with opener(path, "rb") as f:
+            head = f.read(65536)
+    except GZIP_ERRORS as e:
+        raise CarmenFormatError(f"{path}: not a readable gzip file: {e}") from None
+    nul = head.find(b"\0")
+    if nul >= 0:
+        raise CarmenFormatError(f"{path}: binary data (a NUL byte at offset {nul}): not a CARMEN text log")
+    return opener(path, "rt", errors="replace")
 
 
 def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None,
@@ -238,16 +266,21 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
                     continue
                 if max_scans is not None and len(log.scans) >= max_scans:
                     break
-    except (OSError, EOFError, gzip.BadGzipFile) as e:
+    except GZIP_ERRORS as e:
         if not log.scans:
             raise CarmenFormatError(f"{path}: cannot read: {e}") from None
         log.malformed.append((-1, f"read error after {len(log.scans)} scans: {e}"))
     if not log.scans:
-        raise CarmenFormatError(f"{path}: no laser messages (FLASER/ROBOTLASER1/RAWLASER) found")
+        bad = [m for m in log.malformed if m[1].split(":")[0] in LASER_MESSAGES]
+        why = "no laser messages (FLASER/ROBOTLASER1/RAWLASER) " + (
+            f"that parse: all {len(bad)} are malformed (first: line {bad[0][0]}: {bad[0][1]})" if bad else "found")
+        raise CarmenFormatError(f"{path}: no usable scan: {why}")
     if max_range is not None:
         for s in log.scans:
             s.max_range = float(max_range)
     _fill_missing_poses(log)
+    _check_ranges(log)
+    _sort_by_time(log)
     if log.malformed:
         nums = [str(n) for n, _ in log.malformed]
         shown = ", ".join(nums[:20]) + (", ..." if len(nums) > 20 else "")
@@ -255,6 +288,44 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
                       f"(first: line {log.malformed[0][0]}: {log.malformed[0][1]})",
                       CarmenLogWarning, stacklevel=2)
     return log
+
+
+def _check_ranges(log: CarmenLog) -> None:
+    """Negative readings → 0 (invalid); count them and the scans left without a positive reading
+    (one warning each); :class:`CarmenFormatError` when no scan has one."""
+    empty_lines = []
+    for s in log.scans:
+        neg = s.ranges < 0
+        if neg.any():
+            log.n_negative_ranges += int(neg.sum())
+            s.ranges[neg] = 0.0
+        if not (s.ranges > 0).any():
+            empty_lines.append(s.line)
+    log.n_empty_scans = len(empty_lines)
+    if log.n_empty_scans == len(log.scans):
+        raise CarmenFormatError(f"{log.path}: no usable scan: none of the {len(log.scans)} scans has a positive range")
+    if log.n_negative_ranges:
+        warnings.warn(f"{log.path}: {log.n_negative_ranges} negative range reading(s) treated as invalid (0)",
+                      CarmenLogWarning, stacklevel=3)
+    if empty_lines:
+        warnings.warn(f"{log.path}: {len(empty_lines)} scan(s) without any positive range (first: line "
+                      f"{empty_lines[0]}) kept for their pose, with no measurement", CarmenLogWarning, stacklevel=3)
+
+
+def _sort_by_time(log: CarmenLog) -> None:
+    """Sort the scans stably by timestamp when some are out of order (one counted warning), if the
+    clock is usable (more than half of the consecutive stamps increase); else keep file order, silently."""
+    t = log.scan_timestamps()
+    late = t < np.maximum.accumulate(t)          # stamped earlier than a scan before it
+    if not late.any() or np.count_nonzero(np.diff(t) > 0) <= (len(t) - 1) / 2:
+        return
+    log.n_out_of_order = int(late.sum())
+    k = int(np.argmax(late))
+    first, before = log.scans[k], float(t[:k].max())
+    log.scans = [log.scans[i] for i in np.argsort(t, kind="stable")]
+    warnings.warn(f"{log.path}: {log.n_out_of_order} scan(s) out of time order (first: line {first.line}, "
+                  f"t = {first.timestamp:.6f} after t = {before:.6f}); scans sorted by timestamp",
+                  CarmenLogWarning, stacklevel=3)
 
 
 def _fill_missing_poses(log: CarmenLog) -> None:

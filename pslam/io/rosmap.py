@@ -17,7 +17,8 @@ import cv2
 import numpy as np
 
 from pslam.core.geometry import GridSpec
-from pslam.io.atomic import atomic_path, write_text_atomic
+from pslam.io.atomic import write_image_atomic, write_text_atomic
+from pslam.io.strict_parse import load_yaml_strict, read_text_strict
 
 #: Trinary pixel values written by ROS map_saver.
 PIXEL_OCCUPIED, PIXEL_FREE, PIXEL_UNKNOWN = 0, 254, 205
@@ -46,12 +47,14 @@ class RosMap:
 
 def read_ros_map(yaml_path: str | Path) -> RosMap:
     """Read a map_server YAML and its image. Raises :class:`MapFileError` naming the file/field."""
-    import yaml
-
     yaml_path = Path(yaml_path)
     try:
-        meta = yaml.safe_load(yaml_path.read_text())
-    except Exception as e:
+        text = read_text_strict(yaml_path)
+    except (OSError, ValueError) as e:
+        raise MapFileError(str(e) if isinstance(e, ValueError) else f"{yaml_path}: cannot read: {e}") from None
+    try:
+        meta = load_yaml_strict(text)
+    except ValueError as e:
         raise MapFileError(f"{yaml_path}: not valid YAML: {e}") from None
     if not isinstance(meta, dict):
         raise MapFileError(f"{yaml_path}: expected a mapping with image, resolution, origin")
@@ -70,9 +73,15 @@ def read_ros_map(yaml_path: str | Path) -> RosMap:
         raise MapFileError(f"{yaml_path}: origin: expected [x, y, yaw], got {meta['origin']!r}")
     if abs(origin[2]) > 1e-9:
         raise MapFileError(f"{yaml_path}: origin: a rotated map (yaw {origin[2]}) is not supported")
-    occ_t = float(meta.get("occupied_thresh", 0.65))
-    free_t = float(meta.get("free_thresh", 0.196))
-    negate = int(meta.get("negate", 0))
+    occ_t = _fraction(meta, "occupied_thresh", 0.65, yaml_path)
+    free_t = _fraction(meta, "free_thresh", 0.196, yaml_path)
+    if free_t > occ_t:
+        raise MapFileError(f"{yaml_path}: free_thresh: {free_t:g} is above occupied_thresh {occ_t:g}")
+    negate = meta.get("negate", 0)
+    if negate not in (0, 1) or isinstance(negate, float):
+        raise MapFileError(f"{yaml_path}: negate: expected 0 or 1, got {negate!r}")
+    if not isinstance(meta["image"], str) or not meta["image"]:
+        raise MapFileError(f"{yaml_path}: image: expected a file name, got {meta['image']!r}")
     image_path = Path(meta["image"])
     if not image_path.is_absolute():
         image_path = yaml_path.parent / image_path
@@ -86,6 +95,14 @@ def read_ros_map(yaml_path: str | Path) -> RosMap:
     state[prob < free_t] = 0
     spec = GridSpec(res, origin[0], origin[1], img.shape[1], img.shape[0])
     return RosMap(state, prob, spec, yaml_path, image_path)
+
+
+def _fraction(meta: dict, key: str, default: float, yaml_path: Path) -> float:
+    """``meta[key]`` as a probability in [0, 1]; :class:`MapFileError` naming the field otherwise."""
+    v = meta.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
+        raise MapFileError(f"{yaml_path}: {key}: expected a number in [0, 1], got {v!r}")
+    return float(v)
 
 
 def write_ros_map(path: str | Path, state: np.ndarray, spec: GridSpec) -> tuple[Path, Path]:
@@ -105,9 +122,7 @@ def write_ros_map(path: str | Path, state: np.ndarray, spec: GridSpec) -> tuple[
     pgm = path.with_suffix(".pgm")
     yml = path.with_suffix(".yaml")
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(pgm) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(np.flipud(img))):
-            raise OSError(f"could not write {pgm}")
+    write_image_atomic(pgm, np.ascontiguousarray(np.flipud(img)))
     write_text_atomic(
         yml,
         f"image: {pgm.name}\nmode: trinary\nresolution: {spec.resolution:g}\n"

@@ -2,10 +2,12 @@
 
 pslam trajectories are planar: ``z = 0`` and the quaternion is a pure rotation about z
 (``qz = sin(theta/2)``, ``qw = cos(theta/2)``). Reading accepts any unit quaternion and keeps its
-yaw. Lines that are empty or start with ``#`` are ignored.
+yaw (a nearly unit one is normalised with a warning, a zero or clearly non-unit one is an error
+naming the line: see :func:`read_tum`). Lines that are empty or start with ``#`` are ignored.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,9 +15,18 @@ import numpy as np
 
 from pslam.io.atomic import write_text_atomic
 
+#: A quaternion whose norm is within this of 1 is used as it is (rounding of 5 or more printed digits).
+QUAT_SILENT = 1e-5
+#: Within this of 1 a quaternion is normalised with a warning; farther off it is an error.
+QUAT_TOLERANCE = 1e-3
+
 
 class TumFormatError(ValueError):
     """A TUM file is malformed; the message names the file and line."""
+
+
+class TumWarning(UserWarning):
+    """Some poses of a TUM file needed a repair (quaternions normalised)."""
 
 
 @dataclass
@@ -42,13 +53,26 @@ def yaw_from_quaternion(qx, qy, qz, qw):
 
 
 def read_tum(path: str | Path) -> Trajectory:
-    """Read a TUM trajectory; raises :class:`TumFormatError` naming the first bad line."""
+    """Read a TUM trajectory; raises :class:`TumFormatError` naming the first bad line.
+
+    Quaternions: within :data:`QUAT_SILENT` of unit length they are used as they are (printed
+    digits); within :data:`QUAT_TOLERANCE` they are normalised, with one :class:`TumWarning` counting
+    them; a zero or farther-off quaternion is an error naming its line (it is no rotation, and a
+    yaw read from it would be arbitrary). A binary or non-UTF-8 file is an error naming the file.
+    """
     path = Path(path)
     ts, poses = [], []
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except OSError as e:
         raise TumFormatError(f"{path}: cannot read: {e.strerror or e}") from None
+    try:
+        if b"\0" in data[:65536]:
+            raise UnicodeError("NUL byte")
+        text = data.decode("utf-8")
+    except UnicodeError:
+        raise TumFormatError(f"{path}: binary data, not a TUM text file") from None
+    renormalised = []
     for lineno, line in enumerate(text.splitlines(), 1):
         s = line.strip()
         if not s or s.startswith("#"):
@@ -63,10 +87,22 @@ def read_tum(path: str | Path) -> Trajectory:
             raise TumFormatError(f"{path}:{lineno}: non-numeric field in {s!r}") from None
         if not all(np.isfinite(v)):
             raise TumFormatError(f"{path}:{lineno}: non-finite value in {s!r}")
+        q = np.array(v[4:8])
+        norm = float(np.linalg.norm(q))
+        if norm == 0.0:
+            raise TumFormatError(f"{path}:{lineno}: zero quaternion (qx qy qz qw all 0): no rotation")
+        if abs(norm - 1.0) > QUAT_TOLERANCE:
+            raise TumFormatError(f"{path}:{lineno}: quaternion (qx qy qz qw) has norm {norm:.6g}, not a rotation "
+                                 f"(a unit quaternion within {QUAT_TOLERANCE:g} is expected)")
+        if abs(norm - 1.0) > QUAT_SILENT:
+            renormalised.append(lineno)
         ts.append(v[0])
-        poses.append((v[1], v[2], float(yaw_from_quaternion(*v[4:8]))))
+        poses.append((v[1], v[2], float(yaw_from_quaternion(*(q / norm)))))
     if not ts:
         raise TumFormatError(f"{path}: no poses")
+    if renormalised:
+        warnings.warn(f"{path}: {len(renormalised)} quaternion(s) off unit length by more than {QUAT_SILENT:g} "
+                      f"normalised (first: line {renormalised[0]})", TumWarning, stacklevel=2)
     return Trajectory(np.array(ts), np.array(poses))
 
 

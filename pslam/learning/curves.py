@@ -3,11 +3,12 @@ as a PNG (OpenCV only, no plotting library)."""
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from pslam.io.json_out import to_json
 
 
 def read_monitor(folder) -> np.ndarray:
@@ -71,7 +72,7 @@ def plot_curve(x: np.ndarray, y: np.ndarray, title: str, xlabel: str, ylabel: st
 def write_learning_curve(run_dir, out_png=None, window: int = 20) -> Path:
     """Draw the learning curve of the training run in ``run_dir`` (``monitor/``) into ``out_png``
     (default ``run_dir/learning_curve.png``); also writes the points as ``learning_curve.json``."""
-    from pslam.io.atomic import atomic_path, write_text_atomic
+    from pslam.io.atomic import write_image_atomic, write_text_atomic
 
     run_dir = Path(run_dir)
     eps = read_monitor(run_dir / "monitor")
@@ -79,9 +80,7 @@ def write_learning_curve(run_dir, out_png=None, window: int = 20) -> Path:
     img = plot_curve(x, y, f"{run_dir.name}: mean episode return (last {window} episodes)",
                      "environment steps (policy decisions)", "return")
     out_png = Path(out_png or run_dir / "learning_curve.png")
-    with atomic_path(out_png) as tmp:
-        if not cv2.imwrite(str(tmp), img):
-            raise OSError(f"could not write {out_png}")
+    write_image_atomic(out_png, img)
     write_text_atomic(out_png.with_suffix(".json"),
-                      json.dumps({"steps": x.tolist(), "mean_return": y.tolist(), "window": window}))
+                      to_json({"steps": x.tolist(), "mean_return": y.tolist(), "window": window}))
     return out_png

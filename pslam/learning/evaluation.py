@@ -47,14 +47,11 @@ class EvalSettings:
 
 
 def world_arg(source: str):
-    """The ``world=`` argument for a source: a generated office for ``gen:N``, else the name/path."""
-    if source.startswith("gen:"):
-        from pslam.sim.world.office_generator import generate_office
-        try:
-            return generate_office(int(source[4:]))
-        except ValueError:
-            raise ValueError(f"bad generated-office source {source!r}: expected gen:N") from None
-    return source
+    """The ``world=`` argument for a source: a generated office for ``gen:N``, else the name/path
+    (:func:`pslam.eval.sources.world_of`)."""
+    from pslam.eval.sources import world_of
+
+    return world_of(source)
 
 
 def _policy_steps(goal_env, model, obs, deterministic: bool = True):
@@ -112,35 +109,48 @@ def load_policy(path: str):
     return MaskablePPO.load(path, device="cpu")
 
 
-def _episode(policy_path, source: str, seed: int, name: str, settings: EvalSettings, progress: bool) -> dict:
-    """The metrics of one episode of ``name`` on ``source`` with ``seed`` (one evaluation cell)."""
+def episode_metrics(cell: dict) -> dict:
+    """The metrics of one evaluation episode from its plain-data description (one cell of
+    :func:`evaluate` or of an ``evaluate`` sweep): ``policy`` (path of the MaskablePPO, for
+    ``explorer="policy"``), ``world`` (a source), ``seed``, ``explorer`` (``policy`` or one of
+    :data:`BASELINES`), ``particles``, ``max_steps``, ``env`` (further explore-env config),
+    ``progress`` (a step bar)."""
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
     from pslam.eval.episodes import run_exploration
 
-    world = world_arg(source)
+    settings = EvalSettings(particles=cell["particles"], max_sim_steps=cell["max_steps"],
+                            explore=dict(cell.get("env") or {}))
+    name, seed, progress = cell["explorer"], cell["seed"], bool(cell.get("progress"))
+    world = world_arg(cell["world"])
     if name in ("policy", "goal-0"):
-        model = load_policy(str(policy_path)) if name == "policy" else None
+        model = load_policy(str(cell["policy"])) if name == "policy" else None
         env = gym.make("PSlam/Office-ExploreGoal-v0", world=world,
                        config={"explore": settings.explore_config(), "max_sim_steps": settings.max_sim_steps},
                        max_episode_steps=settings.max_sim_steps)
-        res = policy_episode(env, model, seed, progress, name)
+        try:
+            res = policy_episode(env, model, seed, progress, name)
+        finally:
+            env.close()
     else:
         env = gym.make("PSlam/Office-Explore-v0", world=world, config=settings.explore_config(),
                        max_episode_steps=settings.max_sim_steps)
-        res = run_exploration(env, name, seed=seed, max_steps=settings.max_sim_steps, progress=progress)
-    env.close()
+        try:
+            res = run_exploration(env, name, seed=seed, max_steps=settings.max_sim_steps, progress=progress)
+        finally:
+            env.close()
     return res.metrics()
 
 
 def evaluate(policy_path, sources: list[str], seeds: list[int], settings: EvalSettings | None = None,
-             explorers=BASELINES[:2], progress: bool = True, workers: int = 1) -> dict:
+             explorers=BASELINES[:2], progress: bool = True, executor=None) -> dict:
     """Episodes of the policy at ``policy_path`` (None: none) and of ``explorers`` on every source ×
     seed; ``{source: {explorer: [episode metrics]}}`` plus ``"_meta"`` (settings, seconds).
 
-    ``workers`` > 1 runs the episodes in that many processes; every episode is seeded on its own,
-    so the results are those of a serial run."""
+    ``executor``: where the episodes run (:mod:`pslam.experiments.engine`: local processes, Ray;
+    default: one after the other here); every episode is seeded on its own, so the results are
+    those of a serial run."""
     settings = settings or EvalSettings()
     unknown = [e for e in explorers if e not in BASELINES]
     if unknown:
@@ -149,24 +159,23 @@ def evaluate(policy_path, sources: list[str], seeds: list[int], settings: EvalSe
     if bad:                                                          # before any episode runs
         raise ValueError(f"bad generated-office source(s) {', '.join(bad)}: expected gen:N")
     names = (["policy"] if policy_path is not None else []) + list(explorers)
-    cells = [(source, seed, name) for source in sources for seed in seeds for name in names]
+    parallel = executor is not None and executor.parallel
+    cells = [{"policy": None if policy_path is None else str(policy_path), "world": source, "seed": seed,
+              "explorer": name, "particles": settings.particles, "max_steps": settings.max_sim_steps,
+              "env": dict(settings.explore), "progress": progress and not parallel}
+             for source in sources for seed in seeds for name in names]
     t0 = time.perf_counter()
-    if workers > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        from tqdm import tqdm
-        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_episode, policy_path, s, k, n, settings, False) for s, k, n in cells]
-            metrics = [f.result() for f in tqdm(futures, desc="evaluate", unit="episode", disable=not progress)]
+    if executor is None:
+        metrics = [episode_metrics(c) for c in cells]
     else:
-        metrics = [_episode(policy_path, s, k, n, settings, progress) for s, k, n in cells]
+        metrics = executor.map(episode_metrics, cells, progress="evaluate" if progress else None)
     out: dict = {}
-    for (source, _, name), m in zip(cells, metrics):
-        out.setdefault(source, {n: [] for n in names})[name].append(m)
+    for cell, m in zip(cells, metrics):
+        out.setdefault(cell["world"], {n: [] for n in names})[cell["explorer"]].append(m)
     out["_meta"] = {"policy": None if policy_path is None else str(policy_path), "sources": sources,
                     "seeds": list(seeds), "particles": settings.particles, "max_sim_steps": settings.max_sim_steps,
-                    "explorers": names, "seconds": round(time.perf_counter() - t0, 1), "workers": workers}
+                    "explorers": names, "seconds": round(time.perf_counter() - t0, 1),
+                    "workers": executor.workers if executor is not None else 1}
     return out
 
 

@@ -29,6 +29,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from pslam.io import json_out
 from pslam.io.atomic import atomic_path, write_text_atomic
 
 #: Generator seeds of the training floors, [lo, hi): never the evaluation seeds (< 1000).
@@ -96,7 +97,7 @@ class TrainConfig:
         object.__setattr__(self, "train_seeds", (int(lo), int(hi)))
 
     def to_json(self) -> str:
-        return json.dumps(asdict(self), indent=1, sort_keys=True)
+        return json_out.to_json(asdict(self), indent=1, sort_keys=True)
 
 
 @dataclass
@@ -114,7 +115,7 @@ class TrainResult:
 
 def env_config_for_training(config: TrainConfig) -> dict:
     """The env ``config`` with the training generator seeds set on the simulator."""
-    env_config = json.loads(json.dumps(config.env_config))         # deep copy, JSON types only
+    env_config = json.loads(json_out.to_json(config.env_config))         # deep copy, JSON types only
     if "Random" in config.env_id:
         explore = env_config.setdefault("explore", {})
         sim = explore.setdefault("sim", {})
@@ -319,14 +320,10 @@ def build_vec_env(config: TrainConfig, out: Path, seed: int, append: bool = Fals
     return vec
 
 
-def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = True) -> TrainResult:
-    """Train (or, with ``resume``, continue) a MaskablePPO goal-selection policy into ``out``.
-
-    Raises ``ValueError`` when ``out`` holds another run's config, or a finished run and no
-    ``resume`` / a larger ``total_timesteps``, or when ``resume`` finds no checkpoint.
-    """
-    from sb3_contrib import MaskablePPO
-
+def check_run_folder(config: TrainConfig, out, resume: bool) -> None:
+    """The checks :func:`train` starts with, changing nothing (``pslam train`` runs them before
+    it touches ``out``): ``ValueError`` when ``out`` holds another run's config, or a run and no
+    ``resume``, or no run (no ``config.json``) and ``resume``."""
     out = Path(out)
     cfg_file = out / "config.json"
     if cfg_file.exists():
@@ -340,6 +337,19 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
             raise ValueError(f"{out}: holds a run already; --resume continues it, or use a new --out")
     elif resume:
         raise ValueError(f"{out}: no run to resume (no config.json)")
+
+
+def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = True) -> TrainResult:
+    """Train (or, with ``resume``, continue) a MaskablePPO goal-selection policy into ``out``.
+
+    Raises ``ValueError`` when ``out`` holds another run's config, or a finished run and no
+    ``resume`` / a larger ``total_timesteps``, or when ``resume`` finds no checkpoint.
+    """
+    from sb3_contrib import MaskablePPO
+
+    out = Path(out)
+    check_run_folder(config, out, resume)
+    cfg_file = out / "config.json"
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(cfg_file, config.to_json())
 
@@ -368,7 +378,7 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
     try:
         if config.warm_start and not ckpt:
             cloned = warm_start(model, vec, config, progress)
-            write_text_atomic(out / "warm_start.json", json.dumps(cloned, indent=1))
+            write_text_atomic(out / "warm_start.json", json_out.to_json(cloned, indent=1))
         if remaining > 0:
             model.learn(remaining, callback=_callbacks(out, config, config.total_timesteps, progress),
                         reset_num_timesteps=not ckpt, tb_log_name="run")
@@ -386,7 +396,7 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
     history = json.loads(log.read_text())["sessions"] if log.exists() else []
     history.append({"timesteps": result.timesteps, "seconds": round(seconds, 1), "resumed_from": result.resumed_from,
                     "rss_start_mb": round(rss_start, 1), "rss_end_mb": round(rss_end, 1)})
-    write_text_atomic(log, json.dumps({"timesteps": result.timesteps, "episodes": episodes,
+    write_text_atomic(log, json_out.to_json({"timesteps": result.timesteps, "episodes": episodes,
                                        "seconds_total": round(sum(h["seconds"] for h in history), 1),
                                        "sessions": history}, indent=1))
     return result

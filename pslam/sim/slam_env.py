@@ -1,7 +1,6 @@
 """The base simulation environment: a Pioneer-3DX-like robot with encoders, gyro and lidar."""
 from __future__ import annotations
 
-import copy
 import math
 from typing import Any
 
@@ -10,8 +9,10 @@ import numpy as np
 from gymnasium import spaces
 
 from pslam.core.geometry import Pose2D
+from pslam.core.resources import require_memory
 from pslam.sim.coverage import CoverageMap
 from pslam.sim.lidar import Lidar, LidarConfig, RayCaster
+from pslam.sim.options import dataclass_from, merge_config, require_positive
 from pslam.sim.render import TopDownRenderer
 from pslam.sim.robot import DiffDriveRobot, RobotParams, build_space
 from pslam.sim.sensors import EncoderParams, Gyro, GyroParams, WheelEncoders
@@ -39,19 +40,6 @@ DEFAULT_CONFIG: dict[str, Any] = {
 GYRO_BOUND = 20.0  # rad/s, observation-space bound of the gyro samples (measured values are clipped)
 
 
-def merge_config(base: dict, override: dict | None, where: str = "config") -> dict:
-    """Deep-merge ``override`` into a copy of ``base``; unknown keys raise a ``ValueError``."""
-    out = copy.deepcopy(base)
-    for key, value in (override or {}).items():
-        if key not in base:
-            raise ValueError(f"{where}.{key}: unknown option (known: {', '.join(sorted(base))})")
-        if isinstance(base[key], dict) and base[key] and isinstance(value, dict):
-            out[key] = merge_config(base[key], value, f"{where}.{key}")
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
 def _seed_range(value) -> tuple[int, int] | None:
     """``config.generator_seeds``: ``None`` or ``[lo, hi)`` with integers 0 <= lo < hi."""
     if value is None:
@@ -64,15 +52,6 @@ def _seed_range(value) -> tuple[int, int] | None:
     if not ok:
         raise ValueError(f"config.generator_seeds: expected [lo, hi) with integers 0 <= lo < hi, got {value!r}")
     return lo, hi
-
-
-def _dataclass_from(cls, overrides: dict, where: str):
-    try:
-        return cls(**overrides)
-    except (TypeError, ValueError) as e:
-        msg = str(e)
-        prefix = f"{where}."
-        raise ValueError(f"config.{msg}" if msg.startswith(prefix) else f"config.{where}: {msg}") from None
 
 
 class PSlamEnv(gym.Env):
@@ -130,7 +109,9 @@ class PSlamEnv(gym.Env):
     ## Arguments
     ``world``: built-in name (``office``, ``l_corridor``), a world/ROS-map YAML path, a
     :class:`World`, or ``"random"``. ``config``: overrides of :data:`DEFAULT_CONFIG` (nested dicts
-    merge; the merged dictionary is ``env.unwrapped.config``). ``render_mode``: ``"rgb_array"`` or None.
+    merge, each value checked against its default's type by :mod:`pslam.sim.options`: no string
+    for a bool, finite numbers, sections as mappings; the merged dictionary is
+    ``env.unwrapped.config``). ``render_mode``: ``"rgb_array"`` or None.
 
     ## Version History
     * v0: initial release.
@@ -144,25 +125,24 @@ class PSlamEnv(gym.Env):
         config = merge_config(DEFAULT_CONFIG, config)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: {render_mode!r} is not one of {self.metadata['render_modes']}")
-        if float(config["lidar"].get("mount_x", 0.0)) != 0.0:
-            raise ValueError("config.lidar.mount_x: only 0 (lidar at the robot's centre) is supported so far")
         if config["action_mode"] not in ("velocity", "wheels"):
             raise ValueError(f"config.action_mode: expected 'velocity' or 'wheels', got {config['action_mode']!r}")
-        if not (config["control_period"] > 0 and int(config["substeps"]) >= 1):
-            raise ValueError("config.control_period must be > 0 s and config.substeps >= 1")
+        require_positive(config, ("control_period", "substeps", "coverage_resolution"))
         self.config = config
         self.render_mode = render_mode
         self.control_period = float(config["control_period"])
         self.substeps = int(config["substeps"])
         self.noise = bool(config["noise"])
-        self.robot_params = _dataclass_from(RobotParams, config["robot"], "robot")
-        self.lidar_config = _dataclass_from(LidarConfig, config["lidar"], "lidar")
-        self.encoder_params = _dataclass_from(EncoderParams, config["encoder"], "encoder")
-        self.gyro_params = _dataclass_from(GyroParams, config["gyro"], "gyro")
+        self.robot_params = dataclass_from(RobotParams, config["robot"], "robot")
+        self.lidar_config = dataclass_from(LidarConfig, config["lidar"], "lidar")
+        if self.lidar_config.mount_x != 0.0:
+            raise ValueError("config.lidar.mount_x: only 0 (lidar at the robot's centre) is supported so far")
+        self.encoder_params = dataclass_from(EncoderParams, config["encoder"], "encoder")
+        self.gyro_params = dataclass_from(GyroParams, config["gyro"], "gyro")
         self._random_world = isinstance(world, str) and world == "random"
         if self._random_world:
             from pslam.sim.world.office_generator import OfficeParams, generate_office
-            self._office_params = _dataclass_from(OfficeParams, config["generator"], "generator")
+            self._office_params = dataclass_from(OfficeParams, config["generator"], "generator")
             self._generate = generate_office
             self._generator_seeds = _seed_range(config["generator_seeds"])
             world = generate_office(np.random.default_rng(0), params=self._office_params)
@@ -186,7 +166,22 @@ class PSlamEnv(gym.Env):
         self._last_scan = None
 
     # ------------------------------------------------------------------ world setup
+    #: Bytes per cell of the world rasters at ``coverage_resolution`` (raster, floor, seen, the
+    #: random start's distance transform and labels).
+    RASTER_BYTES_PER_CELL = 16
+
+    def _check_memory(self, world: World) -> None:
+        """Refuse (:class:`~pslam.core.resources.ResourceLimitError`) a world whose rasters at
+        ``config["coverage_resolution"]`` cannot fit in memory, before any is made."""
+        res = float(self.config["coverage_resolution"])
+        xmin, ymin, xmax, ymax = world.bounds
+        cells = math.ceil((xmax - xmin) / res + 4) * math.ceil((ymax - ymin) / res + 4)
+        require_memory(cells * self.RASTER_BYTES_PER_CELL,
+                       f"world '{world.name}' ({xmax - xmin:g} m x {ymax - ymin:g} m) at {res:g} m per cell",
+                       'config["coverage_resolution"] (or use a smaller world)')
+
     def _set_world(self, world: World) -> None:
+        self._check_memory(world)
         self.world = world
         segments = world.segments()
         self.space = build_space(segments)
@@ -194,7 +189,7 @@ class PSlamEnv(gym.Env):
         self.lidar = Lidar(self.lidar_config, self.raycaster)
         self.robot = DiffDriveRobot(self.space, self.robot_params, world.start)
         occ, spec = world.occupancy_raster(self.config["coverage_resolution"])
-        self.coverage = CoverageMap(~occ, spec)
+        self.coverage = CoverageMap(~occ & world.known_raster(spec), spec)
         self._renderer = None
         self._free_cells = None
 

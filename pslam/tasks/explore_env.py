@@ -3,6 +3,7 @@ accuracy of its combined (observed ∪ predicted) map."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import Any
 
 import cv2
@@ -12,7 +13,8 @@ from gymnasium import spaces
 from numba import njit
 
 from pslam.core.geometry import GridSpec, Pose2D, wrap_angle
-from pslam.sim.slam_env import PSlamEnv, merge_config
+from pslam.sim.options import dataclass_from, merge_config, require_positive
+from pslam.sim.slam_env import PSlamEnv
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamExploreEnv`).
 EXPLORE_CONFIG: dict[str, Any] = {
@@ -24,6 +26,7 @@ EXPLORE_CONFIG: dict[str, Any] = {
     "prediction_factor": 2,       # prediction/evaluation raster = SLAM grid (0.05 m) × this
     "predictor": {},              # PredictorConfig overrides, on top of EXPLORE_PREDICTOR
     "s2_weight": 1.0,             # weight of the hypotheses' sensor model S2 in the particle weights (0: plain RBPF)
+    "proposal": "improved",       # RBPF proposal: "improved" (scan matching) or "motion" (odometry, FastSLAM 1)
     "reward": "prediction",       # "prediction": combined-map accuracy; "coverage": observed cells only
     "wrong_weight": 1.0,          # reward units per m² that newly became wrong
     "collision_penalty": 1.0,     # per step with wall contact
@@ -123,8 +126,12 @@ class PSlamExploreEnv(gym.Env):
     def __init__(self, world="office", config: dict | None = None, render_mode: str | None = None):
         super().__init__()
         self.config = config = merge_config(EXPLORE_CONFIG, config)
+        require_positive(config, ("particles", "predict_every", "prediction_factor", "crop_resolution"))
+        require_positive(config, ("map_margin", "s2_weight"), allow_zero=True)
         if config["slam"] not in SLAM_MODES:
             raise ValueError(f"config.slam: expected 'rbpf' or 'oracle', got {config['slam']!r}")
+        if config["proposal"] not in ("improved", "motion"):
+            raise ValueError(f"config.proposal: expected 'improved' or 'motion', got {config['proposal']!r}")
         if config["reward"] not in ("prediction", "coverage"):
             raise ValueError(f"config.reward: expected 'prediction' or 'coverage', got {config['reward']!r}")
         if not (0 < config["coverage_goal"] <= 1):
@@ -143,24 +150,43 @@ class PSlamExploreEnv(gym.Env):
         })
         self.agent = None
         self._oracle = config["slam"] == "oracle"
+        self._check_memory()
 
     # ------------------------------------------------------------------ setup
+    #: Bytes per cell of the evaluation raster (truth, masks, the two maps, the map image, temporaries).
+    EVAL_BYTES_PER_CELL = 40
+
+    def _check_memory(self) -> None:
+        """Refuse (:class:`~pslam.core.resources.ResourceLimitError`) an env whose particles' maps
+        and evaluation rasters over the world cannot fit in memory, before any is made."""
+        from pslam.agent.slam.map_memory import check_map_memory
+        from pslam.agent.slam.rbpf import RBPFConfig
+
+        config, grid = self.config, RBPFConfig().grid
+        m = float(config["map_margin"])
+        xmin, ymin, xmax, ymax = self.sim.world.bounds
+        bounds = (xmin - m, ymin - m, xmax + m, ymax + m)
+        eval_res = grid.resolution * int(config["prediction_factor"])
+        eval_cells = (bounds[2] - bounds[0]) * (bounds[3] - bounds[1]) / eval_res ** 2
+        check_map_memory(bounds, grid.resolution, 1 if self._oracle else int(config["particles"]),
+                         'config["particles"] (or use a smaller world)', scan_reach_m=grid.usable_range,
+                         extra_bytes=eval_cells * self.EVAL_BYTES_PER_CELL)
+
     def _build_agent(self, start_pose):
         from pslam.agent.agent import AgentConfig, PSlamAgent
         from pslam.agent.prediction.predictor import PredictorConfig
         from pslam.agent.prediction.structure_likelihood import S2Config
         from pslam.agent.slam.motion_model import WheelParams
+        from pslam.agent.slam.rbpf import RBPFConfig
 
         config, sim = self.config, self.sim
         rp = sim.robot_params
-        try:
-            predictor = PredictorConfig(**{**EXPLORE_PREDICTOR, **config["predictor"]})
-        except TypeError as e:
-            raise ValueError(f"config.predictor: {e}") from None
+        predictor = dataclass_from(PredictorConfig, {**EXPLORE_PREDICTOR, **config["predictor"]}, "predictor")
         agent_config = AgentConfig(particles=int(config["particles"]), prediction=bool(config["prediction"]),
                                    predict_every=int(config["predict_every"]),
                                    prediction_factor=int(config["prediction_factor"]), predictor=predictor,
-                                   s2=S2Config(weight=float(config["s2_weight"])))
+                                   s2=S2Config(weight=float(config["s2_weight"])),
+                                   rbpf=replace(RBPFConfig(), proposal=config["proposal"]))
         m = float(config["map_margin"])
         xmin, ymin, xmax, ymax = sim.world.bounds
         wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
@@ -174,7 +200,13 @@ class PSlamExploreEnv(gym.Env):
                                     start_pose, bounds=bounds, config=agent_config, rng=self.np_random)
 
     def _build_truth(self, spec: GridSpec, start_pose) -> None:
-        """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1)."""
+        """Ground truth on the evaluation raster: walls (1), building floor (0), don't-care (-1).
+
+        Floor: the non-wall cells enclosed by walls (not connected to the raster's border) and
+        every cell of the reachable floor (a map made from a log has gaps through which its floor
+        connects to the border); all non-wall cells when nothing is enclosed. Don't-care: the rest,
+        and the unknown cells of an imported map (``World.known``), which the reachable floor
+        never enters. So every reachable cell is scored floor."""
         world = self.sim.world
         occ, _ = world.occupancy_raster(spec=spec)
         n, labels = cv2.connectedComponents((~occ).astype(np.uint8), connectivity=4)
@@ -185,6 +217,8 @@ class PSlamExploreEnv(gym.Env):
             truth = np.where(occ, 1, 0).astype(np.int8)
         reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
                                              start=Pose2D.from_array(start_pose))
+        truth[reachable] = 0
+        truth[~world.known_raster(spec)] = -1
         self.eval_spec = spec
         self.cell_area = spec.cell_area
         self._set_truth(truth, reachable)

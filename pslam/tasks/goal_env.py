@@ -4,7 +4,6 @@ MapExRL-style frontier choice)."""
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 from typing import Any
 
@@ -17,7 +16,7 @@ from pslam.agent.navigation.candidates import CANDIDATE_FEATURES, CandidateSet, 
 from pslam.agent.navigation.exploration import ExplorerConfig, trusted_prediction_mask
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
 from pslam.agent.prediction.frontier import frontier_mask
-from pslam.sim.slam_env import merge_config
+from pslam.sim.options import dataclass_from, merge_config, require_positive
 from pslam.tasks.explore_env import STATE_FIELDS, PSlamExploreEnv
 
 #: Documented defaults of the ``config`` argument (see :class:`PSlamGoalEnv`).
@@ -138,11 +137,8 @@ class PSlamGoalEnv(gym.Env):
     def __init__(self, world="office", config: dict | None = None, render_mode: str | None = None):
         super().__init__()
         self.config = config = merge_config(GOAL_CONFIG, config)
-        for key in ("candidates", "macro_steps", "replan_every"):
-            if not (isinstance(config[key], int | np.integer) and config[key] >= 1):
-                raise ValueError(f"config.{key}: must be an integer >= 1, got {config[key]!r}")
-        if not (isinstance(config["max_sim_steps"], int | np.integer) and config["max_sim_steps"] >= 0):
-            raise ValueError(f"config.max_sim_steps: must be an integer >= 0, got {config['max_sim_steps']!r}")
+        require_positive(config, ("candidates", "macro_steps", "replan_every"))
+        require_positive(config, ("max_sim_steps",), allow_zero=True)
         if int(config["global_size"]) < 36:
             raise ValueError("config.global_size: must be >= 36 pixels (SB3's CNN needs 36x36)")
         if config["invalid_action"] not in ("raise", "first"):
@@ -150,12 +146,11 @@ class PSlamGoalEnv(gym.Env):
         self.render_mode = render_mode
         self.explore = PSlamExploreEnv(world, config=config["explore"], render_mode=render_mode)
         rp = self.explore.sim.robot_params
-        fields = {f.name for f in dataclasses.fields(ExplorerConfig)} - {"planner"}
-        unknown = sorted(set(config["explorer"]) - fields)
-        if unknown:
-            raise ValueError(f"config.explorer.{unknown[0]}: unknown option (known: {', '.join(sorted(fields))})")
-        self.explorer_config = ExplorerConfig(**{**config["explorer"], "replan_every": int(config["replan_every"]),
-                                                 "planner": PlannerConfig(robot_radius=rp.radius)})
+        if "planner" in config["explorer"]:
+            raise ValueError("config.explorer.planner: set by the env (from the robot's radius), not an option")
+        explorer = {**config["explorer"], "replan_every": config["replan_every"],
+                    "planner": PlannerConfig(robot_radius=rp.radius)}
+        self.explorer_config = dataclass_from(ExplorerConfig, explorer, "explorer")
         self.follower = PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate, max_accel=rp.max_accel)
         K, G = int(config["candidates"]), int(config["global_size"])
         crop = self.explore.observation_space["map"]

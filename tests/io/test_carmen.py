@@ -104,7 +104,8 @@ def test_tum_round_trip(tmp_path):
 
 
 def test_real_logs_parse(carmen_dir):
-    log = read_carmen(carmen_dir / "intel-noisy.log.gz")
+    with pytest.warns(CarmenLogWarning, match=r"4 scan\(s\) out of time order"):   # sorted by time
+        log = read_carmen(carmen_dir / "intel-noisy.log.gz")
     assert len(log.scans) == 910 and len(log.scans[0].ranges) == 180 and not log.malformed
     ref = read_tum(carmen_dir / "intel-ref.tum")
-    assert np.array_equal(log.scan_timestamps(), ref.timestamps)
+    assert np.array_equal(log.scan_timestamps(), np.sort(ref.timestamps, kind="stable"))

@@ -80,7 +80,7 @@ def test_single_pixel_survives_validation():
     occ[3, 4] = True
     world = world_from_occupancy(occ, spec, "dot", start=Pose2D(2.0, 2.0, 0.0))
     world.validate()
-    assert len(world.walls) == 1 and not world.walls[0].filled
+    assert len(world.walls) == 1 and world.walls[0].filled     # the pixel's square
     assert np.array_equal(world.occupancy_raster(spec=spec)[0], occ)
 
 

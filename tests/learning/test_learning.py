@@ -96,8 +96,10 @@ def test_teacher_actions_follow_the_frontier_rules():
 def test_evaluation_in_worker_processes_equals_the_serial_run():
     settings = EvalSettings(particles=1, max_sim_steps=20)
     serial = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False)
-    pooled = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False,
-                      workers=2)
+    from pslam.experiments.engine import ProcessExecutor
+    with ProcessExecutor(workers=2) as executor:
+        pooled = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False,
+                          executor=executor)
 
     def strip(r):
         return [{k: v for k, v in m.items() if k != "seconds"}

@@ -81,6 +81,9 @@ def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: 
     return out, cs
 
 
+PREDICTION_METHODS = ("registration", "learned", "both")
+
+
 @dataclass(frozen=True)
 class PredictorConfig:
     """Predictor parameters.
@@ -113,7 +116,11 @@ class PredictorConfig:
     :attr:`~pslam.agent.prediction.hypothesis.Hypothesis.chained` True. ``retry_known_frac``: retry
     a failed target once this share of its window changed. ``features`` / ``registration`` /
     ``verification``: sub-configs (``registration.min_gain`` and ``min_shift`` are overridden from
-    the metric values here).
+    the metric values here). ``method``: ``registration`` (the P-SLAM steps above), ``learned`` (a
+    U-Net completes the map at the same targets: :mod:`pslam.agent.prediction.learned`, needs torch)
+    or ``both`` (registration first, then the network); ``learned_threshold``: confidence τ for the
+    network's cells (0: the validated thresholds stored with the weights); ``learned_weights``: a
+    weights file ("" = the shipped ones).
     """
 
     window_m: float = 6.0
@@ -134,6 +141,9 @@ class PredictorConfig:
     chain: bool = False
     ends_fallback: bool = False
     retry_known_frac: float = 0.03
+    method: str = "registration"
+    learned_threshold: float = 0.0
+    learned_weights: str = ""
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
@@ -149,6 +159,10 @@ class PredictorConfig:
             raise ValueError("PredictorConfig.max_targets and wall_cells must be >= 0")
         if not 0 <= self.min_shift_frac <= 2:
             raise ValueError(f"PredictorConfig.min_shift_frac must be in [0, 2], got {self.min_shift_frac!r}")
+        if self.method not in PREDICTION_METHODS:
+            raise ValueError(f"PredictorConfig.method must be one of {PREDICTION_METHODS}, got {self.method!r}")
+        if not 0.0 <= self.learned_threshold < 1.0:
+            raise ValueError(f"PredictorConfig.learned_threshold must be in [0, 1), got {self.learned_threshold!r}")
 
 
 @dataclass
@@ -205,6 +219,10 @@ class StructurePredictor:
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
+        self.learned = None                   # the network of method="learned" / "both"
+        if config.method != "registration":
+            from pslam.agent.prediction.learned import LearnedCompleter
+            self.learned = LearnedCompleter(self)
 
     # ------------------------------------------------------------------ helpers
     def window_at(self, target) -> tuple[int, int, int, int]:
@@ -317,7 +335,7 @@ class StructurePredictor:
         new: list[Hypothesis] = []
         attempts: list[TargetAttempt] = []
         n_tried = 0
-        for fr in targets:                               # loop over frontier clusters
+        for fr in targets if config.method != "learned" else ():   # loop over frontier clusters
             if n_tried >= config.max_targets:
                 break
             win = self.window_for(fr, pred_unknown)
@@ -340,6 +358,12 @@ class StructurePredictor:
                 self._memo.pop(key, None)
                 new.append(h)
                 pred_unknown &= self.layer.state < 0
+        if self.learned is not None:         # the network at the same targets, on the cells still unclaimed
+            tl = time.perf_counter()
+            hl, al = self.learned.predict(tri, obs, targets[:config.max_targets], pred_unknown, step)
+            new += hl
+            attempts += al
+            self.timing["learned"] = self.timing.get("learned", 0.0) + time.perf_counter() - tl
         self.features = None
         self._walls = None
         self._near = None

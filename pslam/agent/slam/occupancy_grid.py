@@ -27,8 +27,11 @@ Each cell stores
 That is ``CELL_BYTES`` = 5 bytes per cell (a 16 x 16 tile: 1280 bytes), against 4 for a plain
 float32 grid; sharing is what saves memory. Cells are written only when their value changes
 (saturated free / occupied cells with a frozen hit mean are skipped), so re-observing known space
-does not copy tiles. Pool capacity is reserved as lazily committed zero pages: unused capacity
-costs address space, not resident memory.
+does not copy tiles. The pool starts at ``initial_capacity_tiles`` and doubles when a scan could
+need more free tiles than it has (:meth:`MapStore.reserve`: amortised O(1) copying per tile), so its
+size follows the map, not a fixed worst case. Pickling (and ``copy.deepcopy``) stores only the
+tiles in use, under their own indices, plus the tables (:meth:`MapStore.__getstate__`), so an
+environment shipped to a worker process costs about :meth:`MapStore.memory_bytes`.
 
 Ray integration (:meth:`OccupancyGrid.integrate_scan`) is the inverse sensor model of Probabilistic
 Robotics (table 9.2) with a Bresenham ray per beam, in one numba kernel: cells the beam passes get
@@ -73,6 +76,8 @@ class GridConfig:
     right up to the hit erodes the near face of walls seen obliquely, which biases scan matching by
     ~half a cell towards the sensor). ``bounds``: ``(xmin, ymin, xmax, ymax)`` fixed extent, or
     ``None`` to grow. ``usable_range``: beams are integrated up to this range.
+    ``initial_capacity_tiles``: tiles the pool holds before its first growth (1024 tiles of 16 x 16
+    cells: 1.3 MB; it doubles on demand).
     """
 
     resolution: float = 0.05
@@ -91,7 +96,7 @@ class GridConfig:
     usable_range: float = 15.0
     hit_margin_cells: int = 1
     max_hits: int = 5
-    initial_capacity_tiles: int = 1 << 19
+    initial_capacity_tiles: int = 1024
 
     def __post_init__(self):
         if not self.resolution > 0:
@@ -106,6 +111,8 @@ class GridConfig:
             raise ValueError(f"|l_min|, |l_max| must be <= {127 / LOGODDS_SCALE:.2f}")
         if not 0 <= self.max_hits <= 15:
             raise ValueError("max_hits must be in 0..15")
+        if self.initial_capacity_tiles < 1:
+            raise ValueError(f"initial_capacity_tiles must be >= 1, got {self.initial_capacity_tiles}")
         if self.bounds is not None:
             x0, y0, x1, y1 = self.bounds
             if not (x1 > x0 and y1 > y0):
@@ -126,15 +133,7 @@ class MapStore:
         self.shift = int(round(math.log2(config.tile_size)))
         self.resolution = float(config.resolution)
         self.tile_m = self.tile_size * self.resolution
-        cap = int(config.initial_capacity_tiles)
-        t = self.tile_size
-        # np.zeros is lazily committed by the OS: unused capacity costs no resident memory.
-        self.pool_lo = np.zeros((cap, t, t), np.int8)
-        self.pool_f = np.zeros((cap, t, t), np.uint16)
-        self.pool_h = np.zeros((cap, t, t), np.uint16)
-        self.refcount = np.zeros(cap, np.int32)
-        self.free_stack = np.arange(cap - 1, -1, -1, dtype=np.int32)
-        self.free_top = np.array([cap], np.int64)
+        self._allocate(int(config.initial_capacity_tiles))
         sigma_cells = max(config.field_sigma / config.resolution, 0.5)
         self.ktab = field_kernel_table(sigma_cells, config.field_radius_sigmas)
         # field value of an infinite straight wall of occupied cells (centred hits), on the wall
@@ -217,29 +216,50 @@ class MapStore:
         """Bytes of map data in use (tiles in use; tables excluded)."""
         return self.tiles_in_use * self.tile_bytes
 
+    def _allocate(self, cap: int, ids: np.ndarray | None = None, tiles: tuple | None = None) -> None:
+        """(Re)make the pool with ``cap`` tiles, all free except ``ids`` (indices < ``cap``), which get
+        ``tiles`` = ``(log_odds, field, hits, refcount)`` rows, one per id."""
+        t = self.tile_size
+        self.pool_lo = np.zeros((cap, t, t), np.int8)
+        self.pool_f = np.zeros((cap, t, t), np.uint16)
+        self.pool_h = np.zeros((cap, t, t), np.uint16)
+        self.refcount = np.zeros(cap, np.int32)
+        if ids is not None and len(ids):
+            for pool, rows in zip((self.pool_lo, self.pool_f, self.pool_h, self.refcount), tiles):
+                pool[ids] = rows
+        free = np.flatnonzero(self.refcount == 0).astype(np.int32)[::-1]   # popped from the end: lowest first
+        self.free_stack = np.zeros(cap, np.int32)          # room for every index: released tiles are pushed
+        self.free_stack[:len(free)] = free
+        self.free_top = np.array([len(free)], np.int64)
+
+    def _tiles_in_use(self) -> tuple[np.ndarray, tuple]:
+        """Indices of the tiles in use and their ``(log_odds, field, hits, refcount)`` rows (copies)."""
+        ids = np.flatnonzero(self.refcount > 0).astype(np.int32)
+        return ids, (self.pool_lo[ids], self.pool_f[ids], self.pool_h[ids], self.refcount[ids])
+
     def reserve(self, n: int) -> None:
-        """Make sure at least ``n`` tiles are free (grows the pool, copying it, if needed)."""
+        """Make sure at least ``n`` tiles are free: grows the pool (at least doubling it, so that
+        the copying is amortised O(1) per tile) when needed; tile indices do not change."""
         if self.free_tiles >= n:
             return
-        cap = len(self.refcount)
-        new_cap = max(int(cap * 1.5), cap + n - self.free_tiles + 1024)
-        t = self.tile_size
-        lo = np.zeros((new_cap, t, t), np.int8)
-        lo[:cap] = self.pool_lo
-        f = np.zeros((new_cap, t, t), np.uint16)
-        f[:cap] = self.pool_f
-        hh = np.zeros((new_cap, t, t), np.uint16)
-        hh[:cap] = self.pool_h
-        rc = np.zeros(new_cap, np.int32)
-        rc[:cap] = self.refcount
-        fs = np.empty(new_cap, np.int32)
-        top = self.free_tiles
-        added = np.arange(new_cap - 1, cap - 1, -1, dtype=np.int32)
-        fs[:len(added)] = added
-        fs[len(added):len(added) + top] = self.free_stack[:top]
-        self.pool_lo, self.pool_f, self.pool_h = lo, f, hh
-        self.refcount, self.free_stack = rc, fs
-        self.free_top[0] = top + len(added)
+        cap = max(2 * len(self.refcount), self.tiles_in_use + n)
+        self._allocate(cap, *self._tiles_in_use())
+
+    # ---------------------------------------------------------------- pickling
+    _POOL = ("pool_lo", "pool_f", "pool_h", "refcount", "free_stack", "free_top")
+
+    def __getstate__(self) -> dict:
+        """The state without the pool's unused tiles: tiles in use keep their indices (the grids'
+        tables point at them); :meth:`__setstate__` rebuilds the pool around them."""
+        state = {k: v for k, v in self.__dict__.items() if k not in self._POOL}
+        state["_tiles"] = self._tiles_in_use()
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        ids, tiles = state.pop("_tiles")
+        self.__dict__.update(state)
+        hi = int(ids.max()) + 1 if len(ids) else 0
+        self._allocate(max(hi, 2 * len(ids), int(self.config.initial_capacity_tiles)), ids, tiles)
 
     def _retain(self, table: np.ndarray) -> None:
         ids = table[table >= 0]

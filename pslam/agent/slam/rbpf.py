@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -87,8 +88,13 @@ class RBPFConfig:
     linear_update: float = 0.0
     angular_update: float = 0.0
     initial_pose_sd: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: odometry travel (m) between consecutive scans beyond which the increment is not trusted:
+    #: the step is a kidnapping (see :meth:`RBPF.process`). The data sets' largest is 1.5 m a scan.
+    max_odometry_jump_m: float = 5.0
 
     def __post_init__(self):
+        if not self.max_odometry_jump_m > 0:
+            raise ValueError(f"max_odometry_jump_m must be > 0 m, got {self.max_odometry_jump_m}")
         if self.n_particles < 1:
             raise ValueError(f"n_particles must be >= 1, got {self.n_particles}")
         if self.proposal not in ("improved", "motion"):
@@ -135,6 +141,7 @@ class RBPF:
         self.prev_odom = None
         self.last_update_odom = None
         self.n_resamples = 0
+        self.n_kidnaps = 0          #: odometry jumps treated as kidnappings (see :meth:`process`)
         self.n_updates = 0
         self.n_searches = 0
         self.texture = TextureMap() if texture else None
@@ -206,7 +213,16 @@ class RBPF:
         match, not the odometry prior, decides where the robot went.
 
         The first call places every particle at ``odom_pose`` (the map frame is the odometry frame
-        at the first scan, so SLAM and a reference that share the start pose need no alignment).
+        at the first scan, so SLAM and a reference that share the start pose need no alignment); it
+        must be finite (``ValueError`` otherwise).
+
+        **Odometry jumps** (a kidnapping, or an odometry glitch: a pose that is not finite, or that
+        moved more than ``config.max_odometry_jump_m`` since the previous scan) are counted in
+        :attr:`n_kidnaps` and warned about once (``RuntimeWarning``); such a step resets the motion
+        prior: the new odometry pose becomes the reference for the next increment, the particles
+        stay where they are, and the scan is neither matched nor mapped (its pose relative to the
+        map is unknown). Moving the particles by the jump instead would fling them, and the map
+        grid with them, arbitrarily far (a 1e6 m jump asks for a terabyte grid).
         """
         odom = np.asarray(odom_pose, np.float64).reshape(3)
         ranges = np.asarray(ranges, np.float64)
@@ -214,7 +230,12 @@ class RBPF:
         step = self.step_count
         ts = float(step if timestamp is None else timestamp)
         if self.prev_odom is None:
+            if not np.all(np.isfinite(odom)):
+                raise ValueError(f"odometry pose of the first scan is not finite: {odom.tolist()}")
             info = self._first(odom, ranges, angles, max_range)
+        elif self._odometry_jump(odom):
+            self.last_update_odom = odom
+            info = StepInfo(step, False, False, self.neff(), 0, float("nan"))
         else:
             info = self._step(odom, ranges, angles, max_range, float(extra_xy_sd))
         self.prev_odom = odom
@@ -232,6 +253,20 @@ class RBPF:
         self.step_count += 1
         info.best = b
         return info
+
+    def _odometry_jump(self, odom) -> bool:
+        """Whether ``odom`` is a kidnapping (see :meth:`process`); counts it, warns on the first."""
+        prev = self.prev_odom
+        moved = math.hypot(odom[0] - prev[0], odom[1] - prev[1]) if np.all(np.isfinite([*odom, *prev])) else math.inf
+        if moved <= self.config.max_odometry_jump_m:
+            return False
+        self.n_kidnaps += 1
+        if self.n_kidnaps == 1:
+            warnings.warn(f"RBPF step {self.step_count}: odometry jumped {moved:.3g} m (> max_odometry_jump_m "
+                          f"{self.config.max_odometry_jump_m:g} m) or is not finite: treated as a kidnapping "
+                          f"(motion prior reset, scan not mapped); later jumps are only counted (RBPF.n_kidnaps)",
+                          RuntimeWarning, stacklevel=3)
+        return True
 
     def _first(self, odom, ranges, angles, max_range) -> StepInfo:
         n = self.n

@@ -2,14 +2,15 @@
 
 The built-in world files ship as package data of :mod:`pslam.sim.world` (``data/*.yaml``) and
 are found through :mod:`importlib.resources`, the same way from a wheel, an sdist or an editable
-install.
+install. World files are parsed strictly (:mod:`pslam.io.strict_parse`): a binary file, or a
+duplicate key in any mapping, is a :class:`WorldFileError` naming the file (and the key and line).
 """
 from __future__ import annotations
 
-import json
 from importlib import resources
 from pathlib import Path
 
+from pslam.io.strict_parse import load_json_strict, load_yaml_strict, read_text_strict
 from pslam.sim.world.rosmap_import import world_from_ros_map
 from pslam.sim.world.world import DEFAULT_CLEARANCE, World, WorldFileError, world_from_dict
 
@@ -39,14 +40,13 @@ def resolve_world_path(name_or_path: str | Path) -> Path:
 def load_world(name_or_path: str | Path, clearance: float = DEFAULT_CLEARANCE) -> World:
     """Load and validate a world: a built-in name, a world YAML/JSON file or a ROS map YAML."""
     path = resolve_world_path(name_or_path)
-    text = path.read_text()
     try:
-        if path.suffix == ".json":
-            d = json.loads(text)
-        else:
-            import yaml
-            d = yaml.safe_load(text)
-    except Exception as e:  # parser errors carry line numbers; keep them, name the file
+        text = read_text_strict(path)
+    except ValueError as e:
+        raise WorldFileError(f"{e} (expected a world YAML/JSON or a ROS map YAML)") from None
+    try:  # duplicate keys refused; parser errors carry line numbers: keep them, name the file
+        d = load_json_strict(text) if path.suffix == ".json" else load_yaml_strict(text)
+    except ValueError as e:
         raise WorldFileError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}") from None
     if isinstance(d, dict) and "image" in d and "resolution" in d:
         return world_from_ros_map(path, clearance=clearance)

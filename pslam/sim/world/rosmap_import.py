@@ -1,15 +1,20 @@
 """Import an occupancy raster (e.g. a ROS ``map_server`` map) as static wall geometry.
 
-Every 8-connected blob of occupied pixels becomes walls through its pixels' *centres*:
+Every 8-connected blob of occupied pixels becomes closed walls that run just inside the blob's
+*pixel edges* (:data:`EDGE_INSET` pixel inside), so that what the lidar and the physics see is
+the pixels' own extent, one-pixel walls included:
 
-* OpenCV traces the blobs with ``cv2.findContours(..., cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)``
-  (lossless: the simple chain approximation only drops points inside straight horizontal,
-  vertical and diagonal runs, which an 8-connected line redraws exactly);
+* the raster is upsampled by two (each pixel a 2 x 2 block of sub-pixels) and OpenCV traces the
+  blobs with ``cv2.findContours(..., cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)``; every blob, even a
+  single pixel or a one-pixel line, is then at least two sub-pixels thick, so no contour folds
+  back onto itself (a contour through the *centres* of a one-pixel wall is a zero-thickness
+  segment that a beam along the wall's row passes without touching);
+* each contour point, the centre of a boundary sub-pixel, is moved to the matching corner of its
+  pixel, pulled in by :data:`EDGE_INSET` pixel (so it still rounds to that pixel), and the points
+  inside straight runs are dropped;
 * an outer boundary becomes a ``filled`` wall, the boundary of a hole in a blob a ``hole`` wall
   (see :class:`~pslam.sim.world.world.Wall`); walls are listed by decreasing enclosed area, so
-  that a blob lying inside another blob's hole is filled again after that hole is cleared;
-* a contour of one pixel becomes a segment 0.4 pixel long through that pixel's centre, a contour of
-  two pixels the segment joining their centres (both survive validation's zero-length check).
+  that a blob lying inside another blob's hole is filled again after that hole is cleared.
 
 With this construction ``world.occupancy_raster(spec=spec)`` reproduces the input raster exactly
 (for the same ``spec``), which the tests check on random and generated maps.
@@ -17,10 +22,9 @@ With this construction ``world.occupancy_raster(spec=spec)`` reproduces the inpu
 Frames and units: points are in the world frame, metres, via :meth:`GridSpec.cell_to_world`
 (row 0 is the lowest y, as in a ROS map whose ``origin`` is its lower-left corner).
 
-Note for sensing: the ray caster treats walls as their centre lines, and these centre lines run
-through the centres of the boundary pixels, so a simulated beam hits an imported wall half a pixel
-(``resolution / 2``) *inside* the first occupied pixel rather than at its edge. Unknown map cells
-(``-1``) are not walls; they are simply space without geometry.
+Note for sensing: a simulated beam hits an imported wall ``EDGE_INSET`` pixel inside the edge of
+the first occupied pixel it meets. Unknown map cells (``-1``) are not walls; they are simply space
+without geometry (the exploration envs score only the known part of an imported map).
 """
 from __future__ import annotations
 
@@ -33,35 +37,26 @@ from pslam.core.geometry import GridSpec, Pose2D
 from pslam.core.tristate import FREE
 from pslam.sim.world.world import DEFAULT_CLEARANCE, DEFAULT_WALL_COLOR, Wall, World, WorldFileError
 
-#: Length (pixels) of the segment that stands for a single occupied pixel.
-SINGLE_PIXEL_SEGMENT = 0.4
+#: How far (pixels) imported walls run inside the occupied pixels' edges: < 0.5 so that every wall
+#: point rounds to its own pixel when the world is rasterised at the map's grid.
+EDGE_INSET = 0.01
 
 
 def _contour_walls(occupied: np.ndarray, spec: GridSpec, color) -> list[Wall]:
-    img = np.ascontiguousarray(occupied, dtype=np.uint8)
-    contours, hierarchy = cv2.findContours(img, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    up = np.kron(np.ascontiguousarray(occupied, np.uint8), np.ones((2, 2), np.uint8))
+    contours, hierarchy = cv2.findContours(up, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
     items = []
     for i, c in enumerate(contours):
-        pix = c[:, 0, :].astype(np.float64)  # (col, row) of boundary pixel centres
-        is_hole = hierarchy is not None and hierarchy[0][i][3] >= 0
-        if len(pix) == 1:
-            h = SINGLE_PIXEL_SEGMENT / 2
-            pix = np.array([[pix[0, 0] - h, pix[0, 1]], [pix[0, 0] + h, pix[0, 1]]])
-            area, kind = -1.0, "line"
-        elif len(pix) == 2:
-            area, kind = -1.0, "line"
-        else:
-            area = abs(float(cv2.contourArea(c)))
-            kind = "hole" if is_hole else "filled"
-        # pixel (col, row) -> world (x, y) of the pixel centre, also for the fractional ends above
-        xy = spec.cell_to_world(pix[:, ::-1])
-        items.append((area, i, xy, kind))
+        sub = c[:, 0, :]                                   # (col, row) of boundary sub-pixels
+        pix = sub // 2 + np.where(sub % 2, 0.5 - EDGE_INSET, EDGE_INSET - 0.5)   # its pixel's corner
+        d_in, d_out = pix - np.roll(pix, 1, 0), np.roll(pix, -1, 0) - pix
+        turn = np.abs(d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]) > 1e-12
+        pix = pix[turn | ((d_in * d_out).sum(1) <= 0)]     # drop the points inside straight runs
+        is_hole = hierarchy[0][i][3] >= 0
+        items.append((abs(float(cv2.contourArea(c))), i, spec.cell_to_world(pix[:, ::-1]), is_hole))
     items.sort(key=lambda t: (-t[0], t[1]))  # containers before what they contain
-    walls = []
-    for _, _, xy, kind in items:
-        walls.append(Wall(xy, tuple(int(v) for v in color), closed=kind != "line",
-                          filled=kind == "filled", hole=kind == "hole"))
-    return walls
+    return [Wall(xy, tuple(int(v) for v in color), closed=True, filled=not hole, hole=hole)
+            for _, _, xy, hole in items]
 
 
 def _default_start(free: np.ndarray, spec: GridSpec, source: str) -> Pose2D:
@@ -117,7 +112,8 @@ def world_from_ros_map(yaml_path: str | Path, clearance: float = DEFAULT_CLEARAN
     """Load a ROS ``map_server`` map (YAML + image) as a validated :class:`World`.
 
     Occupied pixels (state 1 after the map's thresholds) become walls as in
-    :func:`world_from_occupancy`; the start is the most open known-free cell. Errors
+    :func:`world_from_occupancy`; the start is the most open known-free cell; the map's known
+    cells become the world's :attr:`~pslam.sim.world.world.World.known` mask. Errors
     (:class:`~pslam.io.rosmap.MapFileError` for the map files, :class:`WorldFileError` for the
     resulting world, e.g. no place with ``clearance`` metres for the robot) name the file.
     """
@@ -125,8 +121,15 @@ def world_from_ros_map(yaml_path: str | Path, clearance: float = DEFAULT_CLEARAN
 
     yaml_path = Path(yaml_path)
     m = read_ros_map(yaml_path)
+    w_m, h_m = m.spec.width * m.spec.resolution, m.spec.height * m.spec.resolution
+    if min(w_m, h_m) < 2.0 * clearance:
+        raise WorldFileError(f"{yaml_path}: poses.start: no room for the robot: the map is {m.spec.width} x "
+                             f"{m.spec.height} px ({w_m:g} m x {h_m:g} m at {m.spec.resolution:g} m/px), "
+                             f"smaller than the robot ({2.0 * clearance:g} m across)")
     world = world_from_occupancy(m.occupied, m.spec, name=yaml_path.stem, free=m.state == FREE,
                                  description=f"imported from ROS map {yaml_path.name} "
                                              f"({m.spec.width}x{m.spec.height} px at {m.spec.resolution:g} m)",
                                  source=str(yaml_path))
+    if (m.state < 0).any():
+        world.known = (m.state >= 0, m.spec)
     return world.validate(clearance)

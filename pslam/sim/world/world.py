@@ -5,7 +5,8 @@ World file format (YAML or JSON; all lengths in metres, headings in degrees)::
     name: office                     # required, a short identifier
     description: free text           # optional
     bounds: [xmin, ymin, xmax, ymax] # required, the simulated area (world frame)
-    poses:                           # named poses; ``start`` is where episodes begin
+    poses:                           # named poses; ``start`` (where episodes and drives begin) is
+                                     # required by the environments, ``pslam drive`` and ``pslam slam``
       start: [2.0, 9.5, 0]           # [x, y, heading_deg]  (heading CCW from +x)
       A: [...]
     walls:                           # each wall is a polyline of two or more points
@@ -30,7 +31,6 @@ the field (``office.yaml: walls[3].points[1]: ...``).
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +39,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from pslam.core.geometry import GridSpec, Pose2D, point_segment_distance
+from pslam.core.geometry import GridSpec, Pose2D, point_segment_distance, segment_segment_distance
+from pslam.io.json_out import to_json
 
 DEFAULT_WALL_COLOR = (160, 160, 160)
 #: Clearance (m) a named pose must keep from every wall: the Pioneer 3-DX swing radius.
@@ -88,6 +89,11 @@ class World:
         source: file the world came from (for error messages), if any.
         routes: named scripted routes, ``name -> (W, 2)`` float waypoints (metres, world frame),
             driven leg by leg in order (e.g. by :class:`pslam.sim.drivers.WaypointFollower`).
+        known: for a world imported from an occupancy map with unknown cells (a ROS map made from
+            a log), ``(mask, spec)``: the map's known cells (bool ``[row, col]``) and its grid. The
+            ground truth covers only them (:meth:`known_raster`): the reachable floor and the
+            coverage count known floor, the exploration envs score known cells; unknown space has
+            no walls but is no floor. None: everything is known. Not written by :meth:`save`.
     """
 
     name: str
@@ -97,6 +103,7 @@ class World:
     description: str = ""
     source: str | None = None
     routes: dict[str, np.ndarray] = field(default_factory=dict)
+    known: tuple[np.ndarray, GridSpec] | None = field(default=None, repr=False, compare=False)
 
     # ------------------------------------------------------------------ geometry
     def segments(self) -> np.ndarray:
@@ -113,7 +120,10 @@ class World:
 
     @property
     def start(self) -> Pose2D:
-        """The ``start`` pose."""
+        """The ``start`` pose; :class:`WorldFileError` naming the file if the world has none."""
+        if "start" not in self.poses:
+            raise WorldFileError(f"{self.source or f'world {self.name!r}'}: poses.start: required field is missing "
+                                 f"(where the robot starts; poses: {', '.join(self.poses) or 'none'})")
         return self.poses["start"]
 
     def grid_spec(self, resolution: float = 0.05, margin: float = 0.0) -> GridSpec:
@@ -151,18 +161,34 @@ class World:
                 cv2.polylines(img, [px], True, 1, thickness=1, lineType=cv2.LINE_8, shift=shift)
         return img.astype(bool), spec
 
+    def known_raster(self, spec: GridSpec) -> np.ndarray:
+        """Bool ``[row, col]`` on ``spec``: True where the ground truth is known, i.e. the cell's
+        centre falls on a known cell of :attr:`known` (everywhere when ``known`` is None)."""
+        if self.known is None:
+            return np.ones(spec.shape, bool)
+        mask, src = self.known
+        y = spec.origin_y + (np.arange(spec.height) + 0.5) * spec.resolution    # cell centres, m
+        x = spec.origin_x + (np.arange(spec.width) + 0.5) * spec.resolution
+        rows = np.floor((y - src.origin_y) / src.resolution).astype(np.int64)
+        cols = np.floor((x - src.origin_x) / src.resolution).astype(np.int64)
+        in_r, in_c = (rows >= 0) & (rows < src.height), (cols >= 0) & (cols < src.width)
+        out = np.zeros(spec.shape, bool)
+        out[np.ix_(in_r, in_c)] = np.asarray(mask, bool)[np.ix_(rows[in_r], cols[in_c])]
+        return out
+
     def free_raster(self, resolution: float = 0.05, spec: GridSpec | None = None,
                     clearance: float = 0.0, start: Pose2D | None = None) -> tuple[np.ndarray, GridSpec]:
         """Floor reachable from ``start`` (default: the ``start`` pose): ``(bool array, GridSpec)``.
 
-        Flood fill over non-wall cells from the start cell. With ``clearance`` > 0 (metres) only
-        positions the robot's centre can reach are kept (walls dilated by ``clearance``).
+        Flood fill over known (:meth:`known_raster`) non-wall cells from the start cell. With
+        ``clearance`` > 0 (metres) only positions the robot's centre can reach are kept (walls and
+        unknown cells dilated by ``clearance``).
         """
         start = start or self.start
         occ, spec = self.occupancy_raster(spec=spec, resolution=resolution)
-        blocked = occ
+        blocked = occ | ~self.known_raster(spec)
         if clearance > 0:
-            dist = cv2.distanceTransform((~occ).astype(np.uint8), cv2.DIST_L2, 5) * spec.resolution
+            dist = cv2.distanceTransform((~blocked).astype(np.uint8), cv2.DIST_L2, 5) * spec.resolution
             blocked = dist <= clearance
         r, c = spec.world_to_cell([start.x, start.y])
         if not spec.contains(np.array([r, c])) or blocked[r, c]:
@@ -191,8 +217,8 @@ class World:
     def validate(self, clearance: float = DEFAULT_CLEARANCE) -> World:
         """Check the world's consistency; raise :class:`WorldFileError` naming the field.
 
-        Checks: bounds ordered and finite; every wall has ≥ 2 finite points and no zero-length
-        piece; every named pose lies inside the bounds, outside filled walls (unless a later
+        Checks: bounds ordered and finite; every wall has ≥ 2 finite points inside the bounds and
+        no zero-length piece; every named pose lies inside the bounds, outside filled walls (unless a later
         ``hole`` wall frees it again) and at least ``clearance`` metres from every wall; every
         route has ≥ 2 waypoints that satisfy the pose rules, and each straight leg between
         consecutive waypoints stays at least ``clearance`` metres from every wall piece.
@@ -202,6 +228,11 @@ class World:
         if not (xmin < xmax and ymin < ymax):
             raise WorldFileError(f"{src}: bounds: need xmin < xmax and ymin < ymax, got {list(self.bounds)}")
         for i, wall in enumerate(self.walls):
+            pts = np.asarray(wall.points, float)
+            out = np.flatnonzero((pts[:, 0] < xmin) | (pts[:, 0] > xmax) | (pts[:, 1] < ymin) | (pts[:, 1] > ymax))
+            if out.size:  # the ground-truth rasters cover the bounds only; lidar and physics would not
+                raise WorldFileError(f"{src}: walls[{i}].points[{out[0]}]: {pts[out[0]].tolist()} is outside the "
+                                     f"bounds {list(self.bounds)} (grow the bounds to hold every wall)")
             seg = wall.segments()
             length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
             bad = np.flatnonzero(length < 1e-6)
@@ -279,7 +310,7 @@ class World:
         if suffix in (".yaml", ".yml"):
             import yaml
             return yaml.safe_dump(d, sort_keys=False, default_flow_style=None, width=120)
-        return json.dumps(d, indent=1)
+        return to_json(d, indent=1)
 
     def save(self, path: str | Path) -> Path:
         """Write the world as YAML (``.yaml``/``.yml``) or JSON (any other suffix); returns ``path``.
@@ -289,23 +320,6 @@ class World:
         from pslam.io.atomic import write_text_atomic
 
         return write_text_atomic(path, self.to_text(Path(path).suffix))
-
-
-def segment_segment_distance(a1, a2, b1, b2) -> np.ndarray:
-    """Distances (metres) between ``(P, 2)``-``(P, 2)`` segments and ``(S, 2)``-``(S, 2)`` segments, ``(P, S)``.
-
-    Zero where two segments cross or touch; otherwise the smallest endpoint-to-segment distance.
-    """
-    a1, a2 = np.asarray(a1, float).reshape(-1, 2), np.asarray(a2, float).reshape(-1, 2)
-    b1, b2 = np.asarray(b1, float).reshape(-1, 2), np.asarray(b2, float).reshape(-1, 2)
-    d = np.minimum.reduce([point_segment_distance(a1, b1, b2), point_segment_distance(a2, b1, b2),
-                           point_segment_distance(b1, a1, a2).T, point_segment_distance(b2, a1, a2).T])
-
-    def cross(o, u, p):  # z of (u - o) x (p - o), broadcast (P, S)
-        return (u[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
-    A1, A2, B1, B2 = a1[:, None], a2[:, None], b1[None], b2[None]
-    crosses = ((cross(B1, B2, A1) * cross(B1, B2, A2) < 0) & (cross(A1, A2, B1) * cross(A1, A2, B2) < 0))
-    return np.where(crosses, 0.0, d)
 
 
 # ---------------------------------------------------------------------- parsing
@@ -387,6 +401,8 @@ def world_from_dict(d: Any, source: str = "<dict>", clearance: float = DEFAULT_C
         if not isinstance(r, list) or len(r) < 2:
             raise WorldFileError(f"{where}: expected a list of at least two [x, y] waypoints, got {r!r}")
         routes[str(name)] = np.array([_numbers(p, 2, f"{where}[{k}]") for k, p in enumerate(r)], float)
+    if not isinstance(d.get("description", "") or "", str):
+        raise WorldFileError(f"{source}: description: expected text, got {d['description']!r}")
     world = World(name=d["name"], bounds=bounds, walls=walls, poses=poses,
-                  description=str(d.get("description", "") or ""), source=source, routes=routes)
+                  description=d.get("description", "") or "", source=source, routes=routes)
     return world.validate(clearance)

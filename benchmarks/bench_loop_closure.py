@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""Benchmark the loop-closing back end against the plain RBPF on every CARMEN log.
+
+    python benchmarks/bench_loop_closure.py [--logs intel,infinite-corridor] [--seeds 0,1,2]
+                                            [--backends rbpf,graph] [--particles 30]
+                                            [--out out/bench_loop_closure]
+
+For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.datasets_dir`), each
+backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
+after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotation over 1 m pairs
+(:func:`pslam.eval.metrics.trajectory_scores`; the constant-timestamp logs are matched by order),
+ms per scan (wall clock and this process's CPU time: the machine may be shared, CPU ms is the
+fairer speed figure), wall seconds of the run, and for ``graph`` the closures accepted. The map of
+each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
+the table to ``OUT/results.json``. The numba kernels are compiled by a short warm-up first.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+
+def map_png(grid, path: Path) -> None:
+    sub = grid.observed_bounds()
+    p = grid.crop(grid.probability(), sub)
+    cv2.imwrite(str(path), np.flipud((255 * (1.0 - p)).clip(0, 255).astype(np.uint8)))
+
+
+def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, object]:
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.metrics import trajectory_scores
+    from pslam.eval.runs import run_log
+
+    c0, t0 = time.process_time(), time.perf_counter()
+    r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
+    row = {"backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
+           "ate_aligned_m": sc.ate_aligned_m, "rpe_trans_m": sc.rpe_trans_m, "rpe_rot_deg": sc.rpe_rot_deg,
+           "ms_per_scan": 1000.0 * wall / r.n_scans, "cpu_ms_per_scan": 1000.0 * cpu / r.n_scans,
+           "wall_s": wall, "backend_stats": r.extra.get("backend")}
+    return row, r.slam.best_map
+
+
+def main(argv=None) -> int:
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.runs import run_log
+    from pslam.io.carmen import read_carmen
+    from pslam.io.datasets import datasets_dir
+    from pslam.io.tum import read_tum
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--logs", default=None, help="comma-separated log names (default: every *-noisy log)")
+    ap.add_argument("--seeds", default="0")
+    ap.add_argument("--backends", default="rbpf,graph")
+    ap.add_argument("--particles", type=int, default=30)
+    ap.add_argument("--out", default="out/bench_loop_closure")
+    a = ap.parse_args(argv)
+    base = datasets_dir()
+    if base is None:
+        raise SystemExit("data sets not found (see pslam.io.datasets)")
+    carmen = base / "carmen"
+    names = a.logs.split(",") if a.logs else sorted(p.name[:-len("-noisy.log.gz")]
+                                                     for p in carmen.glob("*-noisy.log.gz"))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = [int(s) for s in a.seeds.split(",")]
+    rows = []
+    print("| log | backend | seed | ATE m | ATE aligned m | RPE trans m | RPE rot deg | ms/scan | "
+          "CPU ms/scan | wall s | closures |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    warm = False
+    for name in names:
+        log = read_carmen(carmen / f"{name}-noisy.log.gz")
+        ref = read_tum(carmen / f"{name}-ref.tum")
+        if not warm:                                   # JIT warm-up of both back ends' kernels
+            run_log(log, RBPFConfig(n_particles=2), max_scans=60, backend="graph")
+            warm = True
+        for backend in a.backends.split(","):
+            for seed in seeds:
+                row, grid = run_case(log, ref, backend, seed, a.particles)
+                row["log"] = name
+                rows.append(row)
+                map_png(grid, out / f"{name}-{backend}-s{seed}.png")
+                st = row["backend_stats"]
+                print(f"| {name} | {backend} | {seed} | {row['ate_m']:.3f} | {row['ate_aligned_m']:.3f} | "
+                      f"{row['rpe_trans_m']:.4f} | {row['rpe_rot_deg']:.3f} | {row['ms_per_scan']:.1f} | "
+                      f"{row['cpu_ms_per_scan']:.1f} | {row['wall_s']:.1f} | "
+                      f"{st['loop_edges'] if st else '-'} |", flush=True)
+    (out / "results.json").write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,306 @@
+"""A loop-closing back end beside the RBPF: pose graph + submaps + branch-and-bound closures.
+
+The RBPF (:mod:`pslam.agent.slam.rbpf`) is the *local SLAM* (Cartographer's term): it tracks the
+laser against its particles' maps, which is accurate over metres but drifts over a long loop. This
+back end is the *global SLAM*: after each filter step, :meth:`GraphBackend.add_scan`
+
+1. adds a node for the scan, linked to the previous node by a **sequential edge**: the increment
+   of the best particle's *own lineage* (its pose against its parent in the trajectory tree, so a
+   switch of the best particle never enters as a jump), with information from the RBPF's measured
+   relative error (sd ``seq_sd_xy + seq_sd_xy_per_m * d`` m, ``seq_sd_theta + seq_sd_theta_per_m
+   * d + seq_sd_theta_per_rad * |dtheta|`` rad for a step of ``d`` m);
+2. groups nodes into **submaps** (:mod:`pslam.agent.slam.loop_closure`);
+3. every ``search_every`` nodes, matches a **query** (the endpoints of the last ``query_travel`` m
+   of scans, in the current node's frame) against older submaps that are spatially plausible
+   (their extent within the search window of the current graph estimate), by branch and bound with
+   the strict acceptance test; an accepted match is a **loop edge** (anchor node -> current node,
+   sd ``loop_sd_xy`` m / ``loop_sd_theta`` rad);
+4. optimises the graph (:mod:`pslam.agent.slam.pose_graph`, Cauchy kernel on loop edges) when new
+   loop edges came in, at most every ``optimize_every`` nodes, and drops loop edges left as
+   outliers.
+
+**Feedback design.** The particles are not moved: the corrected trajectory is :meth:`trajectory`
+(node poses; a new node is placed by composing the latest optimised node with the filter's
+increment, so the output is corrected online) and the map is re-rendered from the optimised poses
+(:meth:`render_map`). The filter keeps its own (drifted) frame and maps; it only serves increments,
+which stay locally accurate. :meth:`finish` replaces the sequential edges by the increments of the
+final best particle's smoothed path (one lineage, the filter's best estimate) and re-optimises.
+
+Frames: graph poses are laser poses in the map frame (the odometry frame at the first scan), m / rad.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from pslam.agent.slam.loop_closure import LoopClosureConfig, build_submap, match, transform, voxel_filter
+from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
+from pslam.agent.slam.pose_graph import LOOP, SEQUENTIAL, GraphConfig, PoseGraph, compose, relative_pose
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    """Back-end parameters (m, rad). The sequential sds follow the RBPF's relative error on the
+    CARMEN logs (RPE about 0.024 m and 0.45 deg per metre, inflated 2x so that a true closure is
+    never an outlier to the robust kernel); the loop sds are one grid cell and ~two angular steps of
+    the matcher."""
+
+    closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    seq_sd_xy: float = 0.02
+    seq_sd_xy_per_m: float = 0.03
+    seq_sd_theta: float = 0.005
+    seq_sd_theta_per_m: float = 0.015
+    seq_sd_theta_per_rad: float = 0.03
+    loop_sd_xy: float = 0.05
+    loop_sd_theta: float = 0.01
+    search_every: int = 3
+    query_travel: float = 3.0
+    query_nodes: int = 20
+    query_voxel: float = 0.1
+    min_loop_travel: float = 12.0
+    settled_travel: float = 20.0
+    verify_xy: float = 1.0
+    verify_theta: float = 0.05
+    verify_nodes: int = 40
+    agree_xy: float = 0.3
+    agree_theta: float = 0.03
+    max_candidates: int = 3
+    optimize_every: int = 10
+    cache_submaps: int = 24
+
+
+class GraphBackend:
+    """Consumes (RBPF after a step, the step's scan); see the module docstring."""
+
+    def __init__(self, config: BackendConfig | None = None, grid: GridConfig | None = None):
+        self.config = config or BackendConfig()
+        self.grid_config = grid or GridConfig()
+        self.graph = PoseGraph(self.config.graph)
+        self.points: list[np.ndarray] = []
+        self.scans: list[tuple] = []
+        self.timestamps: list[float] = []
+        self.travel: list[float] = []
+        self.submaps = []
+        self._open = 0                       # first node of the submap being filled
+        self._since_opt = 0
+        self._pending = 0
+        self._last_closure = None            # travel at the node of the last accepted closure
+        self._tentative: list = []           # (node, submap, pose, correction) awaiting a second
+        self.n_closures = 0
+        self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0,
+                           "unverified": 0}
+        self.n_searches = 0
+        self.timing = {"search": 0.0, "optimize": 0.0, "other": 0.0}
+        self._cached: list = []
+
+    # ------------------------------------------------------------------ input
+    def add_scan(self, slam, ranges, angles, max_range: float, timestamp: float | None = None) -> None:
+        """Add the scan the filter just processed (call right after ``slam.process``)."""
+        t0 = time.perf_counter()
+        c = self.config
+        b = slam.best_index
+        node = int(slam.nodes[b])
+        parent = int(slam.tree.parent[node])
+        pose_now = slam.poses[b]
+        r = np.asarray(ranges, np.float64)
+        a = np.asarray(angles, np.float64)
+        ok = (r > self.grid_config.min_range) & (r < max_range) & (r < c.closure.max_range) & np.isfinite(r)
+        pts = np.stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])], 1)
+        self.points.append(voxel_filter(pts, c.closure.resolution))
+        self.scans.append((np.asarray(ranges, np.float32), a, float(max_range)))
+        self.timestamps.append(float(len(self.timestamps) if timestamp is None else timestamp))
+        g = self.graph
+        if g.n_nodes == 0:
+            g.add_node(pose_now)
+            self.travel.append(0.0)
+        else:
+            z = relative_pose(slam.tree.pose[parent], pose_now) if parent >= 0 else np.zeros(3)
+            k = g.add_node(compose(g.poses[-1], z))
+            g.add_edge(k - 1, k, z, self._seq_information(z), SEQUENTIAL)
+            self.travel.append(self.travel[-1] + float(np.hypot(z[0], z[1])))
+        k = g.n_nodes - 1
+        self._close_submap_if_due(k)
+        self.timing["other"] += time.perf_counter() - t0
+        if k % c.search_every == 0:
+            t1 = time.perf_counter()
+            self._search(k)
+            self.timing["search"] += time.perf_counter() - t1
+        self._since_opt += 1
+        if self._pending and self._since_opt >= c.optimize_every:
+            self.optimize()
+
+    def _seq_information(self, z: np.ndarray) -> np.ndarray:
+        c = self.config
+        d = float(np.hypot(z[0], z[1]))
+        sxy = c.seq_sd_xy + c.seq_sd_xy_per_m * d
+        sth = c.seq_sd_theta + c.seq_sd_theta_per_m * d + c.seq_sd_theta_per_rad * abs(float(z[2]))
+        return np.diag([1 / sxy ** 2, 1 / sxy ** 2, 1 / sth ** 2])
+
+    def _close_submap_if_due(self, k: int) -> None:
+        cc = self.config.closure
+        if self.travel[k] - self.travel[self._open] >= cc.submap_travel or k - self._open + 1 >= cc.submap_nodes:
+            self.submaps.append(build_submap(self._open, k, self.graph.poses, self.points, cc))
+            self._open = k + 1
+
+    # ------------------------------------------------------------------ closures
+    def _window(self, k: int, sm) -> tuple[float, float]:
+        """Search half-widths (m, rad) from the travel along the graph between submap and node."""
+        cc = self.config.closure
+        s_now, s_sm = self.travel[k], self.travel[sm.last]
+        d = s_now - s_sm
+        if self._last_closure is not None:
+            # after a closure the optimised graph is consistent to about the drift of
+            # ``settled_travel`` m; the pose's own drift grows from there
+            d = min(d, s_now - self._last_closure + self.config.settled_travel)
+        wxy = min(cc.window_xy_max, cc.window_xy_min + cc.drift_xy * d)
+        wth = min(cc.window_theta_max, cc.window_theta_min + cc.drift_theta * d)
+        return wxy, wth
+
+    def _query(self, k: int) -> np.ndarray:
+        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame."""
+        c = self.config
+        first = k
+        while first > 0 and k - first < c.query_nodes and self.travel[k] - self.travel[first - 1] <= c.query_travel:
+            first -= 1
+        P = self.graph.poses
+        rel = relative_pose(P[k], P[first:k + 1])
+        pts = np.concatenate([transform(rel[i - first], self.points[i]) for i in range(first, k + 1)])
+        return voxel_filter(pts, c.query_voxel)
+
+    def _search(self, k: int) -> None:
+        c, cc = self.config, self.config.closure
+        P = self.graph.poses
+        cands = []
+        for sm in self.submaps:
+            if self.travel[k] - self.travel[sm.last] < c.min_loop_travel:
+                continue
+            wxy, wth = self._window(k, sm)
+            dist = float(np.hypot(*(sm.centre - P[k, :2])))
+            if dist < sm.radius + wxy:
+                cands.append((dist, sm, wxy, wth))
+        if not cands:
+            return
+        cands.sort(key=lambda t: t[0])
+        q = self._query(k)
+        for _, sm, wxy, wth in cands[:c.max_candidates]:
+            self.n_searches += 1
+            guess = relative_pose(P[sm.first], P[k])
+            r = match(sm, q, guess, wxy, wth, cc)
+            self._touch(sm)
+            if not r.accepted:
+                self.n_rejected[r.reason] += 1
+                continue
+            shift = relative_pose(guess, r.pose)
+            if np.hypot(shift[0], shift[1]) <= c.verify_xy and abs(shift[2]) <= c.verify_theta:
+                self._add_loop(k, sm, r.pose)
+            else:
+                self._verify(k, sm, r.pose)
+            break
+
+    def _add_loop(self, k: int, sm, pose_in_submap) -> None:
+        c = self.config
+        info = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
+        self.graph.add_edge(sm.first, k, pose_in_submap, info, LOOP)
+        self.n_closures += 1
+        self._pending += 1
+        self._last_closure = self.travel[k]
+
+    def _verify(self, k: int, sm, pose_in_submap) -> None:
+        """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
+        until a second one, to another submap within ``verify_nodes`` nodes, implies the same
+        correction of the map frame (``agree_xy`` m / ``agree_theta`` rad at the current pose);
+        then both enter the graph. Returns whether they did."""
+        c = self.config
+        P = self.graph.poses
+        corrected = compose(P[sm.first], pose_in_submap)
+        # rigid map-frame correction C with C ⊕ P[k] = corrected, applied to the current pose
+        corr = compose(corrected, relative_pose(P[k], np.zeros(3)))
+        self._tentative = [t for t in self._tentative if k - t[0] <= c.verify_nodes]
+        for t in self._tentative:
+            if t[1] is sm:
+                continue
+            a = compose(t[3], P[k])
+            b = compose(corr, P[k])
+            d = relative_pose(a, b)
+            if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
+                self._add_loop(t[0], t[1], t[2])
+                self._add_loop(k, sm, pose_in_submap)
+                self._tentative = []
+                return
+        self._tentative.append((k, sm, pose_in_submap, corr))
+        self.n_rejected["unverified"] += 1
+
+    def _touch(self, sm) -> None:
+        """Keep at most ``cache_submaps`` rendered submap grids (least recently used dropped)."""
+        if sm in self._cached:
+            self._cached.remove(sm)
+        self._cached.append(sm)
+        while len(self._cached) > self.config.cache_submaps:
+            self._cached.pop(0).drop_tables()
+
+    # ------------------------------------------------------------------ optimisation
+    def optimize(self) -> dict:
+        """Optimise the graph, drop loop edges left as outliers (then re-optimise), re-render
+        submaps whose nodes moved against their anchor by more than a cell."""
+        t0 = time.perf_counter()
+        out = self.graph.optimize()
+        bad = self.graph.outliers()
+        if len(bad):
+            self.n_rejected["outlier"] += len(bad)
+            self.graph.remove_edges(bad)
+            out = self.graph.optimize()
+        P = self.graph.poses
+        for i, sm in enumerate(self.submaps):
+            rel = relative_pose(P[sm.first], P[sm.first:sm.last + 1])
+            if np.max(np.abs(rel[:, :2] - sm.rel[:, :2])) > self.config.closure.resolution:
+                sm.drop_tables()
+                self.submaps[i] = build_submap(sm.first, sm.last, P, self.points, self.config.closure)
+            else:
+                sm.centre = _moved_centre(sm, P)
+        self._cached = [s for s in self._cached if s in self.submaps]
+        self._pending = 0
+        self._since_opt = 0
+        self.timing["optimize"] += time.perf_counter() - t0
+        return out
+
+    def finish(self, slam) -> None:
+        """Re-base the sequential edges on the final best particle's path and re-optimise."""
+        _, path = slam.trajectory()
+        self.graph.config = replace(self.graph.config, max_iterations=40)
+        g = self.graph
+        if len(path) != g.n_nodes:
+            raise ValueError(f"the filter's path has {len(path)} poses, the graph {g.n_nodes} nodes")
+        z = relative_pose(path[:-1], path[1:])
+        for e in range(g.n_edges):
+            if g._kind[e] == SEQUENTIAL and g._j[e] == g._i[e] + 1:
+                g._z[e] = z[g._i[e]]
+                g._info[e] = self._seq_information(z[g._i[e]])
+        self.optimize()
+
+    # ------------------------------------------------------------------ output
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(timestamps, poses)`` of every node (optimised, map frame)."""
+        return np.asarray(self.timestamps, np.float64), self.graph.poses.copy()
+
+    def render_map(self) -> OccupancyGrid:
+        """An occupancy grid of every scan integrated at its optimised pose."""
+        grid = MapStore(self.grid_config).new_grid()
+        for pose, (r, a, mr) in zip(self.graph.poses, self.scans):
+            grid.integrate_scan(pose, r.astype(np.float64), a, mr)
+        return grid
+
+    def stats(self) -> dict:
+        return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
+                "closures": self.n_closures, "loop_edges": int(len(self.graph.loop_edges())),
+                "rejected": dict(self.n_rejected),
+                "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
+
+
+def _moved_centre(sm, poses) -> np.ndarray:
+    """The submap's centre carried along with its anchor node's optimised pose."""
+    mid = 0.5 * (sm.points.min(0) + sm.points.max(0))
+    return compose(poses[sm.first], np.array([mid[0], mid[1], 0.0]))[:2]
+

@@ -1,0 +1,111 @@
+"""The learned structure predictor: shipped weights, predictions in the shared layer, refusals,
+a tiny training run, determinism."""
+
+import sys
+import time
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from pslam.agent.prediction.learned import DEFAULT_WEIGHTS, WINDOW, crop_origin, load_model, require_torch  # noqa: E402
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor  # noqa: E402
+from pslam.core.geometry import GridSpec  # noqa: E402
+
+
+def _corridor(known_to: int = 70):
+    """A 0.1 m raster (100 × 160 cells): an east-west corridor 2 m wide (walls on rows 40 and 61),
+    observed from column 5 up to ``known_to``; its far end is unknown, and so is all but a wall's
+    thickness outside it."""
+    tri = np.full((100, 160), -1, np.int8)
+    tri[41:61, 5:known_to] = 0
+    tri[40, 5:known_to] = 1
+    tri[61, 5:known_to] = 1
+    tri[40:62, 5] = 1
+    return tri, GridSpec(0.1, 0.0, 0.0, 160, 100)
+
+
+def test_shipped_weights_load():
+    model, meta = load_model()
+    assert DEFAULT_WEIGHTS.is_file() and DEFAULT_WEIGHTS.stat().st_size < 5_000_000
+    assert meta["resolution"] == pytest.approx(0.1) and meta["window"] == WINDOW
+    assert 0.5 <= meta["tau_occ"] < 1 and 0.5 <= meta["tau_free"] < 1
+    n = sum(p.numel() for p in model.parameters())
+    assert 100_000 < n < 1_000_000
+    assert int(meta["train_seeds"].split("-")[0]) >= 1000          # never the evaluation seeds 0-99
+
+
+@pytest.mark.parametrize("method", ["learned", "both"])
+def test_corridor_far_end_is_predicted_into_the_layer(method):
+    tri, spec = _corridor()
+    pred = StructurePredictor(spec, PredictorConfig(method=method))
+    res = pred.step(tri, step=3)
+    assert res.new, [a.reason for a in res.attempts]
+    h = res.new[0]
+    assert (tri[h.rows, h.cols] < 0).all()                         # only unknown cells are predicted
+    view = pred.view(tri)
+    ahead = view[41:61, 70:90]
+    assert (ahead == 0).mean() > 0.5                               # the corridor goes on, free
+    assert (view[tri >= 0] == tri[tri >= 0]).all()                 # observed cells unchanged
+    assert pred.layer.state[h.rows, h.cols].tolist() == h.states.tolist()
+    assert h.created == 3 and pred.attempted.any()
+
+
+def test_wrong_resolution_is_refused():
+    tri, _ = _corridor()
+    with pytest.raises(ValueError, match=r"0\.1 m prediction raster, got 0\.05 m"):
+        StructurePredictor(GridSpec(0.05, 0.0, 0.0, 160, 100), PredictorConfig(method="learned"))
+
+
+def test_unknown_method_and_missing_torch(monkeypatch):
+    with pytest.raises(ValueError, match="method must be one of"):
+        PredictorConfig(method="neural")
+    monkeypatch.setitem(sys.modules, "torch", None)
+    with pytest.raises(ImportError, match=r"pip install 'pslam\[learned\]'"):
+        require_torch()
+
+
+def test_predictions_are_deterministic():
+    tri, spec = _corridor(60)
+    states = []
+    for _ in range(2):
+        pred = StructurePredictor(spec, PredictorConfig(method="learned"))
+        pred.step(tri)
+        states.append(pred.layer.state.copy())
+    assert np.array_equal(*states)
+
+
+def test_crop_moves_towards_the_unknown():
+    tri, _ = _corridor()
+    r0, c0 = crop_origin(tri, (50, 69))
+    assert c0 > 69 - WINDOW // 2                                   # shifted east, into the unknown
+
+
+def test_tiny_training_run_writes_weights_and_is_deterministic(tmp_path):
+    from pslam.learning.predictor_training import train_predictor
+
+    t0 = time.perf_counter()
+    kw = dict(epochs=1, max_sim_steps=150, snap_every=40, max_train_steps=1, progress=False)
+    s = train_predictor(tmp_path / "a", [1000, 1001], **kw)
+    assert time.perf_counter() - t0 < 60       # ~10 s on an idle 2-core machine, mostly the simulator set-up
+    assert (tmp_path / "a" / "unet64.pt").is_file() and (tmp_path / "a" / "training.json").is_file()
+    assert s["train_crops"] > 0 and s["val_seeds"] == "1001-1001"
+    model, meta = load_model(tmp_path / "a" / "unet64.pt")
+    assert meta["resolution"] == pytest.approx(0.1)
+    # same seed, same data (cached run rebuilt from scratch) -> the same weights
+    from pslam.learning.predictor_training import CropSet, train_model
+    rng = np.random.default_rng(0)
+    data = CropSet(rng.integers(-1, 2, (8, WINDOW, WINDOW)).astype(np.int8),
+                   rng.integers(-1, 3, (8, WINDOW, WINDOW)).astype(np.int8), np.zeros(8, np.int64))
+    a, _ = train_model(data, 1, 4, seed=5, progress=False)
+    b, _ = train_model(data, 1, 4, seed=5, progress=False)
+    for (ka, va), (_, vb) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(va, vb), ka
+
+
+def test_training_refuses_evaluation_seeds(tmp_path):
+    from pslam.learning.predictor_training import train_predictor
+
+    with pytest.raises(ValueError, match="evaluation seeds"):
+        train_predictor(tmp_path, [3, 1000])

@@ -1,0 +1,85 @@
+"""Loop-closure search: a known relative pose found; a shifted copy of a periodic corridor rejected;
+a seeded graph-backend run on the first scans of a real log."""
+import numpy as np
+import pytest
+
+from pslam.agent.slam.loop_closure import LoopClosureConfig, build_submap, match
+from pslam.agent.slam.pose_graph import relative_pose
+from synthetic import SegmentWorld
+
+ANGLES = np.linspace(-np.pi / 2, np.pi / 2, 181)
+
+
+def _points(world, pose, max_range=30.0):
+    r = world.raycast(pose, ANGLES, max_range)
+    ok = r < max_range
+    return np.stack([r[ok] * np.cos(ANGLES[ok]), r[ok] * np.sin(ANGLES[ok])], 1)
+
+
+def _submap(world, poses, config):
+    return build_submap(0, len(poses) - 1, poses, [_points(world, p) for p in poses], config)
+
+
+def test_finds_known_relative_pose():
+    world = SegmentWorld.box_rooms()
+    config = LoopClosureConfig()
+    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
+    sm = _submap(world, poses, config)
+    query = np.array([3.5, 3.0, 0.4])
+    truth = relative_pose(poses[0], query)
+    guess = truth + np.array([0.6, -0.4, 0.05])
+    r = match(sm, _points(world, query), guess, 1.5, 0.12, config)
+    assert r.accepted, r
+    assert np.hypot(*(r.pose[:2] - truth[:2])) < 0.06
+    assert abs(r.pose[2] - truth[2]) < 0.01
+
+
+def _corridor(period=4.0, n=8):
+    """A 2 m wide corridor with a door gap in each wall every ``period`` m (periodic structure)."""
+    segs = []
+    for k in range(n):
+        x0 = k * period
+        segs += [(x0, 0.0, x0 + period - 1.0, 0.0), (x0, 2.0, x0 + period - 1.0, 2.0),
+                 (x0 + period - 1.0, 0.0, x0 + period - 1.0, -1.0),
+                 (x0 + period - 1.0, 2.0, x0 + period - 1.0, 3.0)]
+    return SegmentWorld(segs)
+
+
+def test_rejects_shifted_periodic_corridor():
+    world = _corridor()
+    config = LoopClosureConfig()
+    poses = np.array([[6.0 + 0.5 * k, 1.0, 0.0] for k in range(29)])
+    sm = _submap(world, poses, config)
+    query = np.array([14.0, 1.0, 0.0])
+    truth = relative_pose(poses[0], query)
+    # the true place and the place one period back both lie in the window: ambiguous, rejected
+    guess = truth + np.array([-2.0, 0.0, 0.0])
+    r = match(sm, _points(world, query, 6.0), guess, 3.0, 0.05, config)
+    assert not r.accepted and r.reason == "ambiguous"
+    # with a window that holds only the true peak (smaller than the exclusion radius) it is found
+    r = match(sm, _points(world, query, 6.0), truth + np.array([0.2, 0.1, 0.02]), 0.4, 0.05, config)
+    assert r.accepted and np.hypot(*(r.pose[:2] - truth[:2])) < 0.06
+
+
+def test_graph_backend_on_real_log(carmen_dir):
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.metrics import trajectory_scores
+    from pslam.eval.runs import run_log
+    from pslam.io.carmen import read_carmen
+    from pslam.io.tum import read_tum
+
+    log = read_carmen(carmen_dir / "intel-noisy.log.gz", max_scans=300)
+    ref = read_tum(carmen_dir / "intel-ref.tum")
+    r = run_log(log, RBPFConfig(n_particles=4), seed=0, backend="graph")
+    sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
+    assert len(r.poses) == 300
+    assert r.extra["backend"]["loop_edges"] > 0
+    assert sc.ate_m < 0.3
+    grid = r.slam.best_map
+    assert grid.occupied().any()
+
+
+def test_backend_rejects_unknown_name():
+    from pslam.eval.runs import run_log
+    with pytest.raises(ValueError):
+        run_log(None, backend="nope")

@@ -1,0 +1,69 @@
+"""Pose graph: a drifted square closed by one loop edge; one wrong loop edge ignored by the kernel."""
+import numpy as np
+import pytest
+
+from pslam.agent.slam.pose_graph import LOOP, GraphConfig, PoseGraph, compose, relative_pose
+from pslam.core.geometry import wrap_angle
+
+
+def _square(rng, sd):
+    truth = [np.zeros(3)]
+    for _ in range(4):
+        for _ in range(20):
+            truth.append(compose(truth[-1], np.array([0.5, 0.0, 0.0])))
+        truth[-1] = compose(truth[-1], np.array([0.0, 0.0, np.pi / 2]))
+    truth = np.array(truth)
+    g = PoseGraph(GraphConfig(kernel="cauchy"))
+    est = truth[0].copy()
+    g.add_node(est)
+    for k in range(1, len(truth)):
+        z = relative_pose(truth[k - 1], truth[k]) + rng.standard_normal(3) * sd
+        est = compose(est, z)
+        g.add_node(est)
+        g.add_edge(k - 1, k, z, np.diag(1 / sd ** 2))
+    return truth, g
+
+
+def _err(g, truth):
+    d = g.poses - truth
+    return np.hypot(d[:, 0], d[:, 1]).max(), np.abs(wrap_angle(d[:, 2])).max()
+
+
+def test_loop_closes_drifted_square():
+    sd = np.array([0.02, 0.02, 0.01])
+    truth, g = _square(np.random.default_rng(0), sd)
+    before, _ = _err(g, truth)
+    n = g.n_nodes
+    g.add_edge(0, n - 1, relative_pose(truth[0], truth[-1]), np.diag([1e4, 1e4, 1e4]), LOOP)
+    g.optimize()
+    after, rot = _err(g, truth)
+    assert before > 0.5
+    assert after < 0.2 and rot < 0.05
+    assert np.hypot(*(g.poses[-1, :2] - truth[-1, :2])) < 0.02      # the closure itself holds
+    assert len(g.outliers()) == 0
+
+
+@pytest.mark.parametrize("kernel", ["cauchy"])
+def test_robust_kernel_ignores_wrong_loop(kernel):
+    sd = np.array([0.02, 0.02, 0.01])
+    truth, g = _square(np.random.default_rng(0), sd)
+    n = g.n_nodes
+    good = g.add_edge(0, n - 1, relative_pose(truth[0], truth[-1]), np.diag([1e4, 1e4, 1e4]), LOOP)
+    bad = g.add_edge(10, 50, np.array([3.0, 2.0, 0.5]), np.diag([1e4, 1e4, 1e4]), LOOP)
+    g.optimize()
+    after, rot = _err(g, truth)
+    assert after < 0.2 and rot < 0.05
+    assert bad in g.outliers() and good not in g.outliers()
+
+
+def test_fixed_first_node_and_errors():
+    g = PoseGraph(GraphConfig(kernel="none"))
+    g.add_node([0.0, 0.0, 0.0])
+    g.add_node([1.2, 0.0, 0.0])
+    g.add_node([2.1, 0.3, 0.2])
+    g.add_edge(0, 1, [1.0, 0.0, 0.0], np.eye(3) * 100)
+    g.add_edge(1, 2, [1.0, 0.0, 0.0], np.eye(3) * 100)
+    g.optimize()
+    np.testing.assert_allclose(g.poses, [[0, 0, 0], [1, 0, 0], [2, 0, 0]], atol=1e-6)
+    with pytest.raises(ValueError):
+        g.add_edge(0, 5, [0, 0, 0], np.eye(3))
