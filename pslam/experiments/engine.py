@@ -161,12 +161,23 @@ class SerialExecutor(Executor):
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
-def one_thread() -> None:
+def worker_init(parent_pid: int) -> None:
     """Worker start-up: one BLAS / OpenMP / numba thread per worker process, unless the user set
-    one, so that ``workers`` processes use ``workers`` cores and do not oversubscribe them. Runs
-    before the worker imports numpy (this module imports only the standard library)."""
+    one, so that ``workers`` processes use ``workers`` cores and do not oversubscribe them (this
+    runs before the worker imports numpy: this module imports only the standard library); and a
+    watchdog that ends the worker when the driver is gone (``kill -9`` of a sweep would otherwise
+    leave its workers waiting for cells forever)."""
+    import threading
+
     for var in THREAD_VARS:
         os.environ.setdefault(var, "1")
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="pslam-parent-watchdog", daemon=True).start()
 
 
 def _bounded(submit: Callable, wait_one: Callable, args: Iterable, limit: int) -> Iterator[Outcome]:
@@ -190,7 +201,8 @@ class ProcessExecutor(Executor):
         from concurrent.futures import ProcessPoolExecutor
 
         self.name = f"{self.workers} processes"
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=one_thread)
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                         initializer=worker_init, initargs=(os.getpid(),))
 
     def imap_unordered(self, fn, args):
         from concurrent.futures import FIRST_COMPLETED, wait
