@@ -54,6 +54,9 @@ def register(sub) -> None:
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30])
     f.add_argument("--max-steps", type=int, default=1500, help="steps of the route to drive (default: 1500)")
+    f.add_argument("--proposal", choices=("improved", "motion"), default="improved",
+                   help="the RBPF's proposal: improved (scan matching, GMapping; default) or motion (the odometry "
+                        "motion model alone, FastSLAM 1, as the paper's RBPF)")
     f.add_argument("--out", default="out/compare-filters", help="folder for results.json and table.md")
     add_overwrite_option(f)
     add_executor_options(f)
@@ -91,8 +94,10 @@ def run_compare_filters(args, run) -> int:
     from pslam.eval.comparison import compare_filters
 
     with make_executor(args.workers, args.ray) as executor:
-        md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps, executor=executor)
+        md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps, executor=executor,
+                                      proposal=args.proposal)
     header = (f"`pslam compare filters --worlds {' '.join(args.worlds)} --seeds {' '.join(map(str, args.seeds))} "
-              f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps}` "
+              f"--particles {' '.join(map(str, args.particles))} --max-steps {args.max_steps} "
+              f"--proposal {args.proposal}` "
               f"(mean ± std over seeds; IoU of occupied cells, 1-cell tolerance, over observed cells)")
     return _write(run.staging, header, md, results)

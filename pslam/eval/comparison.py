@@ -138,7 +138,8 @@ def _map_iou(base) -> float:
 def filter_run(cell: dict) -> dict:
     """One scripted drive of ``compare filters`` from its plain-data description (``world``,
     ``particles``, ``filter``: ``rbpf`` (S2 weight 0) or ``pslam``, ``seed``, ``max_steps``,
-    ``progress``): ATE, map IoU (unrounded), steps and hypotheses."""
+    ``progress``, optional ``proposal``: ``improved`` (default) or ``motion``): ATE, map IoU
+    (unrounded), steps and hypotheses."""
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
@@ -147,7 +148,8 @@ def filter_run(cell: dict) -> dict:
     if cell["filter"] not in FILTERS:
         raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {cell['filter']!r}")
     env_id, kwargs = explore_env_for(cell["world"])
-    config = {"particles": cell["particles"], "s2_weight": FILTERS[cell["filter"]], "coverage_goal": 1.0}
+    config = {"particles": cell["particles"], "s2_weight": FILTERS[cell["filter"]], "coverage_goal": 1.0,
+              "proposal": cell.get("proposal", "improved")}
     env = gym.make(env_id, config=config, max_episode_steps=cell["max_steps"], **kwargs)
     try:
         res = run_exploration(env, "route", seed=cell["seed"], max_steps=cell["max_steps"],
@@ -157,7 +159,8 @@ def filter_run(cell: dict) -> dict:
     finally:
         env.close()
     return {"world": cell["world"], "particles": cell["particles"], "filter": cell["filter"], "seed": cell["seed"],
-            "ate_m": m["ate_m"], "map_iou": float(iou), "steps": m["steps"], "hypotheses": m["hypotheses"]}
+            "proposal": config["proposal"], "ate_m": m["ate_m"], "map_iou": float(iou), "steps": m["steps"],
+            "hypotheses": m["hypotheses"]}
 
 
 #: The filters ``compare filters`` sets against each other: name → S2 weight.
@@ -165,12 +168,15 @@ FILTERS = {"rbpf": 0.0, "pslam": 1.0}
 
 
 def compare_filters(worlds, seeds, particles=(5, 10, 30), max_steps: int = 1500,
-                    executor=None) -> tuple[list[str], list]:
+                    executor=None, proposal: str = "improved") -> tuple[list[str], list]:
     """P-SLAM vs plain RBPF along each world's tour at each particle count; ``(markdown table
-    lines, per-run results)``. ``executor``: as in :func:`compare_explorers`."""
+    lines, per-run results)``. ``executor``: as in :func:`compare_explorers`. ``proposal``: the
+    RBPF's, ``improved`` (scan matching, GMapping) or ``motion`` (the odometry motion model alone,
+    FastSLAM 1 as in the paper's RBPF)."""
     map_cells, progress = _cells_map(executor)
     cells = [{"world": world, "particles": n, "filter": name, "seed": seed, "max_steps": max_steps,
-              "progress": progress} for world in worlds for n in particles for name in FILTERS for seed in seeds]
+              "progress": progress, "proposal": proposal}
+             for world in worlds for n in particles for name in FILTERS for seed in seeds]
     runs = map_cells(filter_run, cells, progress="compare filters")
     results = [{**r, "map_iou": round(r["map_iou"], 4)} for r in runs]
     rows = []

@@ -36,3 +36,13 @@ def test_compare_refuses_an_out_that_is_a_file_before_running(tmp_path, capsys):
     assert _main(["compare", "explorers", "--worlds", "l_corridor", "--out", str(f)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("pslam: error: --out")
+
+
+def test_compare_filters_with_the_standard_proposal(tmp_path):
+    """``--proposal motion``: the paper's RBPF (odometry motion model only) reaches the filter."""
+    out = tmp_path / "m"
+    assert _main(["compare", "filters", "--worlds", "l_corridor", "--seeds", "0", "--particles", "3",
+                  "--max-steps", "20", "--proposal", "motion", "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert {r["proposal"] for r in res} == {"motion"} and len(res) == 2
+    assert "--proposal motion" in (out / "table.md").read_text()
