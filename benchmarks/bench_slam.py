@@ -32,18 +32,11 @@ ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "datasets" / "carmen"
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
-
-
 def run_one(log_name: str, particles: int, seed: int, grow: bool, side: float = 60.0) -> dict:
 
     from pslam.agent.slam.occupancy_grid import GridConfig
     from pslam.agent.slam.rbpf import RBPF, RBPFConfig
+    from pslam.core.resources import resident_memory_mb
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
@@ -56,7 +49,7 @@ def run_one(log_name: str, particles: int, seed: int, grow: bool, side: float = 
     cx, cy = (odo[:, 0].min() + odo[:, 0].max()) / 2, (odo[:, 1].min() + odo[:, 1].max()) / 2
     bounds = None if grow else (cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2)
     config = RBPFConfig(n_particles=particles, grid=GridConfig(bounds=bounds))
-    base_rss = _rss_mb()
+    base_rss = resident_memory_mb()
     slam = RBPF(config, seed=seed)
     t0 = time.perf_counter()
     for s in log.scans:

@@ -14,14 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 
-
-def rss_mb() -> float:
-    """Resident memory of this process now, MB (Linux ``/proc/self/status``)."""
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
+from pslam.core.resources import resident_memory_mb as rss_mb
 
 
 def soak(env_id: str, steps: int, episode: int, seed: int = 0, **kwargs) -> dict:

@@ -34,6 +34,22 @@ def available_memory_bytes() -> int | None:
         return None
 
 
+def resident_memory_mb(pids=("self",)) -> float:
+    """Resident memory (``VmRSS``, MB) of the processes ``pids`` together (default: this one);
+    Linux ``/proc``, NaN where it cannot be read at all."""
+    total, read = 0, False
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/status") as f:
+                for line in f:
+                    if line.startswith("VmRSS:"):
+                        total += int(line.split()[1])
+                        read = True
+        except (OSError, ValueError, IndexError):
+            pass
+    return total / 1024.0 if read else float("nan")
+
+
 def format_bytes(n: float) -> str:
     """``n`` bytes as a short human string (binary units: ``'67.1 GiB'``)."""
     for unit in ("B", "KiB", "MiB", "GiB", "TiB"):

@@ -29,6 +29,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from pslam.core.resources import resident_memory_mb
 from pslam.io import json_out
 from pslam.io.atomic import atomic_path, write_text_atomic
 
@@ -140,16 +141,9 @@ def make_env_fn(env_id: str, env_config: dict, max_episode_steps: int, monitor_p
 
 
 def _rss_mb(pids) -> float:
-    """Resident memory (MB) of the processes ``pids`` together (Linux ``/proc``; 0 elsewhere)."""
-    total = 0
-    for pid in pids:
-        try:
-            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-                if line.startswith("VmRSS:"):
-                    total += int(line.split()[1])
-        except OSError:
-            pass
-    return total / 1024.0
+    """Resident memory (MB) of the processes ``pids`` together (0 where it cannot be read)."""
+    mb = resident_memory_mb(pids)
+    return 0.0 if mb != mb else mb
 
 
 def _latest_checkpoint(folder: Path) -> tuple[Path, int] | None:
