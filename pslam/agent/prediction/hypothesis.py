@@ -189,10 +189,11 @@ class HypothesisLayer:
         its face (and, off by a fraction of a cell, along itself) before a beam hits it, while the
         space behind it stays unknown. Measured (``python benchmarks/retired_hypotheses.py``, known
         poses): with a 4 m lidar the guard cuts the retirements of hypotheses >= 85 % right from
-        12 to 1 (office), 3 to 1, 10 to 3, 7 to 2 (generated seeds 0-2); with the default 80 m
-        lidar it lowers the pooled predicted-occupied precision on generated offices 0-4 from 87.6
-        to 86.8 % (``pslam eval hitrate --worlds office,gen:0-4``: wrong walls next to unexplored
-        space stand longer), so it is off by default.
+        12 to 1 (office), 3 to 3, 10 to 3, 7 to 4 (generated seeds 0-2), but wrong walls next to
+        unexplored space stand longer: predicted-occupied precision 91.6 -> 89.4 % (office), 75.7 ->
+        70.8 and 76.1 -> 65.3 % (seeds 1, 2); with the default 80 m lidar the pooled precision on
+        generated offices 0-4 drops from 87.6 to 86.8 % (``pslam eval hitrate --worlds
+        office,gen:0-4``), so it is off by default.
         """
         tri = check_tristate(tri, "map", self.shape)
         tol = int(self.config.tolerance)
