@@ -38,6 +38,8 @@ def run_drive(args) -> int:
 
     if args.steps is not None and args.steps < 1:
         raise CommandError(f"--steps must be >= 1, got {args.steps}")
+    if args.video_every < 0:
+        raise CommandError(f"--video-every must be >= 0 (0: no video), got {args.video_every}")
     with output_folder(args, "drive") as run:         # --out checked before the drive
         print(to_json(_drive(args, run.staging)))
     return 0
@@ -74,24 +76,27 @@ def _drive(args, out: Path) -> dict:
     total_reward, collisions = 0.0, 0
     path_length, last = 0.0, info["pose"][:2].copy()
     bar = tqdm(range(steps), desc=f"drive {env.world.name} ({kind})", unit="step")
-    for t in bar:
-        obs, reward, terminated, truncated, info = env.step(driver(obs, info))
-        total_reward += reward
-        collisions += int(info["collision"])
-        path_length += float(np.hypot(*(info["pose"][:2] - last)))
-        last = info["pose"][:2].copy()
-        if args.video_every and t % args.video_every == 0:
-            frame = env.render()
-            if video is None:
-                h, w = frame.shape[:2]
-                video = cv2.VideoWriter(str(out / "drive.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                                        env.metadata["render_fps"] / args.video_every, (w, h))
-            video.write(frame[:, :, ::-1])
-        if kind == "route" and driver.done:
-            bar.close()
-            break
-    if video is not None:
-        video.release()
+    try:                                # the video file and the bar are closed on an error or Ctrl-C too
+        for t in bar:
+            obs, reward, terminated, truncated, info = env.step(driver(obs, info))
+            total_reward += reward
+            collisions += int(info["collision"])
+            path_length += float(np.hypot(*(info["pose"][:2] - last)))
+            last = info["pose"][:2].copy()
+            if args.video_every and t % args.video_every == 0:
+                frame = env.render()
+                if video is None:
+                    h, w = frame.shape[:2]
+                    video = cv2.VideoWriter(str(out / "drive.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
+                                            env.metadata["render_fps"] / args.video_every, (w, h))
+                video.write(frame[:, :, ::-1])
+            if kind == "route" and driver.done:
+                bar.close()
+                break
+    finally:
+        bar.close()
+        if video is not None:
+            video.release()
     frame = env.render()
     write_image_atomic(out / "drive.png", np.ascontiguousarray(frame[:, :, ::-1]))
     summary = {

@@ -41,7 +41,7 @@ def run_score(args) -> int:
         raise CommandError(f"--max-dt must be > 0, got {args.max_dt}")
     for f in (args.estimate, args.reference):
         if not Path(f).is_file():
-            raise CommandError(f"{f}: no such file")
+            raise CommandError(f"{f}: {'is a folder, not a file' if Path(f).is_dir() else 'no such file'}")
     ref = read_tum(args.reference)
     name = args.estimate
     if name.endswith(".tum") or name.endswith(".txt"):

@@ -19,18 +19,16 @@ from pslam.cli.common import CommandError, add_overwrite_option, output_folder
 
 def parse_seeds(text: str) -> list[int]:
     """``"1000-1023"`` or ``"1000,1003,1010-1012"`` → a list of seeds; CommandError if malformed."""
+    from pslam.eval.sources import int_range
+
     out = []
     for part in (p.strip() for p in str(text).split(",")):
         if not part:
             continue
-        a, sep, b = part.partition("-")
         try:
-            lo, hi = int(a), int(b) if sep else int(a)
-        except ValueError:
-            raise CommandError(f"--seeds {text!r}: expected A-B or a comma list of integers") from None
-        if hi < lo:
-            raise CommandError(f"--seeds {part!r}: B < A")
-        out += list(range(lo, hi + 1))
+            out += int_range(part)
+        except ValueError as e:
+            raise CommandError(f"--seeds {part!r}: {e}; give A-B or a comma list of integers") from None
     if not out:
         raise CommandError("--seeds: no seed given")
     return out

@@ -9,9 +9,9 @@ intel-noisy 9.24 m / 0.047 m / 2.28 deg, freiburg-079-noisy 21.98 m / 0.044 m / 
   unambiguously and are dropped on both sides, *both* members of each inverted pair.
 * **Order matching** (:func:`match_poses`): logs whose messages carry one constant time stamp (the
   data sets' ``belgioioso``) or a clock that runs backwards (``infinite-corridor``) cannot be
-  associated by time; when fewer than half of the poses associate by time and both trajectories
-  have the same number of poses, pose ``k`` is matched with reference pose ``k`` (``matching:
-  "order"`` in the scores).
+  associated by time; when either clock is unusable (fewer than half of its consecutive time
+  stamps increase: :func:`clock_usable`), estimate pose ``k`` is matched with reference pose ``k``
+  (the estimate may be a prefix of the reference, never longer; ``matching: "order"`` in the scores).
 * **ATE** (:func:`ate`): RMSE of the position difference over associated pairs, with *no* alignment
   (SLAM and reference start at the same pose, so the frames coincide). **Aligned ATE**
   (:func:`ate_aligned`): the same after the best rigid 2-D alignment of the estimate onto the
@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from pslam.core.geometry import GridSpec, wrap_angle
+from pslam.core.geometry import GridSpec, relative_pose, wrap_angle
 
 # ---------------------------------------------------------------------------------------------
 # cell counts
@@ -102,9 +102,7 @@ def associate(t_est, t_ref, max_dt: float = 0.02) -> tuple[np.ndarray, np.ndarra
 def relative_motion(poses: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """``poses[i]^-1 ⊕ poses[j]`` for index arrays, shape ``(K, 3)``."""
     p = np.asarray(poses, np.float64)
-    dx, dy = p[j, 0] - p[i, 0], p[j, 1] - p[i, 1]
-    c, s = np.cos(p[i, 2]), np.sin(p[i, 2])
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(p[j, 2] - p[i, 2])], axis=-1)
+    return relative_pose(p[i], p[j])
 
 
 def align_rigid_2d(est_xy, ref_xy) -> tuple[np.ndarray, np.ndarray]:

@@ -35,6 +35,20 @@ def is_log(source: str) -> bool:
     return p.is_file() and p.suffix.lower() not in WORLD_SUFFIXES
 
 
+def int_range(text: str) -> list[int]:
+    """``"A-B"`` → ``[A, A+1, ..., B]`` (both ends included; a plain ``"A"`` → ``[A]``);
+    ``ValueError`` when an end is not an integer or B < A. The one parser of integer ranges
+    (``gen:A-B`` sources, sweep axes, ``--seeds``)."""
+    a, sep, b = str(text).strip().partition("-")
+    try:
+        lo, hi = int(a), int(b) if sep else int(a)
+    except ValueError:
+        raise ValueError("an end is not an integer") from None
+    if hi < lo:
+        raise ValueError("empty range (B < A)")
+    return list(range(lo, hi + 1))
+
+
 def expand_sources(spec: str) -> list[str]:
     """Split a comma list of sources and expand ``gen:A-B`` seed ranges (``gen:0-2`` → ``gen:0,
     gen:1, gen:2``); ``ValueError`` for a bad range or an empty list."""
@@ -43,14 +57,10 @@ def expand_sources(spec: str) -> list[str]:
         if not item:
             continue
         if item.startswith("gen:") and "-" in item[4:]:
-            a, b = item[4:].split("-", 1)
             try:
-                lo, hi = int(a), int(b)
-            except ValueError:
-                raise ValueError(f"bad seed range {item!r}: expected gen:A-B with integers") from None
-            if hi < lo:
-                raise ValueError(f"bad seed range {item!r}: B < A")
-            out += [f"gen:{k}" for k in range(lo, hi + 1)]
+                out += [f"gen:{k}" for k in int_range(item[4:])]
+            except ValueError as e:
+                raise ValueError(f"bad seed range {item!r}: {e}") from None
         else:
             out.append(item)
     if not out:
@@ -72,15 +82,23 @@ def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, m
     return simulate_run(world_of(source), lidar=None, max_steps=max_steps, progress=progress, route=route)
 
 
+def generator_seed(source: str) -> int | None:
+    """The generator seed N of a ``gen:N`` source (N a non-negative integer), None for any other
+    source; ``ValueError`` for a malformed ``gen:`` source (``gen:x``, ``gen:-1``, ``gen:1-3``)."""
+    source = str(source)
+    if not source.startswith("gen:"):
+        return None
+    if not (source[4:].isascii() and source[4:].isdigit()):
+        raise ValueError(f"bad generated-office source {source!r}: expected gen:N with N a non-negative integer")
+    return int(source[4:])
+
+
 def world_of(source: str):
     """The ``world=`` argument of a world source: the generated office
     (:func:`~pslam.sim.world.office_generator.generate_office`) for ``gen:N``, else ``source`` itself
     (a built-in name or a world / ROS map file, loaded by the environment)."""
-    if not str(source).startswith("gen:"):
+    seed = generator_seed(source)
+    if seed is None:
         return source
     from pslam.sim.world.office_generator import generate_office
-    try:
-        seed = int(source[4:])
-    except ValueError:
-        raise ValueError(f"bad generated-office source {source!r}: expected gen:N") from None
     return generate_office(seed)

@@ -17,7 +17,8 @@ All three have :meth:`Executor.imap_unordered`, which yields an :class:`Outcome`
 finishes, and :meth:`Executor.map`, the results in cell order (an error raised again). At most
 ``2 × workers`` cells are in flight at once, so a sweep of many cells never holds more than a few
 pending results in the driver. A cell that raises an ``Exception`` becomes an outcome with the
-error and its traceback (the sweep goes on); ``KeyboardInterrupt`` stops the run.
+error and its traceback (the sweep goes on); ``KeyboardInterrupt`` stops the run, and so does a
+local worker process that dies (:class:`WorkerLostError`; a Ray worker that dies fails its cell).
 """
 from __future__ import annotations
 
@@ -57,6 +58,11 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.error is None
+
+
+class WorkerLostError(ChildProcessError):
+    """A local worker process died while it ran a cell (killed, out of memory): the pool is broken
+    and the run stops (an ``OSError``: one CLI line); the cells recorded before it stay recorded."""
 
 
 class CellError(RuntimeError):
@@ -206,12 +212,17 @@ class ProcessExecutor(Executor):
 
     def imap_unordered(self, fn, args):
         from concurrent.futures import FIRST_COMPLETED, wait
+        from concurrent.futures.process import BrokenProcessPool
 
         def wait_one(pending):
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             f = next(iter(done))
             pending.discard(f)
-            return f.result()
+            try:
+                return f.result()
+            except BrokenProcessPool as e:
+                raise WorkerLostError(f"a worker process died while running a cell (killed, or out of memory: "
+                                      f"fewer --workers need less): {e}") from None
 
         yield from _bounded(lambda i, a: self._pool.submit(run_cell, fn, a, i), wait_one, args, 2 * self.workers)
 

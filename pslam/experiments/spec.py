@@ -121,14 +121,12 @@ def _field(task: Task, key: str, where: str) -> str:
 
 
 def _int_range(text: str, where: str) -> list[int]:
-    lo, _, hi = text.partition("-")
+    from pslam.eval.sources import int_range
+
     try:
-        a, b = int(lo), int(hi)
-    except ValueError:
-        raise SpecError(f"{where}: expected a list or an integer range A-B, got {text!r}") from None
-    if b < a:
-        raise SpecError(f"{where}: empty range {text!r} (B < A)")
-    return list(range(a, b + 1))
+        return int_range(text)
+    except ValueError as e:
+        raise SpecError(f"{where}: bad integer range {text!r}: {e}; give A-B or a list") from None
 
 
 def _values(key: str, value, where: str) -> list:
@@ -183,7 +181,8 @@ def parse_spec(data: dict, source: str = "spec") -> SweepSpec:
             _check(task, {**fixed, key: v}, f"{source}: axes")
     _check(task, fixed, f"{source}: set")
     plot = data.get("plot") or {}
-    if not isinstance(plot, dict) or set(plot) - {"x", "y"}:
+    if (not isinstance(plot, dict) or set(plot) - {"x", "y"}
+            or not all(isinstance(v, str) for v in plot.values() if v is not None)):
         raise SpecError(f"{source}: plot: expected {{x: AXIS, y: METRIC}}, got {plot!r}")
     numeric = [k for k, vs in axes.items() if len(vs) > 1 and all(isinstance(v, (int, float)) for v in vs)]
     x = plot.get("x") or (numeric[0] if numeric else next(iter(axes), None))
@@ -192,6 +191,8 @@ def parse_spec(data: dict, source: str = "spec") -> SweepSpec:
         if x not in axes:
             raise SpecError(f"{source}: plot.x: {x!r} is not an axis (axes: {', '.join(axes) or 'none'})")
     out = data.get("out")
+    if out is not None and not isinstance(out, str):
+        raise SpecError(f"{source}: out: expected a folder path, got {out!r}")
     return SweepSpec(data, task, axes, fixed, Path(out) if out else None, (x, plot.get("y") or task.headline[0]))
 
 
@@ -203,12 +204,17 @@ def _check(task: Task, values: dict, where: str) -> None:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and :func:`parse_spec` a YAML spec file."""
-    import yaml
+    """Read and :func:`parse_spec` a YAML spec file (duplicate keys refused:
+    :func:`pslam.io.strict_parse.load_yaml_strict`)."""
+    from pslam.io.strict_parse import load_yaml_strict, read_text_strict
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
+        text = read_text_strict(path)           # ValueError naming the file for binary data
+    except ValueError as e:
+        raise SpecError(str(e)) from None
+    try:
+        data = load_yaml_strict(text)
+    except ValueError as e:                     # YAML syntax or a duplicate key: one line
         raise SpecError(f"{path}: not valid YAML: {e}") from None
     return parse_spec(data, str(path))

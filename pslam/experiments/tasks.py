@@ -144,6 +144,9 @@ def check_cell(task: Task, cell: dict, where: str = "cell") -> None:
     check_predictor(f"{where}.predictor", cell.get("predictor") or {})
     if "env" in task.fields:
         check_env(f"{where}.env", cell.get("env") or {})
-    world = str(cell.get("world", ""))
-    if world.startswith("gen:") and not world[4:].isdigit():
-        raise ValueError(f"{where}.world: bad generated office {world!r}: expected gen:N (or gen:A-B in an axis)")
+    from pslam.eval.sources import generator_seed
+
+    try:
+        generator_seed(str(cell.get("world", "")))
+    except ValueError as e:
+        raise ValueError(f"{where}.world: {e} (or gen:A-B in an axis)") from None

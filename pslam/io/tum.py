@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from pslam.io.atomic import write_text_atomic
+from pslam.io.strict_parse import read_text_strict
 
 #: A quaternion whose norm is within this of 1 is used as it is (rounding of 5 or more printed digits).
 QUAT_SILENT = 1e-5
@@ -63,15 +64,11 @@ def read_tum(path: str | Path) -> Trajectory:
     path = Path(path)
     ts, poses = [], []
     try:
-        data = path.read_bytes()
+        text = read_text_strict(path)
     except OSError as e:
         raise TumFormatError(f"{path}: cannot read: {e.strerror or e}") from None
-    try:
-        if b"\0" in data[:65536]:
-            raise UnicodeError("NUL byte")
-        text = data.decode("utf-8")
-    except UnicodeError:
-        raise TumFormatError(f"{path}: binary data, not a TUM text file") from None
+    except ValueError as e:                         # NUL bytes or not UTF-8
+        raise TumFormatError(f"{e}".replace("not a text file", "not a TUM text file")) from None
     renormalised = []
     for lineno, line in enumerate(text.splitlines(), 1):
         s = line.strip()

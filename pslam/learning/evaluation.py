@@ -155,9 +155,10 @@ def evaluate(policy_path, sources: list[str], seeds: list[int], settings: EvalSe
     unknown = [e for e in explorers if e not in BASELINES]
     if unknown:
         raise ValueError(f"unknown explorer(s) {', '.join(unknown)}; known: {', '.join(BASELINES)}")
-    bad = [s for s in sources if s.startswith("gen:") and not s[4:].isdigit()]
-    if bad:                                                          # before any episode runs
-        raise ValueError(f"bad generated-office source(s) {', '.join(bad)}: expected gen:N")
+    from pslam.eval.sources import generator_seed
+
+    for s in sources:                                                # before any episode runs
+        generator_seed(s)
     names = (["policy"] if policy_path is not None else []) + list(explorers)
     parallel = executor is not None and executor.parallel
     cells = [{"policy": None if policy_path is None else str(policy_path), "world": source, "seed": seed,

@@ -25,7 +25,6 @@ observed, as the hit rate scores them) reaches :data:`TARGET_PRECISION`, per cla
 """
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +46,7 @@ from pslam.agent.prediction.learned import (
 from pslam.agent.prediction.predictor import downsample_tristate
 from pslam.agent.prediction.similarity import crop_window
 from pslam.io.atomic import atomic_path, write_text_atomic
+from pslam.io.json_out import to_json
 
 #: Seeds the evaluation uses (never trained on).
 EVAL_SEEDS = range(0, 100)
@@ -157,7 +157,7 @@ def train_model(data: CropSet, epochs: int = 8, batch: int = 32, lr: float = 2e-
     with tqdm(total=total, desc="training", unit="batch", disable=not progress) as bar:
         for _ in range(epochs):
             perm = rng.permutation(n)
-            run_loss = 0.0
+            run_loss, batches = 0.0, 0
             for b in range(n_batches):
                 if done >= total:
                     break
@@ -172,10 +172,11 @@ def train_model(data: CropSet, epochs: int = 8, batch: int = 32, lr: float = 2e-
                 sched.step()
                 lv = loss.item()
                 run_loss += lv
+                batches += 1
                 done += 1
                 bar.update(1)
                 bar.set_postfix(loss=f"{lv:.3f}")
-            losses.append(run_loss / max(1, b + 1))
+            losses.append(run_loss / max(1, batches))
             if done >= total:
                 break
     model.eval()
@@ -220,13 +221,25 @@ def save_weights(path, model, meta: dict) -> Path:
     return path
 
 
+def _seed_text(seeds: list[int]) -> str:
+    """Seeds as comma-separated runs ``A-B`` of consecutive ones, in the order given
+    (``[1000, 1001, 1002, 1010]`` → ``"1000-1002,1010-1010"``)."""
+    runs: list[list[int]] = []
+    for s in seeds:
+        if runs and s == runs[-1][1] + 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return ",".join(f"{a}-{b}" for a, b in runs)
+
+
 def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 32, lr: float = 2e-3,
                     snap_every: int = 150, per_snapshot: int = 4, max_sim_steps: int = 8000,
                     max_train_steps: int | None = None, progress: bool = True) -> dict:
     """Make the data of ``seeds``, train, choose the thresholds, write ``out/unet64.pt`` and
     ``out/training.json``, and the crops as ``out/dataset.npz``; returns the summary. ``ValueError``
     for an evaluation seed (0-99)."""
-    seeds = [int(s) for s in seeds]
+    seeds = list(dict.fromkeys(int(s) for s in seeds))       # a seed given twice counts once
     bad = sorted(set(seeds) & set(EVAL_SEEDS))
     if bad:
         raise ValueError(f"seeds {bad[:5]}{'...' if len(bad) > 5 else ''} are evaluation seeds (0-99); train on "
@@ -253,11 +266,11 @@ def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 
     ec = EvalConfig()
     meta = {"resolution": round(ec.map_resolution * ec.factor, 9), "window": WINDOW, "base": 16, "depth": 3,
             "tau_occ": float(thr["occ"]["tau"]), "tau_free": float(thr["free"]["tau"]),
-            "train_seeds": f"{seeds[0]}-{seeds[-n_val - 1]}", "val_seeds": f"{seeds[-n_val]}-{seeds[-1]}",
+            "train_seeds": _seed_text(seeds[:-n_val]), "val_seeds": _seed_text(seeds[-n_val:]),
             "epochs": int(epochs), "seed": int(seed), "train_crops": len(train), "val_crops": len(val)}
     save_weights(out / "unet64.pt", model, meta)
     n_params = sum(int(p.numel()) for p in model.parameters())
     summary = {**meta, "parameters": n_params, "losses": losses, "thresholds": thr, "data_s": t_data, "wall_s": wall,
                "snap_every": snap_every, "per_snapshot": per_snapshot}
-    write_text_atomic(out / "training.json", json.dumps(summary, indent=1))
+    write_text_atomic(out / "training.json", to_json(summary, indent=1))      # NaN precision → null
     return summary

@@ -28,3 +28,9 @@ def test_worlds_lists_the_builtin_worlds(capsys):
     assert _main(["worlds"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert names == ["l_corridor", "office"]
+
+
+def test_drive_refuses_a_negative_video_every(tmp_path, capsys):
+    assert _main(["drive", "l_corridor", "--video-every", "-1", "--out", str(tmp_path / "d")]) == 2
+    assert "--video-every must be >= 0" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

@@ -30,3 +30,12 @@ def test_train_and_evaluate_refuse_bad_input(tmp_path, capsys):
     assert "no run to resume" in capsys.readouterr().err
     assert _main(["train", "--out", str(tmp_path / "t"), "--timesteps", "0"]) == 2
     assert "total_timesteps must be >= 1" in capsys.readouterr().err
+
+
+def test_train_predictor_seed_ranges_are_one_clear_error(capsys):
+    from pslam.cli.main import main
+
+    for seeds in ("5-3", "5-x", ","):
+        assert main(["train-predictor", "--seeds", seeds]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("pslam: error: --seeds") and "\n" not in err

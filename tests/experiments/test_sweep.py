@@ -143,3 +143,43 @@ def test_ray_missing_is_a_clear_error(monkeypatch):
     with pytest.raises(RayNotInstalledError, match=r"pip install 'pslam\[ray\]'"):
         make_executor(workers=2, ray="auto")
     assert isinstance(make_executor(workers=1), SerialExecutor)  # no --ray: no Ray needed
+
+
+@pytest.mark.parametrize("text, message", [
+    ("task: hitrate\ntask: explore\naxes: {world: [office]}\n", "duplicate key 'task'"),   # not the last one kept
+    ("task: [\n", r"not valid YAML: line 2, column 1"),                                    # one line
+    ("task: hitrate\nout: [1]\naxes: {world: [office]}\n", "out: expected a folder path"),
+    ("task: hitrate\naxes: {world: [office]}\nplot: {y: 5}\n", "plot: expected"),       # not a crash after the run
+])
+def test_a_malformed_spec_file_is_one_clear_line(tmp_path, capsys, text, message):
+    from pslam.experiments.spec import load_spec
+
+    spec_file = tmp_path / "bad.yaml"
+    spec_file.write_text(text)
+    with pytest.raises(SpecError, match=message):
+        load_spec(spec_file)
+    from pslam.cli.main import main
+    assert main(["sweep", str(spec_file), "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("pslam: error:") and "\n" not in err
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_binary_spec_file_is_refused_by_name(tmp_path):
+    from pslam.experiments.spec import load_spec
+
+    spec_file = tmp_path / "bin.yaml"
+    spec_file.write_bytes(b"\xff\xfe\x00task")
+    with pytest.raises(SpecError, match="bin.yaml: binary data"):
+        load_spec(spec_file)
+
+
+def test_a_dead_worker_process_is_one_clear_error_not_a_traceback():
+    import os
+
+    from pslam.experiments.engine import WorkerLostError
+
+    with ProcessExecutor(workers=1) as executor:
+        with pytest.raises(WorkerLostError, match="a worker process died") as e:
+            executor.map(os._exit, [3])                          # the worker is gone mid-cell
+    assert isinstance(e.value, OSError)                          # pslam: error: ..., exit status 2

@@ -129,10 +129,18 @@ def load_model(path=None):
     path = Path(path) if path else DEFAULT_WEIGHTS
     if not path.is_file():
         raise FileNotFoundError(f"learned-predictor weights not found: {path} (train them with pslam train-predictor)")
-    ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    meta = dict(ckpt["meta"])
-    model = build_unet(int(meta["base"]), int(meta["depth"]))
-    model.load_state_dict(ckpt["state_dict"])
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        meta = dict(ckpt["meta"])
+        for key in ("base", "depth", "resolution", "window", "tau_occ", "tau_free"):
+            if key not in meta:
+                raise KeyError(key)
+        model = build_unet(int(meta["base"]), int(meta["depth"]))
+        model.load_state_dict(ckpt["state_dict"])
+    except Exception as e:       # not a torch file, no meta, wrong tensors: one line naming the file
+        what = f"no {e.args[0]!r} entry" if isinstance(e, KeyError) else str(e).strip().splitlines()[0][:200]
+        raise ValueError(f"{path}: not a learned-predictor weights file of pslam train-predictor "
+                         f"({type(e).__name__}: {what})") from None
     model.eval()
     return model, meta
 

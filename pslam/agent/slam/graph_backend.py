@@ -37,7 +37,8 @@ import numpy as np
 
 from pslam.agent.slam.loop_closure import LoopClosureConfig, build_submap, match, transform, voxel_filter
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
-from pslam.agent.slam.pose_graph import LOOP, SEQUENTIAL, GraphConfig, PoseGraph, compose, relative_pose
+from pslam.agent.slam.pose_graph import LOOP, SEQUENTIAL, GraphConfig, PoseGraph
+from pslam.core.geometry import compose, relative_pose
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ import cv2
 import numpy as np
 from numba import njit
 
-from pslam.agent.slam.pose_graph import compose, relative_pose
+from pslam.core.geometry import Pose2D, compose, relative_pose
 
 
 @dataclass(frozen=True)
@@ -134,10 +134,9 @@ def _pyramid(grid: np.ndarray, levels: int) -> np.ndarray:
 
 
 def transform(pose, points: np.ndarray) -> np.ndarray:
-    """Points ``(N, 2)`` from ``pose``'s frame into its parent frame."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    p = np.asarray(points, float)
-    return np.stack([pose[0] + c * p[:, 0] - s * p[:, 1], pose[1] + s * p[:, 0] + c * p[:, 1]], 1)
+    """Points ``(N, 2)`` from the frame of ``pose`` (``(x, y, theta)``) into its parent frame
+    (:meth:`pslam.core.geometry.Pose2D.transform`)."""
+    return Pose2D.from_array(pose).transform(points)
 
 
 def voxel_filter(points: np.ndarray, size: float) -> np.ndarray:

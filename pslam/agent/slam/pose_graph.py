@@ -39,22 +39,6 @@ from pslam.core.geometry import wrap_angle
 SEQUENTIAL, LOOP = 0, 1
 
 
-def relative_pose(pose_i: np.ndarray, pose_j: np.ndarray) -> np.ndarray:
-    """``pose_i^-1 ⊕ pose_j`` for arrays ``(..., 3)``: ``pose_j`` in ``pose_i``'s frame."""
-    pi, pj = np.asarray(pose_i, float), np.asarray(pose_j, float)
-    c, s = np.cos(pi[..., 2]), np.sin(pi[..., 2])
-    dx, dy = pj[..., 0] - pi[..., 0], pj[..., 1] - pi[..., 1]
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(pj[..., 2] - pi[..., 2])], axis=-1)
-
-
-def compose(pose_a: np.ndarray, rel_b: np.ndarray) -> np.ndarray:
-    """``pose_a ⊕ rel_b`` for arrays ``(..., 3)``."""
-    a, b = np.asarray(pose_a, float), np.asarray(rel_b, float)
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([a[..., 0] + c * b[..., 0] - s * b[..., 1], a[..., 1] + s * b[..., 0] + c * b[..., 1],
-                     wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
-
-
 @dataclass(frozen=True)
 class GraphConfig:
     """``kernel``: robust kernel on loop edges (``"cauchy"``, ``"huber"`` or ``"none"``) with scale

@@ -109,3 +109,27 @@ def test_training_refuses_evaluation_seeds(tmp_path):
 
     with pytest.raises(ValueError, match="evaluation seeds"):
         train_predictor(tmp_path, [3, 1000])
+
+
+@pytest.mark.parametrize("content", [b"garbage", None])
+def test_a_bad_weights_file_is_a_value_error_naming_it(tmp_path, content):
+    path = tmp_path / "bad.pt"
+    if content is None:
+        torch.save({"state_dict": {}}, path)                       # a torch file without meta
+    else:
+        path.write_bytes(content)
+    with pytest.raises(ValueError, match=r"bad\.pt: not a learned-predictor weights file"):
+        load_model(path)
+
+
+def test_training_losses_are_means_over_the_batches_run():
+    from pslam.learning.predictor_training import CropSet, _seed_text, train_model
+
+    rng = np.random.default_rng(0)
+    data = CropSet(rng.integers(-1, 2, (8, WINDOW, WINDOW)).astype(np.int8),
+                   rng.integers(-1, 3, (8, WINDOW, WINDOW)).astype(np.int8), np.zeros(8, np.int64))
+    _, full = train_model(data, 1, 4, seed=1, progress=False)               # 2 batches
+    _, cut = train_model(data, 1, 4, seed=1, max_steps=1, progress=False)   # the first of them only
+    assert len(full) == len(cut) == 1
+    assert cut[0] == pytest.approx(full[0], rel=0.1)    # the first batch's loss (~ln 3), not half of it
+    assert _seed_text([1000, 1001, 1002, 1010]) == "1000-1002,1010-1010"

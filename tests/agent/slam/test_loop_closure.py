@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pslam.agent.slam.loop_closure import LoopClosureConfig, build_submap, match
-from pslam.agent.slam.pose_graph import relative_pose
+from pslam.core.geometry import relative_pose
 from synthetic import SegmentWorld
 
 ANGLES = np.linspace(-np.pi / 2, np.pi / 2, 181)

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from pslam.agent.slam.pose_graph import LOOP, GraphConfig, PoseGraph, compose, relative_pose
-from pslam.core.geometry import wrap_angle
+from pslam.agent.slam.pose_graph import LOOP, GraphConfig, PoseGraph
+from pslam.core.geometry import compose, relative_pose, wrap_angle
 
 
 def _square(rng, sd):
