@@ -15,6 +15,19 @@ Per control step (:meth:`PSlamAgent.observe`):
 The agent is told its start pose (the paper's star); the map frame is then the world frame, so
 its maps can be scored cell by cell against a world's ground-truth raster. With ``bounds`` the
 grids have a fixed extent (needed for a fixed prediction raster); otherwise they grow.
+
+Incremental views: the coarse observed map of the best particle and the predicted states of its
+unknown cells are kept up to date in the window the step can have changed
+(:mod:`pslam.agent.map_views`): the scan boxes of the previous and the new best particle (or the
+particle the new best was resampled from), plus, when the best particle changed, the tiles where
+the two maps' tile tables differ; a predictor call recomputes the predicted states and widens the
+window to every cell whose prediction changed; the first scan (or a grown grid) recomputes
+everything. :meth:`PSlamAgent.changed_region` hands the window on (the exploration env updates its
+reward and map image there only), and S2 (which depends on the predicted states only) is
+updated around the cells whose predicted state changed
+(:meth:`~pslam.agent.prediction.structure_likelihood.HypothesisMeasurementModel.update_combined`).
+The arrays equal the full recomputation's
+(``tests/tasks/test_explore_incremental.py`` checks).
 """
 from __future__ import annotations
 
@@ -23,9 +36,21 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam.agent.map_views import (
+    bbox_union,
+    changed_box,
+    coarse_full,
+    coarse_slices,
+    coarse_window_kernel,
+    fine_union,
+    scan_box,
+    tile_diff_box,
+    tristate_lut,
+)
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.agent.prediction.structure_likelihood import HypothesisMeasurementModel, S2Config
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
+from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
 from pslam.core.geometry import GridSpec
 
@@ -80,6 +105,29 @@ def predict_if_due(agent, position_xy) -> bool:
     return True
 
 
+#: :attr:`PSlamAgent._s2_dirty` when S2 needs a full rebuild.
+ALL = "all"
+
+
+def _dirty_union(dirty, box):
+    """Grow a dirty window (None: clean, :data:`ALL`, or ``(rows, cols)``) by ``box``."""
+    if dirty is ALL:
+        return ALL
+    return box if dirty is None else bbox_union(dirty, box)
+
+
+class S2WeightHook:
+    """The RBPF's weight hook for P-SLAM: ``weight · log S2`` per particle (``f(poses (n, 3),
+    points_sensor (M, 2)) -> (n,)``, :attr:`pslam.agent.slam.rbpf.RBPF.weight_hook`)."""
+
+    def __init__(self, s2: HypothesisMeasurementModel, weight: float):
+        self.s2, self.weight = s2, float(weight)
+
+    def __call__(self, poses: np.ndarray, points_sensor: np.ndarray) -> np.ndarray:
+        ll, _ = self.s2.log_likelihood(poses, points_sensor)
+        return self.weight * ll
+
+
 class PSlamAgent:
     """RBPF SLAM + structure prediction on the simulator's sensor stream (see module docstring).
 
@@ -112,8 +160,22 @@ class PSlamAgent:
         self.timing = {"slam": 0.0, "predict": 0.0}
         self.last_prediction = None
         self.s2 = HypothesisMeasurementModel(c.s2)
+        self._cos, self._sin = np.cos(self.angles), np.sin(self.angles)
+        self._factor = int(c.prediction_factor)
+        g = rbpf_cfg.grid
+        self._lut = tristate_lut(int(round(g.occupied_logodds * LOGODDS_SCALE)),
+                                 int(round(g.free_logodds * LOGODDS_SCALE)))
+        self._version = None             # (store.version, spec) the coarse map was built on
+        self._observed: np.ndarray | None = None    # coarse observed map of the best particle
+        self._predicted: np.ndarray | None = None   # predicted states of its unknown cells
+        self._spec: GridSpec | None = None
+        self._region = None              # what the last step changed on the coarse raster (None: anything)
+        self._s2_dirty = ALL             # where the predicted states changed since S2's last update
         if c.prediction and c.s2.weight > 0:
-            self.rbpf.weight_hook = self._s2_log_likelihood
+            # a hook on the S2 model, not a bound method: an agent the filter pointed back to would be
+            # a reference cycle, freed only by the cycle collector (dead agents piled up, each with
+            # its tile pool: +120 MB over 12 episodes of benchmarks/soak.py)
+            self.rbpf.weight_hook = S2WeightHook(self.s2, c.s2.weight)
 
     # ------------------------------------------------------------------ stream
     def observe(self, obs: dict):
@@ -125,28 +187,92 @@ class PSlamAgent:
         colors = obs.get("lidar_colors")
         if colors is not None:
             colors = np.asarray(colors).reshape(-1, 3)
-        info = self.rbpf.process(odom, obs["lidar_ranges"], self.angles, self.max_range,
-                                 timestamp=self.steps * self.dt, colors=colors, extra_xy_sd=slip_sd)
+        rb = self.rbpf
+        prev = None
+        if rb.grids and self._observed is not None:
+            j = rb.best_index
+            prev = (j, rb.grids[j].table)            # the scans update this array in place
+        info = rb.process(odom, obs["lidar_ranges"], self.angles, self.max_range,
+                          timestamp=self.steps * self.dt, colors=colors, extra_xy_sd=slip_sd)
         self._tri_cache = None
         self._combined_cache = None
+        self._update_views(prev, np.asarray(obs["lidar_ranges"], np.float64))
         t1 = time.perf_counter()
         self.timing["slam"] += t1 - t0
         c = self.config
         if predict_if_due(self, self.pose[:2]):
+            predicted = self._full_predicted(self._observed, self._spec)
+            box = changed_box(self._predicted, predicted)
+            if box is not None:
+                self._s2_dirty = _dirty_union(self._s2_dirty, box)
+                if self._region is not None:
+                    self._region = bbox_union(self._region, box)
+            self._predicted = predicted
             self._combined_cache = None
             self.timing["predict"] += time.perf_counter() - t1
-        if c.prediction and c.s2.weight > 0 and self.predictor is not None:
+        if c.prediction and c.s2.weight > 0 and self.predictor is not None and self._s2_dirty is not None:
             # S2 for the next scan: z^u = cells still unknown in the map m_k the next step matches against
-            coarse, spec = self.coarse_tri_state()
-            if spec == self._pred_spec:
-                self.s2.update(self.predictor.layer.state, coarse, spec)
+            if self._spec == self._pred_spec:
+                dirty = self._s2_dirty
+                self.s2.update_combined(self._predicted, self._spec, region=None if dirty is ALL else dirty)
+                self._s2_dirty = None
         self.steps += 1
         return info
 
-    def _s2_log_likelihood(self, poses: np.ndarray, points_sensor: np.ndarray) -> np.ndarray:
-        """The RBPF's weight hook: ``weight · log S2`` per particle."""
-        ll, _ = self.s2.log_likelihood(poses, points_sensor)
-        return self.config.s2.weight * ll
+    # ------------------------------------------------------------------ incremental views
+    def _update_views(self, prev, ranges: np.ndarray) -> None:
+        """Bring the coarse maps up to date after a filter step (module docstring). ``prev``:
+        ``(index, tile table)`` of the best particle before the step, None on the first."""
+        rb = self.rbpf
+        store = rb.store
+        spec = store.spec
+        key = (store.version, spec)
+        f = self._factor
+        if prev is None or key != self._version or self._observed is None:   # all of it
+            self._observed, self._spec = coarse_full(rb.best_map, f, self._lut)
+            self._predicted = self._full_predicted(self._observed, self._spec)
+            self._version = key
+            self._region = None
+            self._s2_dirty = ALL
+            return
+        j, table_j = prev
+        i = rb.best_index
+        k = i if rb.parents is None else int(rb.parents[i])     # the new best's particle before resampling
+        box = None
+        if rb.mapped_poses is not None:
+            for p in {j, k}:
+                box = fine_union(box, scan_box(rb.mapped_poses[p], ranges, self._cos, self._sin, spec,
+                                               rb.config.grid, self.max_range))
+        grid = rb.grids[i]
+        if k != j:      # another particle's map: it differs from the old one where the tables do
+            box = fine_union(box, tile_diff_box(grid.table, table_j, store.tile_size))
+        if box is None:
+            self._region = (slice(0, 0), slice(0, 0))
+            return
+        rows, cols = coarse_slices(box, f, self._observed.shape)
+        live = self.predictor is not None and self._pred_spec == self._spec
+        state = self.predictor.layer.state if live else self._predicted
+        changed = coarse_window_kernel(grid.table, store.pool_lo, store.shift, f, self._lut, rows.start,
+                                       rows.stop, cols.start, cols.stop, self._observed, state,
+                                       self._predicted, live)
+        if changed:
+            self._s2_dirty = _dirty_union(self._s2_dirty, (rows, cols))
+        self._region = (rows, cols)
+
+    def _full_predicted(self, observed: np.ndarray, spec: GridSpec) -> np.ndarray:
+        """The live predictions in the unknown cells of ``observed``, -1 elsewhere."""
+        predicted = np.full(observed.shape, -1, np.int8)
+        if self.predictor is not None and self._pred_spec == spec:
+            view = self.predictor.view(observed)
+            unk = observed < 0
+            predicted[unk] = view[unk]
+        return predicted
+
+    def changed_region(self) -> tuple[slice, slice] | None:
+        """``(rows, cols)`` slices of the prediction raster outside which the last :meth:`observe`
+        changed neither :meth:`combined` array (a predictor call's changes included), or None when
+        it may have changed anything (first scan, grown grid)."""
+        return self._region
 
     # ------------------------------------------------------------------ estimates and maps
     @property
@@ -167,21 +293,22 @@ class PSlamAgent:
         return self._tri_cache
 
     def coarse_tri_state(self) -> tuple[np.ndarray, GridSpec]:
-        """Best particle's map at the prediction resolution."""
-        tri, spec = self.tri_state()
-        return downsample_tristate(tri, self.config.prediction_factor, spec)
+        """Best particle's map at the prediction resolution (a copy)."""
+        if self._observed is None:
+            raise RuntimeError("no scan observed yet")
+        return self._observed.copy(), self._spec
 
     def combined(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
         """``(observed, predicted, spec)`` at the prediction resolution: the coarse observed map
         (int8 1/0/-1) and the predicted states of its unknown cells (int8 1/0, -1 = no prediction).
-        Computed once per step; treat the arrays as read-only."""
-        if self._combined_cache is not None:
-            return self._combined_cache
-        observed, spec = self.coarse_tri_state()
-        predicted = np.full(observed.shape, -1, np.int8)
-        if self.predictor is not None and self._pred_spec == spec:
-            view = self.predictor.view(observed)
-            unk = observed < 0
-            predicted[unk] = view[unk]
-        self._combined_cache = (observed, predicted, spec)
+        Copies, made once per step; treat the arrays as read-only."""
+        if self._combined_cache is None:
+            observed, predicted, spec = self.combined_live()
+            self._combined_cache = (observed.copy(), predicted.copy(), spec)
         return self._combined_cache
+
+    def combined_live(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
+        """:meth:`combined` without the copies: the arrays the next :meth:`observe` updates in place."""
+        if self._observed is None:
+            raise RuntimeError("no scan observed yet")
+        return self._observed, self._predicted, self._spec

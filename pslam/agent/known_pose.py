@@ -19,7 +19,7 @@ It exposes the P-SLAM agent's interface used by the exploration env and the eval
 
 Incremental views: a scan changes only cells inside the bounding box of the robot and the beams'
 endpoints, so the coarse observed map and the predicted states of its unknown cells are rebuilt in
-that box only, straight from the grid's tiles (:func:`coarse_window_kernel`); after a predictor
+that box only, straight from the grid's tiles (:mod:`pslam.agent.map_views`); after a predictor
 call the predicted states are recomputed in full and the box grows to hold every cell whose
 prediction changed; the first scan (or a grown grid) recomputes everything. The arrays are the ones
 the full recomputation of :class:`~pslam.agent.agent.PSlamAgent` gives (``tests/tasks/test_oracle.py``
@@ -28,22 +28,25 @@ reward and observation rasters there only.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import replace
 
 import numpy as np
-from numba import njit
 
 from pslam.agent.agent import AgentConfig, odometry_ticks, predict_if_due
-from pslam.agent.prediction.predictor import StructurePredictor, downsample_tristate
+from pslam.agent.map_views import (
+    bbox_union,
+    changed_box,
+    coarse_full,
+    coarse_slices,
+    coarse_window_kernel,
+    scan_box,
+    tristate_lut,
+)
+from pslam.agent.prediction.predictor import StructurePredictor
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
 from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, MapStore, OccupancyGrid
 from pslam.core.geometry import GridSpec
-
-#: Cells of margin around a scan's bounding box (the numba ray kernel and numpy may round an
-#: endpoint's coordinate differently by an ulp; the box only needs to be a superset).
-BOX_MARGIN = 2
 
 
 class KnownPoseAgent:
@@ -101,50 +104,27 @@ class KnownPoseAgent:
         if predict_if_due(self, self._pose[:2]):
             spec = self._pred_spec
             predicted = self._full_predicted(self._observed, spec)
-            box = _changed_box(self._predicted, predicted)
+            box = changed_box(self._predicted, predicted)
             if box is not None and self._region is not None:
-                self._region = _bbox_union(self._region, box)
+                self._region = bbox_union(self._region, box)
             self._predicted = predicted
             self.timing["predict"] += time.perf_counter() - t1
         self.steps += 1
 
     # ------------------------------------------------------------------ incremental views
-    def _scan_box(self, ranges: np.ndarray) -> tuple[int, int, int, int]:
-        """Fine cells ``(r0, r1, c0, c1)`` (half-open) the scan just integrated can have changed."""
-        gc = self.grid_config
-        spec = self.store.spec
-        reach = np.where((ranges >= self.max_range) | (ranges > gc.usable_range),
-                         min(gc.usable_range, self.max_range), ranges)
-        reach = np.where(ranges >= gc.min_range, reach, 0.0)      # skipped beams (and NaN)
-        x, y, th = self._pose
-        c, s = math.cos(th), math.sin(th)
-        ca = c * self._cos - s * self._sin           # cos(th + angle), sin(th + angle)
-        sa = s * self._cos + c * self._sin
-        inv = 1.0 / spec.resolution
-        fx = (x - spec.origin_x) * inv
-        fy = (y - spec.origin_y) * inv
-        ex = fx + reach * ca * inv
-        ey = fy + reach * sa * inv
-        c0 = math.floor(min(fx, float(ex.min()))) - BOX_MARGIN
-        c1 = math.floor(max(fx, float(ex.max()))) + BOX_MARGIN + 1
-        r0 = math.floor(min(fy, float(ey.min()))) - BOX_MARGIN
-        r1 = math.floor(max(fy, float(ey.max()))) + BOX_MARGIN + 1
-        return r0, r1, c0, c1
-
     def _update_views(self, ranges: np.ndarray) -> None:
         spec = self.store.spec
         key = (self.store.version, spec)
         f = self._factor
         if key != self._version or self._observed is None:      # first scan or the grid grew: all of it
-            self._observed, self._spec = downsample_tristate(self.grid.tri_state(), f, spec)
+            self._observed, self._spec = coarse_full(self.grid, f, self._lut)
             self._predicted = self._full_predicted(self._observed, self._spec)
             self._version = key
             self._region = None
             return
-        r0, r1, c0, c1 = self._scan_box(ranges)
-        H, W = self._observed.shape                               # coarse raster
-        r0, c0 = min(H, max(0, r0 // f)), min(W, max(0, c0 // f))
-        r1, c1 = max(r0, min(H, -(-r1 // f))), max(c0, min(W, -(-c1 // f)))
+        box = scan_box(self._pose, ranges, self._cos, self._sin, spec, self.grid_config, self.max_range)
+        rows, cols = coarse_slices(box, f, self._observed.shape)
+        r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop
         live = self.predictor is not None and self._pred_spec == self._spec
         state = self.predictor.layer.state if live else self._predicted
         coarse_window_kernel(self.grid.table, self.store.pool_lo, self.store.shift, f, self._lut,
@@ -198,59 +178,8 @@ class KnownPoseAgent:
             self._combined_cache = (self._observed.copy(), self._predicted.copy(), self._spec)
         return self._combined_cache
 
-
-@njit(cache=True)
-def coarse_window_kernel(table, pool_lo, shift, f, lut, r0, r1, c0, c1, observed, state, predicted, use_state):
-    """Coarse cells ``[r0:r1, c0:c1]`` of the observed map straight from the grid's tiles — the
-    fine tri-state of :meth:`OccupancyGrid.tri_state` (``lut[log-odds + 128]``) coarsened by ``f``
-    as :func:`downsample_tristate` (max over the block) — and, with ``use_state``, the predicted
-    states (``state`` where the coarse cell is unknown, else -1)."""
-    mask = (1 << shift) - 1
-    for R in range(r0, r1):
-        for C in range(c0, c1):
-            v = -1
-            for i in range(f):
-                rr = R * f + i
-                trow = table[rr >> shift]
-                pr = rr & mask
-                for j in range(f):
-                    cc = C * f + j
-                    t = trow[cc >> shift]
-                    u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
-                    if u > v:
-                        v = u
-            observed[R, C] = v
-    if use_state:
-        for R in range(r0, r1):
-            for C in range(c0, c1):
-                p = state[R, C]
-                predicted[R, C] = p if (observed[R, C] < 0 and p >= 0) else -1
-
-
-def tristate_lut(occupied_q: int, free_q: int) -> np.ndarray:
-    """Tri-state of each int8 log-odds value (index ``lo + 128``), as :meth:`OccupancyGrid.tri_state`."""
-    lo = np.arange(-128, 128)
-    out = np.full(256, -1, np.int8)
-    out[lo > occupied_q] = 1
-    out[lo < free_q] = 0
-    return out
-
-
-def _changed_box(old: np.ndarray, new: np.ndarray):
-    """Bounding ``(rows, cols)`` slices of the cells where ``old`` and ``new`` differ (None if none)."""
-    d = old != new
-    rows = np.flatnonzero(d.any(axis=1))
-    if not len(rows):
-        return None
-    cols = np.flatnonzero(d.any(axis=0))
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
-
-
-def _bbox_union(a, b):
-    """The bounding box of two ``(rows, cols)`` boxes (either may be empty)."""
-    if b[0].stop <= b[0].start or b[1].stop <= b[1].start:
-        return a
-    if a[0].stop <= a[0].start or a[1].stop <= a[1].start:
-        return b
-    return (slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
-            slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)))
+    def combined_live(self) -> tuple[np.ndarray, np.ndarray, GridSpec]:
+        """:meth:`combined` without the copies: the arrays the next :meth:`observe` updates in place."""
+        if self._observed is None:
+            raise RuntimeError("no scan observed yet")
+        return self._observed, self._predicted, self._spec

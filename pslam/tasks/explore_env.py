@@ -66,10 +66,15 @@ class PSlamExploreEnv(gym.Env):
     kind and :class:`~pslam.agent.slam.occupancy_grid.GridConfig`) at the simulator's *true* pose
     (:class:`~pslam.agent.known_pose.KnownPoseAgent`, no particle filter, no S2), with the same
     predictor on the same schedule. Observation, reward and info are defined as in RBPF mode
-    (``pose_estimate`` is then the true pose, ``pose_error_m`` 0); the reward and the map image are
-    updated in the window the scan (or a predictor call) changed, with the result of the full
-    recomputation. Several times the steps/s of RBPF mode; the predictor is then most of a step
-    (``benchmarks/bench_oracle.py``).
+    (``pose_estimate`` is then the true pose, ``pose_error_m`` 0). Several times the steps/s of RBPF
+    mode; the predictor is then most of a step (``benchmarks/bench_oracle.py``).
+
+    In both modes the agent keeps its combined map up to date in the window the step changed (the
+    scan's reach, the predictor's changed cells, a change of best particle's differing tiles:
+    ``agent.changed_region()``), and the reward's per-cell bookkeeping, the running counts and the
+    map image are updated there only, with the result of the full recomputation; ``cells_touched``
+    is the size of that window (cells of the evaluation raster), which does not grow with the map
+    (the predictor call every ``predict_every`` steps still works on the whole raster).
 
     ## Action Space
     As :class:`PSlamEnv`: ``Box(-1, 1, (2,), float32)``, normalised (v, ω).
@@ -206,21 +211,35 @@ class PSlamExploreEnv(gym.Env):
         every cell of the reachable floor (a map made from a log has gaps through which its floor
         connects to the border); all non-wall cells when nothing is enclosed. Don't-care: the rest,
         and the unknown cells of an imported map (``World.known``), which the reachable floor
-        never enters. So every reachable cell is scored floor."""
+        never enters. So every reachable cell is scored floor.
+
+        Kept for the next reset while the world object, the raster, the start pose and the robot's
+        radius stay the same (a fixed world with a fixed start: every reset after the first)."""
         world = self.sim.world
+        radius = self.sim.robot_params.radius
+        key = (spec, tuple(float(v) for v in start_pose), float(radius))
+        cached = getattr(self, "_truth_cache", None)
+        if cached is not None and cached[0] is world and cached[1] == key:
+            self.eval_spec = spec
+            self.cell_area = spec.cell_area
+            self._set_truth(*cached[2])
+            return
         occ, _ = world.occupancy_raster(spec=spec)
         n, labels = cv2.connectedComponents((~occ).astype(np.uint8), connectivity=4)
         border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-        outside = np.isin(labels, border[border > 0])
-        truth = np.where(occ, 1, np.where(outside, -1, 0)).astype(np.int8)
-        if (truth == 0).sum() == 0:                      # no closed building: all non-wall cells count
-            truth = np.where(occ, 1, 0).astype(np.int8)
-        reachable, _ = world.reachable_floor(spec=spec, radius=self.sim.robot_params.radius,
-                                             start=Pose2D.from_array(start_pose))
+        is_outside = np.zeros(n, np.int8)                # per component label (a lookup, not np.isin)
+        is_outside[border[border > 0]] = -1
+        truth = is_outside[labels]                       # -1 outside, 0 enclosed; the walls' label 0 maps to 0
+        del labels
+        truth[occ] = 1
+        if not (truth == 0).any():                       # no closed building: all non-wall cells count
+            truth[truth < 0] = 0
+        reachable, _ = world.reachable_floor(spec=spec, radius=radius, start=Pose2D.from_array(start_pose))
         truth[reachable] = 0
         truth[~world.known_raster(spec)] = -1
         self.eval_spec = spec
         self.cell_area = spec.cell_area
+        self._truth_cache = (world, key, (truth, reachable))      # one entry: the current world's
         self._set_truth(truth, reachable)
 
     def _set_truth(self, truth: np.ndarray, reachable: np.ndarray) -> None:
@@ -264,8 +283,8 @@ class PSlamExploreEnv(gym.Env):
     def step(self, action):
         obs, _, _, truncated, info = self.sim.step(action)
         self._feed(obs, info)
-        observed, predicted, _ = self.agent.combined()
-        region = self.agent.changed_region() if self._oracle else None
+        observed, predicted, _ = self.agent.combined_live()
+        region = self.agent.changed_region()
         terms, cov = self._score(observed, predicted, info["collision"], region)
         odom = self.agent.odometry_pose
         self._estimates.append(self.agent.pose.copy())
@@ -308,7 +327,8 @@ class PSlamExploreEnv(gym.Env):
             np.count_nonzero((state >= 0) & self.reachable), np.count_nonzero(known & self.reachable),
             np.count_nonzero((state == self.truth) & self.reachable), np.count_nonzero(known),
             np.count_nonzero(pred_only), np.count_nonzero(known & ev), np.count_nonzero(pred_only & ev)], np.int64)
-        self._maps = (observed, predicted)
+        self._maps = (observed.copy(), predicted.copy())         # the maps scored (the agent updates its own)
+        self.cells_touched = observed.size
         self._img = None                                           # rebuilt by _observation
         return self._terms(new_correct, new_wrong, collision)
 
@@ -324,7 +344,7 @@ class PSlamExploreEnv(gym.Env):
         self._hits += int(out[2])
         self._scored_n += int(out[3])
         self._counts += out[4:]
-        self._maps = (observed, predicted)
+        self.cells_touched = (r1 - r0) * (c1 - c0)
         return self._terms(int(out[0]), int(out[1]), collision)
 
     def _terms(self, new_correct: int, new_wrong: int, collision: bool):
@@ -422,8 +442,9 @@ def _window_kernel(r0, r1, c0, c1, obs, pred, old_obs, old_pred, truth, evaluate
                    first_pred, scored, img, coverage_only):
     """One pass of :meth:`PSlamExploreEnv._score` over the window ``[r0:r1, c0:c1]`` of the
     rasters: updates ``correct``, ``wrong``, ``first_pred``, ``scored`` and the map image ``img`` in
-    place; returns the newly correct and wrong cells, the hits and the cells first scored, and the
-    changes of the seven counts of ``PSlamExploreEnv._counts`` (from the old and the new maps).
+    place, and copies the new maps into ``old_obs`` / ``old_pred``; returns the newly correct and
+    wrong cells, the hits and the cells first scored, and the changes of the seven counts of
+    ``PSlamExploreEnv._counts`` (from the old and the new maps).
     Cells whose maps did not change are skipped: the previous call (this one or the full
     recomputation) left them in the state this one would compute."""
     out = np.zeros(11, np.int64)
@@ -471,4 +492,6 @@ def _window_kernel(r0, r1, c0, c1, obs, pred, old_obs, old_pred, truth, evaluate
             img[r, c, 1] = 255 if (o < 0 and p < 0) else 0
             img[r, c, 2] = 255 if (o < 0 and p == 1) else 0
             img[r, c, 3] = 255 if (o < 0 and p == 0) else 0
+            old_obs[r, c] = o
+            old_pred[r, c] = p
     return out

@@ -52,24 +52,64 @@ class HypothesisMeasurementModel:
         self.config = config or S2Config()
         self.spec: GridSpec | None = None
         self._log_p: np.ndarray | None = None       # log p per cell where z^u applies, else nan
+        self._buf: np.ndarray | None = None         # the same, kept while no cell applies
         self.active_cells = 0
+        c = self.config
+        # beyond this distance (m) z_hit·exp(-d²/2σ²) < ulp(z_rand)/4: p rounds to z_rand exactly
+        tiny = float(np.spacing(c.z_rand)) / 4
+        self.reach_m = c.sigma * float(np.sqrt(2 * np.log(c.z_hit / tiny))) if c.z_hit > tiny else 0.0
 
     def update(self, predicted: np.ndarray, observed: np.ndarray, spec: GridSpec) -> None:
         """``predicted``: int8 predicted state per cell (1/0, -1 none); ``observed``: the best map
         at the same raster (int8 1/0/-1)."""
-        c = self.config
         predicted = np.asarray(predicted)
         applies = (np.asarray(observed) < 0) & (predicted >= 0)
-        self.spec = spec
-        self.active_cells = int(applies.sum())
-        if not self.active_cells:
-            self._log_p = None
-            return
-        walls = (predicted == 1) & applies
-        d = cv2.distanceTransform((~walls).astype(np.uint8), cv2.DIST_L2, 5).astype(np.float64) * spec.resolution
-        log_p = np.log(c.z_hit * np.exp(-0.5 * (d / c.sigma) ** 2) + c.z_rand)
-        log_p[~applies] = np.nan
-        self._log_p = log_p
+        self.update_combined(np.where(applies, predicted, -1).astype(np.int8), spec)
+
+    def update_combined(self, predicted: np.ndarray, spec: GridSpec, region=None) -> None:
+        """As :meth:`update`, from the predicted states of the *unknown* cells (-1 elsewhere: the
+        combined map's prediction layer). ``region``: ``(rows, cols)`` slices outside which
+        ``predicted`` is that of the previous call; then only the cells within :attr:`reach_m` of it
+        are recomputed (a distance transform of a window ``reach_m`` wider still: a cell whose
+        nearest predicted wall is within ``reach_m`` finds it there, and one farther gets
+        ``log z_rand`` either way), with the result of the full recomputation."""
+        predicted = np.asarray(predicted)
+        if region is None or self._buf is None or self.spec != spec or self._buf.shape != predicted.shape:
+            self.spec = spec
+            self._buf = self._log_p_of(predicted, spec)
+            self.active_cells = int(np.count_nonzero(predicted >= 0))
+        else:
+            H, W = predicted.shape
+            m = int(np.ceil(self.reach_m / spec.resolution)) + 2
+            (r0, r1, _), (c0, c1, _) = (sl.indices(n) for sl, n in zip(region, (H, W)))
+            if r1 <= r0 or c1 <= c0:
+                return
+            r0, r1, c0, c1 = max(0, r0 - m), min(H, r1 + m), max(0, c0 - m), min(W, c1 + m)
+            i0, i1, j0, j1 = max(0, r0 - m), min(H, r1 + m), max(0, c0 - m), min(W, c1 + m)
+            lp = self._log_p_of(predicted[i0:i1, j0:j1], spec)[r0 - i0:r1 - i0, c0 - j0:c1 - j0]
+            old = self._buf[r0:r1, c0:c1]
+            self.active_cells += int(np.count_nonzero(~np.isnan(lp))) - int(np.count_nonzero(~np.isnan(old)))
+            old[...] = lp
+        self._log_p = self._buf if self.active_cells else None
+
+    def _log_p_of(self, predicted: np.ndarray, spec: GridSpec) -> np.ndarray:
+        """log p per cell of a raster of predicted states (nan where none)."""
+        c = self.config
+        applies = predicted >= 0
+        walls = predicted == 1
+        log_p = np.full(predicted.shape, np.nan)
+        rows = np.flatnonzero(applies.any(axis=1))
+        if not len(rows):
+            return log_p
+        # every wall lies in the cells' bounding box, and so does a shortest chamfer path between
+        # two cells in it: the distance transform of that box is the whole raster's there
+        cols = np.flatnonzero(applies.any(axis=0))
+        box = slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+        a = applies[box]
+        d = cv2.distanceTransform((~walls[box]).astype(np.uint8), cv2.DIST_L2, 5)[a].astype(np.float64)
+        d *= spec.resolution
+        log_p[box][a] = np.log(c.z_hit * np.exp(-0.5 * (d / c.sigma) ** 2) + c.z_rand)
+        return log_p
 
     def log_likelihood(self, poses: np.ndarray, points_sensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(log S2 per particle (n,), number of z^u endpoints per particle (n,))`` for sensor-frame

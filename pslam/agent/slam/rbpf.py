@@ -150,6 +150,11 @@ class RBPF:
         #: the weights (scaled by ``likelihood_gain``), e.g. P-SLAM's S2; None = plain RBPF
         self.weight_hook = None
         self.peak_tiles = 0
+        #: of the last :meth:`process`: the poses its scan was mapped at (indexed as before any
+        #: resampling; None: no scan mapped), and per particle the index it was resampled from (None:
+        #: no resampling) — what a consumer needs to update views of a map incrementally
+        self.mapped_poses: np.ndarray | None = None
+        self.parents: np.ndarray | None = None
 
     # ------------------------------------------------------------------ estimates
     @property
@@ -229,6 +234,7 @@ class RBPF:
         angles = np.asarray(angles, np.float64)
         step = self.step_count
         ts = float(step if timestamp is None else timestamp)
+        self.mapped_poses = self.parents = None
         if self.prev_odom is None:
             if not np.all(np.isfinite(odom)):
                 raise ValueError(f"odometry pose of the first scan is not finite: {odom.tolist()}")
@@ -400,6 +406,7 @@ class RBPF:
         (duplicates then share the updated map)."""
         for i in range(self.n):
             self.grids[i].integrate_scan(self.poses[i], ranges, angles, max_range)
+        self.mapped_poses = self.poses.copy()
 
     def _resample_if_degenerate(self) -> tuple[float, bool]:
         """Step 5: resample when ``Neff < resample_threshold * N``; returns ``(Neff, resampled)``."""
@@ -442,6 +449,7 @@ class RBPF:
         self.poses = self.poses[idx].copy()
         self.nodes = self.nodes[idx].copy()
         self.log_w = np.zeros(self.n)
+        self.parents = np.asarray(idx)
         self.n_resamples += 1
 
 
