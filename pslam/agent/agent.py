@@ -43,6 +43,7 @@ from pslam.agent.map_views import (
     coarse_slices,
     coarse_window_kernel,
     fine_union,
+    predictions_in_unknown,
     scan_box,
     tile_diff_box,
     tristate_lut,
@@ -261,12 +262,7 @@ class PSlamAgent:
 
     def _full_predicted(self, observed: np.ndarray, spec: GridSpec) -> np.ndarray:
         """The live predictions in the unknown cells of ``observed``, -1 elsewhere."""
-        predicted = np.full(observed.shape, -1, np.int8)
-        if self.predictor is not None and self._pred_spec == spec:
-            view = self.predictor.view(observed)
-            unk = observed < 0
-            predicted[unk] = view[unk]
-        return predicted
+        return predictions_in_unknown(self.predictor, self._pred_spec, observed, spec)
 
     def changed_region(self) -> tuple[slice, slice] | None:
         """``(rows, cols)`` slices of the prediction raster outside which the last :meth:`observe`

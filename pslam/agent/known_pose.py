@@ -40,6 +40,7 @@ from pslam.agent.map_views import (
     coarse_full,
     coarse_slices,
     coarse_window_kernel,
+    predictions_in_unknown,
     scan_box,
     tristate_lut,
 )
@@ -133,12 +134,7 @@ class KnownPoseAgent:
 
     def _full_predicted(self, observed: np.ndarray, spec: GridSpec) -> np.ndarray:
         """As :meth:`PSlamAgent.combined`: the live predictions in the unknown cells, -1 elsewhere."""
-        predicted = np.full(observed.shape, -1, np.int8)
-        if self.predictor is not None and self._pred_spec == spec:
-            view = self.predictor.view(observed)
-            unk = observed < 0
-            predicted[unk] = view[unk]
-        return predicted
+        return predictions_in_unknown(self.predictor, self._pred_spec, observed, spec)
 
     def changed_region(self) -> tuple[slice, slice] | None:
         """``(rows, cols)`` slices of the prediction raster outside which the last :meth:`observe`

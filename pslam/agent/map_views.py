@@ -165,3 +165,14 @@ def bbox_union(a, b):
         return b
     return (slice(min(a[0].start, b[0].start), max(a[0].stop, b[0].stop)),
             slice(min(a[1].start, b[1].start), max(a[1].stop, b[1].stop)))
+
+
+def predictions_in_unknown(predictor, pred_spec, observed: np.ndarray, spec) -> np.ndarray:
+    """The live predictions of ``predictor`` (None: none) in the unknown cells of ``observed``, -1
+    elsewhere and wherever the predictor's raster ``pred_spec`` is not ``spec`` (the grid grew)."""
+    predicted = np.full(observed.shape, -1, np.int8)
+    if predictor is not None and pred_spec == spec:
+        view = predictor.view(observed)
+        unk = observed < 0
+        predicted[unk] = view[unk]
+    return predicted
