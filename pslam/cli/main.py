@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from pslam.cli.common import CommandError
 
@@ -47,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one ``pslam: warning: ...`` line each (the message names the file and line),
+    without Python's source-line echo."""
+    print(f"pslam: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -56,7 +63,9 @@ def main(argv: list[str] | None = None) -> int:
     from pslam.sim.world.world import WorldFileError
 
     try:
-        return int(args.handler(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            return int(args.handler(args) or 0)
     except (CommandError, WorldFileError, MapFileError, OSError, ValueError, GymError) as e:
         print(f"pslam: error: {e}", file=sys.stderr)
         return 2

@@ -81,7 +81,7 @@ def run_slam(args) -> int:
 # --------------------------------------------------------------------------- sources
 
 def _run_log(args, config, tqdm) -> dict:
-    from pslam.eval.runs import run_log
+    from pslam.eval.runs import check_log_memory, run_log
     from pslam.eval.slam_report import log_run_metrics, require_matching_reference
     from pslam.io.carmen import read_carmen
     from pslam.io.tum import read_tum
@@ -90,6 +90,7 @@ def _run_log(args, config, tqdm) -> dict:
     log = read_carmen(args.source, max_scans=args.max_scans)
     if ref is not None:
         require_matching_reference(log.scan_timestamps(), ref.timestamps, args.source, f"--ref {args.ref}")
+    check_log_memory(log.scans, config)                  # refuse an oversized run before its progress bar
     bar = tqdm(total=len(log.scans), desc=f"slam {Path(args.source).name}", unit="scan")
     try:
         r = run_log(log, config, seed=args.seed, progress=bar.update, drop_no_return=args.drop_no_return,

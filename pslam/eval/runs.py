@@ -51,7 +51,7 @@ class GraphSlamView:
         return getattr(self._slam, name)
 
 
-def _check_log_memory(scans, config: RBPFConfig) -> None:
+def check_log_memory(scans, config: RBPFConfig) -> None:
     """Refuse (:class:`~pslam.core.resources.ResourceLimitError`) a log run whose maps cannot fit
     in memory, before it starts: the extent is the odometry's path (increments beyond
     ``max_odometry_jump_m`` dropped, as the filter drops them) plus the grid's usable range."""
@@ -92,7 +92,7 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     scans = log.scans if max_scans is None else log.scans[:max_scans]
-    _check_log_memory(scans, config or RBPFConfig())
+    check_log_memory(scans, config or RBPFConfig())
     slam = RBPF(config, seed=seed)
     graph = None
     online_graph = []

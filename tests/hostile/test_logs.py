@@ -202,9 +202,11 @@ def test_odometry_jump_in_a_log_is_a_counted_kidnapping_not_a_crash(tmp_path, ca
     odom[20, 0] += jump                       # one glitched odometry pose, the rest of the log is fine
     p = _synthetic_log(tmp_path / "jump.log", n=n, poses=odom)
     out = tmp_path / "o"
-    with pytest.warns(RuntimeWarning, match="treated as a kidnapping"):
-        rc = _main(["slam", str(p), "--out", str(out), "--particles", "3", "--seed", "1"])
-    assert rc == 0, capsys.readouterr().err
+    rc = _main(["slam", str(p), "--out", str(out), "--particles", "3", "--seed", "1"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    warned = [line for line in err.splitlines() if "treated as a kidnapping" in line]
+    assert len(warned) == 1 and "pslam: warning: RBPF step 20" in warned[0]   # one line, no source echo
     traj = read_tum(out / "trajectory.tum")
     assert len(traj) == n and np.all(np.isfinite(traj.poses))
     assert np.all(np.abs(traj.poses[:, :2]) < 100)             # the particles never went to the glitch
