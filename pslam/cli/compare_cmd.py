@@ -21,7 +21,7 @@ from pslam.experiments.engine import add_executor_options, make_executor
 
 
 def register(sub) -> None:
-    p = sub.add_parser("compare", help="experiments that compare agents (explorers)",
+    p = sub.add_parser("compare", help="frontier vs prediction-aware explorers; P-SLAM vs plain RBPF",
                        description=__doc__.split("\n\n")[0])
     what = p.add_subparsers(dest="what", metavar="WHAT")
     what.required = True

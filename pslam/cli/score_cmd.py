@@ -21,7 +21,7 @@ from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("score", help="ATE / RPE of a trajectory (TUM) or a log's odometry against a reference",
+    p = sub.add_parser("score", help="ATE (unaligned, aligned) / RPE of a trajectory (TUM) or a log's odometry",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("estimate", metavar="EST", help="TUM trajectory, or a CARMEN log (scores its odometry)")
     p.add_argument("reference", metavar="REF.tum", help="reference trajectory (TUM)")
