@@ -13,27 +13,21 @@ from __future__ import annotations
 
 import argparse
 import resource
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import pslam  # noqa: F401  (registers the environments)
-from pslam.sim.world.loading import load_world
-from pslam.sim.world.world import Wall, World
 
-
-def hall_world(side: float) -> World:
-    """The office inside an empty square hall ``side`` metres wide (bounds ``[-1, -1, side, side]``)."""
-    office = load_world("office")
-    hall = Wall(np.array([[-0.5, -0.5], [side - 0.5, -0.5], [side - 0.5, side - 0.5], [-0.5, side - 0.5]]),
-                closed=True)
-    return World(f"hall{side:g}", (-1.0, -1.0, float(side), float(side)), [*office.walls, hall],
-                 dict(office.poses), description=f"office in a {side:g} m hall")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the hall world lives with the tests
+from synthetic import hall_world  # noqa: E402
 
 
 def measure(env_id: str, side: float, steps: int, particles: int) -> dict:
-    """Reset time (s), mean step time (ms) and peak RSS (MB) of ``env_id`` on :func:`hall_world`."""
+    """Reset time (s), mean step time (ms) and peak RSS (MB) of ``env_id`` on ``hall_world(side)``."""
     kwargs = {"config": {"particles": particles}} if "Explore" in env_id else {}
     t0 = time.perf_counter()
     env = gym.make(env_id, world=hall_world(side), **kwargs)

@@ -83,3 +83,16 @@ def loop_route(n_steps: int = 400, speed: float = 0.05) -> np.ndarray:
     d = np.gradient(xy, axis=0)
     th = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
     return np.column_stack([xy, wrap_angle(th)])
+
+
+def hall_world(side: float):
+    """The office inside an empty square hall ``side`` metres wide (bounds ``[-1, -1, side, side]``):
+    a world whose size grows while the part the robot sees stays the same (step cost vs map size)."""
+    from pslam.sim.world.loading import load_world
+    from pslam.sim.world.world import Wall, World
+
+    office = load_world("office")
+    hall = Wall(np.array([[-0.5, -0.5], [side - 0.5, -0.5], [side - 0.5, side - 0.5], [-0.5, side - 0.5]]),
+                closed=True)
+    return World(f"hall{side:g}", (-1.0, -1.0, float(side), float(side)), [*office.walls, hall],
+                 dict(office.poses), description=f"office in a {side:g} m hall")

@@ -17,9 +17,8 @@ import numpy as np
 
 from pslam.cli.common import add_overwrite_option, write_outputs, writes_out
 from pslam.eval.sources import expand_sources, load_source
-from pslam.eval.tables import json_safe
 from pslam.experiments.engine import add_executor_options
-from pslam.io.json_out import to_json
+from pslam.io.json_out import json_safe, to_json
 
 
 def _eval_config(args, log: bool, psi: float | None = None):
@@ -156,7 +155,7 @@ def run_eval_hitrate(args, run) -> int:
     table = table_header() + "\n" + "\n".join(rows) + "\n"
     print(table, end="")
     if run:
-        write_outputs(run.staging, "table", table, "metrics", json_safe(allm))
+        write_outputs(run.staging, "table", table, "metrics", json_safe(allm, digits=6))
     return 0
 
 
@@ -182,7 +181,7 @@ def run_eval_threshold(args, run) -> int:
     table = (f"pooled over {', '.join(sources)}\n\n" + table_header() + "\n" + "\n".join(rows) + "\n")
     print(table, end="")
     if run:
-        write_outputs(run.staging, "threshold", table, "threshold", json_safe(allm))
+        write_outputs(run.staging, "threshold", table, "threshold", json_safe(allm, digits=6))
     return 0
 
 
@@ -217,5 +216,5 @@ def run_eval_exactness(args, run) -> int:
     table = f"brute force: {len(rot)} rotations × every 1/{args.subcell}-cell translation\n\n" + "\n".join(lines) + "\n"
     print(table, end="")
     if run:
-        write_outputs(run.staging, "exactness", table, "exactness", json_safe(allr))
+        write_outputs(run.staging, "exactness", table, "exactness", json_safe(allr, digits=6))
     return 0

@@ -1,12 +1,11 @@
 """Markdown tables of the prediction hit rates (:func:`pslam.eval.hitrate.score` metrics):
 :func:`table_header` / :func:`table_row` (percentages, cell counts in brackets) and :func:`pooled`
-(several runs' metrics micro-averaged into one row); :func:`json_safe` for the JSON beside them."""
+(several runs' metrics micro-averaged into one row)."""
 from __future__ import annotations
 
 import math
 
 from pslam.eval.metrics import fraction, precision_counts, prf_counts
-from pslam.io.json_out import json_safe as _json_safe
 
 
 def _f(v, pct=True) -> str:
@@ -70,8 +69,3 @@ def table_row(name: str, m: dict) -> str:
             f"| {_f(g['strict']['free']['precision'])} / {_f(g['strict']['free']['recall'])} "
             f"| {y['confirmed']}/{y['retired']} ({_f(y['hit_rate'])}) | {a['predicted_m2']:.1f} "
             f"| {_f(a['share_first_known_by_prediction'])} |")
-
-
-def json_safe(o):
-    """:func:`pslam.io.json_out.json_safe` with floats rounded to 6 digits (NaN / ±inf → ``None``)."""
-    return _json_safe(o, digits=6)

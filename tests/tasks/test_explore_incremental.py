@@ -7,8 +7,7 @@ import pytest
 
 import pslam  # noqa: F401  (registers the environments)
 from pslam.agent.prediction.predictor import downsample_tristate
-from pslam.sim.world.loading import load_world
-from pslam.sim.world.world import Wall, World
+from synthetic import hall_world
 
 #: Recorded with the full recomputation every step (before the incremental bookkeeping): the office,
 #: 4 particles, ``reset(seed=3)``, 200 steps of :func:`actions` (3). Per step the reward; every 25th
@@ -109,15 +108,6 @@ def test_rbpf_rewards_and_info_as_before():
     assert got == REWARDS
     assert fields == FIELDS
     assert agent.rbpf.n_resamples > 0       # the episode crossed resamplings and changes of best particle
-
-
-def hall_world(side: float) -> World:
-    """The office inside an empty square hall ``side`` metres wide (as benchmarks/bench_large_world.py)."""
-    office = load_world("office")
-    hall = Wall(np.array([[-0.5, -0.5], [side - 0.5, -0.5], [side - 0.5, side - 0.5], [-0.5, side - 0.5]]),
-                closed=True)
-    return World(f"hall{side:g}", (-1.0, -1.0, float(side), float(side)), [*office.walls, hall],
-                 dict(office.poses), description=f"office in a {side:g} m hall")
 
 
 def touched(side: float, steps: int = 12) -> list[int]:
