@@ -113,7 +113,8 @@ def run_exploration(env, explorer: str = "frontier", seed: int = 0, max_steps: i
         if explorer_config is None:             # plan and follow with the simulated robot's own limits
             explorer_config = ExplorerConfig(planner=PlannerConfig(robot_radius=rp.radius), retry_given_up=aware)
         driver = FrontierExplorer(explorer_config, PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate,
-                                                                max_accel=rp.max_accel))
+                                                                max_accel=rp.max_accel,
+                                                                period=base.sim.control_period))
         steps = _explore(env, driver, info, limit, aware, psi_trust, psi_trust_chained)
     return record_episode(env, steps, info, explorer, seed, limit, progress=progress, frame_every=frame_every,
                           stop_at=stop_at, done=lambda: bool(driver.done if explorer == "route" else driver.finished))

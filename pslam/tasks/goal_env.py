@@ -151,7 +151,8 @@ class PSlamGoalEnv(gym.Env):
         explorer = {**config["explorer"], "replan_every": config["replan_every"],
                     "planner": PlannerConfig(robot_radius=rp.radius)}
         self.explorer_config = dataclass_from(ExplorerConfig, explorer, "explorer")
-        self.follower = PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate, max_accel=rp.max_accel)
+        self.follower = PathFollower(max_speed=rp.max_speed, max_yaw_rate=rp.max_yaw_rate, max_accel=rp.max_accel,
+                                     period=self.explore.sim.control_period)
         K, G = int(config["candidates"]), int(config["global_size"])
         crop = self.explore.observation_space["map"]
         self.action_space = spaces.Discrete(K)
@@ -170,6 +171,7 @@ class PSlamGoalEnv(gym.Env):
         # the explore env is seeded with the same seed: episode s here starts as run_exploration(seed=s)
         obs, info = self.explore.reset(seed=seed, options=options)
         self._inner_obs, self._inner_info = obs, info
+        self.follower.reset()
         self._total = 0
         self._blacklist: list[np.ndarray] = []
         self._looked: list[np.ndarray] = []

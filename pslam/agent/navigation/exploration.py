@@ -27,7 +27,10 @@ predictions**; the robot drives into the predicted space towards them (the plann
 cells) until it sees what lies beyond. ``behind_predictions="last"`` (default) uses them only when
 no other frontier is left, so that the explorer first does exactly what it did without them;
 ``"nearest"`` ranks them with the others. A hypothesis that is retired leaves the layer, so its
-cells are unknown again and their frontiers come back.
+cells are unknown again and their frontiers come back. When even those give no goal (every frontier
+cell left lies in the band along a wall, e.g. where a predicted room meets the unknown rest of it
+along the corridor wall), the **last resort** looks at them from viewpoints, which may stand on
+trusted predicted-free cells: the robot drives into the predicted room until it sees past it.
 
 **Retrying given-up goals** (``retry_given_up``, on for the prediction-aware explorer of
 :func:`pslam.eval.episodes.run_exploration`): ``give_up_steps`` is a time budget, so a goal farther
@@ -103,7 +106,7 @@ class FrontierExplorer:
         self._forgiven: list[np.ndarray] = []   # blacklisted goals retried (retry_given_up)
         self._goal_cost = self._best_cost = np.inf   # travel cost to the goal: at the last decision, lowest
         self._stalled = 0                       # steps since the goal last got PROGRESS_M closer
-        self.follower.set_path(None)
+        self.follower.reset()
 
     def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
                     predicted: np.ndarray | None = None,
@@ -123,9 +126,15 @@ class FrontierExplorer:
             goal = self._goal_among(frontiers, tri, spec, position_xy) if frontiers else None
             if goal is not None:
                 return goal
+        if predicted_free is not None and frontiers:
+            # last resort (module docstring): look at frontier cells in the wall band too, from
+            # trusted predicted-free cells as well
+            return self._goal_among(frontiers, tri, spec, position_xy, look_from=predicted_free)
         return None
 
-    def _goal_among(self, frontiers, tri, spec: GridSpec, position_xy) -> np.ndarray | None:
+    def _goal_among(self, frontiers, tri, spec: GridSpec, position_xy, look_from=None) -> np.ndarray | None:
+        """The goal among ``frontiers`` (see :meth:`choose_goal`); ``look_from`` (a mask, the last
+        resort): viewpoints also for cells in the wall band, and standing on its cells too."""
         c = self.config
         planner = GridPlanner(tri, spec, c.planner)
         dist = planner.distance_from(position_xy)
@@ -140,10 +149,12 @@ class FrontierExplorer:
         look = np.zeros(len(cells), bool)
         # viewpoints only for cells in open space the robot cannot get to (not for cells in the
         # band along walls where its centre cannot stand, which the lidar covers in passing)
-        far = ~np.isfinite(d) & ~planner.blocked()[cells[:, 0], cells[:, 1]]
+        far = ~np.isfinite(d)
+        if look_from is None:
+            far &= ~planner.blocked()[cells[:, 0], cells[:, 1]]
         if c.view_range > 0 and far.any():
             vp, vcost, used = viewpoints(tri, spec, dist, cells[far], here, c.view_range,
-                                         c.min_goal_distance, c.blacklist_radius, self._looked)
+                                         c.min_goal_distance, c.blacklist_radius, self._looked, look_from)
             self._looked.extend(used)                  # standing on them: they have been used
             idx = np.flatnonzero(far)
             good = np.isfinite(vcost)
@@ -228,7 +239,7 @@ def aware_frontiers(tri, min_size: int, predicted=None, predicted_free=None) -> 
 
 
 def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_goal_distance: float = 0.4,
-               blacklist_radius: float = 0.5, looked=()) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+               blacklist_radius: float = 0.5, looked=(), stand_on=None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
     cost (travel + straight distance, m; inf where none qualifies), and the viewpoints found where
     the robot stands (world xy, to be recorded as used by the caller).
@@ -238,9 +249,13 @@ def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_
     to ``view_range`` m; the first reachable, observed-free cell on a ray before any occupied cell
     is a viewpoint with a line of sight; the cheapest one over the rays is kept. Viewpoints within
     ``blacklist_radius`` m of one in ``looked`` (used already, world xy), or nearer than
-    ``min_goal_distance`` m to the robot (then returned as used), do not qualify.
+    ``min_goal_distance`` m to the robot (then returned as used), do not qualify. ``stand_on``: a
+    mask of further (unknown) cells a viewpoint may be on, e.g. trusted predicted-free cells.
     """
-    reach = np.isfinite(dist) & (np.asarray(tri) == 0)
+    standable = np.asarray(tri) == 0
+    if stand_on is not None:
+        standable = standable | np.asarray(stand_on, bool)
+    reach = np.isfinite(dist) & standable
     K = len(targets)
     vp = np.zeros((K, 2), np.int64)
     cost = np.full(K, np.inf)

@@ -185,6 +185,51 @@ def simplify_path(path: np.ndarray, tolerance: float = 0.05) -> np.ndarray:
     return cv2.approxPolyDP(p, tolerance, False).reshape(-1, 2).astype(float)
 
 
+class _Track:
+    """A path being followed: vertices ``(K, 2)`` (world m), cumulative arc length, the arc lengths
+    where the robot must (nearly) stop, and the robot's projection ``s`` on it (m, never backwards)."""
+
+    def __init__(self, path: np.ndarray, turn_in_place: float):
+        p = np.asarray(path, float).reshape(-1, 2)
+        if len(p) == 1:
+            p = np.vstack([p, p])
+        self.path = p
+        d = np.diff(p, axis=0)
+        self.cum = np.concatenate([[0.0], np.cumsum(np.hypot(*d.T))])
+        heading = np.arctan2(d[:, 1], d[:, 0])
+        turn = np.abs(wrap_angle(np.diff(heading))) if len(heading) > 1 else np.zeros(0)
+        # arc length of the vertices where the robot must (nearly) stop: sharp corners and the end
+        self.stops = np.append(self.cum[1:-1][turn > turn_in_place], self.cum[-1])
+        self.s = 0.0
+
+    def point_at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self.cum[-1])
+        i = min(int(np.searchsorted(self.cum, s, side="right")) - 1, len(self.path) - 2)
+        seg = self.cum[i + 1] - self.cum[i]
+        t = 0.0 if seg <= 0 else (s - self.cum[i]) / seg
+        return self.path[i] + t * (self.path[i + 1] - self.path[i])
+
+    def project(self, xy: np.ndarray) -> float:
+        """Advance ``s`` to the nearest point of the path at or beyond it; returns ``s``."""
+        a, b = self.path[:-1], self.path[1:]
+        ab = b - a
+        L2 = np.maximum((ab ** 2).sum(1), 1e-12)
+        t = np.clip(((xy - a) * ab).sum(1) / L2, 0.0, 1.0)
+        d = np.hypot(*(a + t[:, None] * ab - xy).T)
+        s = self.cum[:-1] + t * np.sqrt(L2)
+        ok = s >= self.s - 1e-9                 # never project backwards along the path
+        if ok.any():
+            k = np.flatnonzero(ok)[np.argmin(d[ok])]
+            self.s = float(s[k])
+        return self.s
+
+    def to_stop(self) -> float:
+        """Arc length (m) from ``s`` to the next vertex where the robot must stop."""
+        if self.s + 1e-6 >= self.stops[-1]:
+            return 0.0
+        return float(self.stops[np.searchsorted(self.stops, self.s + 1e-6)] - self.s)
+
+
 class PathFollower:
     """Pure pursuit along a world path, from the *estimated* pose; returns normalised (v, ω).
 
@@ -198,75 +243,87 @@ class PathFollower:
     first path vertex whose turn exceeds ``turn_in_place``, plus a 0.05 m/s creep. The (v, ω) law is
     :mod:`pslam.core.pure_pursuit`'s, shared with the simulator's scripted
     :class:`~pslam.sim.drivers.WaypointFollower` (which picks its carrot on the current leg instead).
+
+    **Stop before turning on the spot.** The follower keeps a model of the robot's forward speed:
+    the commands it gave, ramped at ``max_accel`` over ``period`` seconds a call (the simulator's
+    acceleration limit and control period), the way the robot's drive ramps them. When a new path
+    (a changed goal) asks for a turn on the spot while that speed is above ``stop_speed`` m/s, the
+    robot first brakes to ``stop_speed`` still steering along the *previous* path (planned clear
+    of walls, and at most ``v²/2a`` of it is used: 0.37 m from 0.47 m/s; straight on where there
+    is none), then turns. Turning while
+    still rolling at speed curves the robot off both paths, into walls beside it (measured:
+    goal switches at speed caused the goal-selection policy's wall contacts).
     """
 
     def __init__(self, lookahead: float = 0.4, speed: float = 0.6, turn_in_place: float = 0.7,
                  gain: float = 1.5, max_turn: float = 1.2, max_speed: float = 1.2,
                  max_yaw_rate: float = math.radians(300.0), goal_tolerance: float = 0.15,
-                 max_accel: float = 0.3):
+                 max_accel: float = 0.3, period: float = 0.1, stop_speed: float = 0.05):
         self.max_accel = max_accel
         self.lookahead, self.speed, self.turn_in_place = lookahead, speed, turn_in_place
         self.gain, self.max_turn = gain, max_turn
         self.max_speed, self.max_yaw_rate, self.goal_tolerance = max_speed, max_yaw_rate, goal_tolerance
-        self.path: np.ndarray | None = None
-        self._s = 0.0
+        self.period, self.stop_speed = period, stop_speed
+        self._track: _Track | None = None
+        self._braking: _Track | None = None     # the previous path, followed while braking
+        self.v_model = 0.0                      # modelled forward speed of the robot, m/s
+
+    def reset(self) -> None:
+        """Forget the path and the modelled speed (a new episode: the robot stands still)."""
+        self._track = self._braking = None
+        self.v_model = 0.0
+
+    @property
+    def path(self) -> np.ndarray | None:
+        """The path being followed ``(K, 2)`` (world m), or None."""
+        return None if self._track is None else self._track.path
 
     def set_path(self, path: np.ndarray | None) -> None:
         """Follow ``path`` ``(K, 2)`` (world metres) from its start; None stops."""
+        if self._track is not None and self.v_model > self.stop_speed:
+            self._braking = self._track
         if path is None or len(path) == 0:
-            self.path = None
+            self._track = None
             return
-        p = np.asarray(path, float).reshape(-1, 2)
-        if len(p) == 1:
-            p = np.vstack([p, p])
-        self.path = p
-        d = np.diff(p, axis=0)
-        self._cum = np.concatenate([[0.0], np.cumsum(np.hypot(*d.T))])
-        heading = np.arctan2(d[:, 1], d[:, 0])
-        turn = np.abs(wrap_angle(np.diff(heading))) if len(heading) > 1 else np.zeros(0)
-        # arc length of the vertices where the robot must (nearly) stop: sharp corners and the end
-        self._stops = np.append(self._cum[1:-1][turn > self.turn_in_place], self._cum[-1])
-        self._s = 0.0
+        self._track = _Track(path, self.turn_in_place)
 
     @property
     def done(self) -> bool:
         """True once the end of the path was reached (or no path is set)."""
-        return self.path is None
+        return self._track is None
 
-    def _point_at(self, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), self._cum[-1])
-        i = min(int(np.searchsorted(self._cum, s, side="right")) - 1, len(self.path) - 2)
-        seg = self._cum[i + 1] - self._cum[i]
-        t = 0.0 if seg <= 0 else (s - self._cum[i]) / seg
-        return self.path[i] + t * (self.path[i + 1] - self.path[i])
-
-    def _project(self, xy: np.ndarray) -> float:
-        a, b = self.path[:-1], self.path[1:]
-        ab = b - a
-        L2 = np.maximum((ab ** 2).sum(1), 1e-12)
-        t = np.clip(((xy - a) * ab).sum(1) / L2, 0.0, 1.0)
-        d = np.hypot(*(a + t[:, None] * ab - xy).T)
-        s = self._cum[:-1] + t * np.sqrt(L2)
-        ok = s >= self._s - 1e-9                 # never project backwards along the path
-        if not ok.any():
-            return self._s
-        k = np.flatnonzero(ok)[np.argmin(d[ok])]
-        return float(s[k])
+    def _command(self, v: float, w: float) -> np.ndarray:
+        dv = self.max_accel * self.period
+        self.v_model += min(max(v - self.v_model, -dv), dv)
+        return np.array([v / self.max_speed, w / self.max_yaw_rate], np.float32)
 
     def __call__(self, pose_xyt) -> np.ndarray:
-        if self.path is None:
-            return np.zeros(2, np.float32)
+        track = self._track
+        if track is None:
+            return self._command(0.0, 0.0)
         x, y, th = (float(v) for v in pose_xyt)
         xy = np.array([x, y])
-        self._s = self._project(xy)
-        if np.hypot(*(self.path[-1] - xy)) < self.goal_tolerance:
-            self.path = None
+        track.project(xy)
+        if np.hypot(*(track.path[-1] - xy)) < self.goal_tolerance:
+            # the end: callers may or may not send this stop, so the speed model keeps its value
+            # (it can only overestimate the speed, which makes the next brake longer, not shorter)
+            self._braking = track if self.v_model > self.stop_speed else None
+            self._track = None
             return np.zeros(2, np.float32)
-        err = heading_error((x, y, th), self._point_at(self._s + self.lookahead))
+        err = heading_error((x, y, th), track.point_at(track.s + self.lookahead))
         w = yaw_rate(err, self.gain, self.max_turn)
         if abs(err) > self.turn_in_place:
-            return np.array([0.0, w / self.max_yaw_rate], np.float32)
-        to_stop = float(self._stops[np.searchsorted(self._stops, self._s + 1e-6)] - self._s) \
-            if self._s + 1e-6 < self._stops[-1] else 0.0
-        v = forward_speed(err, self.speed, self.max_accel, to_stop, self.turn_in_place, creep=0.05)
-        return np.array([v / self.max_speed, w / self.max_yaw_rate], np.float32)
+            if self.v_model > self.stop_speed:   # still rolling: brake along the previous path first
+                w = 0.0
+                old = self._braking
+                if old is not None:
+                    old.project(xy)
+                    e_old = heading_error((x, y, th), old.point_at(old.s + self.lookahead))
+                    if abs(e_old) <= self.turn_in_place:
+                        w = yaw_rate(e_old, self.gain, self.max_turn)
+                return self._command(0.0, w)
+            self._braking = None
+            return self._command(0.0, w)
+        self._braking = None
+        v = forward_speed(err, self.speed, self.max_accel, track.to_stop(), self.turn_in_place, creep=0.05)
+        return self._command(v, w)

@@ -75,3 +75,50 @@ def test_follower_command_is_the_pure_pursuit_law():
     assert v == pytest.approx(0.6 * (1 - abs(e) / 0.7) / 1.2, rel=1e-6)
     v, w = f((0.0, 0.0, 2.0))
     assert v == 0.0 and w == pytest.approx(-1.2 / math.radians(300.0), rel=1e-6)   # capped at max_turn
+
+
+def test_follower_brakes_along_the_old_path_before_turning_on_the_spot():
+    """Rolling at cruise speed down a straight path, a new goal behind the robot: the follower
+    first brakes with the old path's steering (ω = 0 on a straight path) until its model of the
+    robot's speed — the commands ramped at max_accel over the control period — is down to
+    stop_speed, and only then turns on the spot."""
+    f = PathFollower(max_accel=0.3, period=0.1, stop_speed=0.05)
+    f.set_path(np.array([[0.0, 0.0], [20.0, 0.0]]))
+    x = 0.0
+    for _ in range(40):                                  # speed up along +x
+        v, w = f((x, 0.0, 0.0))
+        x += f.v_model * 0.1
+    assert f.v_model > 0.5
+    f.set_path(np.array([[x, 0.0], [x - 5.0, 0.0]]))     # the goal is now behind
+    braking = 0
+    while f.v_model > 0.05:
+        v, w = f((x, 0.0, 0.0))
+        assert v == 0.0 and w == 0.0                     # straight stop, no turn while rolling
+        x += f.v_model * 0.1
+        braking += 1
+    assert braking == pytest.approx(0.6 / 0.03, abs=2)   # 0.6 m/s at 0.03 m/s per call
+    v, w = f((x, 0.0, 0.0))
+    assert v == 0.0 and abs(w) > 0.1                     # stopped: now it turns
+    f.reset()
+    assert f.v_model == 0.0 and f.done
+    f.set_path(np.array([[0.0, 0.0], [-5.0, 0.0]]))      # standing still: turns at once
+    v, w = f((0.0, 0.0, 0.0))
+    assert v == 0.0 and abs(w) > 0.1
+
+
+@pytest.mark.slow
+def test_goal_switch_at_speed_does_not_hit_the_wall_beside():
+    """The shipped policy on held-out generated office 10 with the RBPF in the loop (30 particles):
+    it switched to a goal behind the robot while the robot rolled at 0.47 m/s, 0.5 m from a wall,
+    and the turn on the spot while rolling scraped the wall for 19 steps. Now: none."""
+    import gymnasium as gym
+
+    import pslam  # noqa: F401
+    from pslam.learning.evaluation import EvalSettings, load_policy, policy_episode, shipped_policy_path, world_arg
+    pytest.importorskip("sb3_contrib")
+    s = EvalSettings(particles=30, max_sim_steps=1000)
+    env = gym.make("PSlam/Office-ExploreGoal-v0", world=world_arg("gen:10"),
+                   config={"explore": s.explore_config(), "max_sim_steps": 1000}, max_episode_steps=1000)
+    res = policy_episode(env, load_policy(str(shipped_policy_path())), seed=0)
+    env.close()
+    assert res.collisions == 0
