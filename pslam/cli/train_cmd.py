@@ -1,6 +1,7 @@
-"""``pslam train``: train a goal-selection exploration policy (sb3-contrib MaskablePPO).
+"""``pslam train``: train an exploration policy (sb3-contrib MaskablePPO on a goal-selection env;
+SB3 PPO on a low-level (v, ω) env).
 
-    pslam train --out DIR [--timesteps N] [--envs N] [--seed S] [--slam oracle|rbpf] [--resume]
+    pslam train --out DIR [--env ID] [--timesteps N] [--envs N] [--seed S] [--slam oracle|rbpf] [--resume]
 
 Trains on generated offices whose generator seeds lie in [1000, 10**6) (evaluation uses seeds
 below 1000), in the fast ``oracle`` mode by default (mapping with the true pose; the predictor and
@@ -16,12 +17,17 @@ from pslam.io.json_out import to_json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("train", help="train a goal-selection exploration policy (MaskablePPO)",
+    p = sub.add_parser("train", help="train an exploration policy (MaskablePPO on goals, PPO on (v, w))",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out/train", help="run folder (default: out/train)")
     p.add_argument("--env", default="PSlam/RandomOffice-ExploreGoal-v0",
-                   help="goal-selection environment id (default: PSlam/RandomOffice-ExploreGoal-v0)")
-    p.add_argument("--timesteps", type=int, default=50_000, help="policy decisions in all (default: 50000)")
+                   help="exploration environment id: a goal-selection one (MaskablePPO) or a low-level "
+                        "PSlam/*-Explore-v0 one (PPO) (default: PSlam/RandomOffice-ExploreGoal-v0)")
+    p.add_argument("--timesteps", type=int, default=50_000,
+                   help="policy decisions (env steps) in all (default: 50000)")
+    p.add_argument("--max-episode-steps", type=int, default=None,
+                   help="env steps an episode (default: 100 goal choices, or 1000 simulator steps for a "
+                        "low-level env)")
     p.add_argument("--envs", type=int, default=None, help="worker processes (default: the CPU count)")
     p.add_argument("--seed", type=int, default=0, help="seed of the run (default: 0)")
     p.add_argument("--slam", choices=("oracle", "rbpf"), default="oracle",
@@ -46,7 +52,7 @@ def run_train(args) -> int:
 
     try:
         from pslam.learning.curves import write_learning_curve
-        from pslam.learning.training import TrainConfig, check_run_folder, train
+        from pslam.learning.training import TrainConfig, check_run_folder, is_low_level, train
     except ImportError as e:
         raise CommandError(f"pslam train needs the rl extra (pip install -e \".[rl]\"): {e}") from None
     explore = {"slam": args.slam, "coverage_goal": 0.95}
@@ -54,7 +60,16 @@ def run_train(args) -> int:
         if args.particles < 1:
             raise CommandError(f"--particles must be >= 1, got {args.particles}")
         explore["particles"] = args.particles
-    config = TrainConfig(env_id=args.env, env_config={"explore": explore}, total_timesteps=args.timesteps,
+    try:
+        low = is_low_level(args.env)
+    except ValueError as e:
+        raise CommandError(f"--env: {e}") from None
+    if low and args.warm_start:
+        raise CommandError(f"--warm-start: only for goal-selection envs; {args.env} takes (v, w) actions")
+    steps = args.max_episode_steps or (1000 if low else 100)
+    config = TrainConfig(env_id=args.env, env_config=explore if low else {"explore": explore},
+                         total_timesteps=args.timesteps, max_episode_steps=steps,
+                         policy="multi-input" if low else "candidate",
                          n_envs=args.envs or os.cpu_count() or 1, seed=args.seed,
                          checkpoint_every=args.checkpoint_every, n_steps=args.n_steps, warm_start=args.warm_start,
                          warm_start_steps=args.warm_start_steps, learning_rate=args.learning_rate,

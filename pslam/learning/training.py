@@ -1,4 +1,7 @@
-"""Training a goal-selection policy (``pslam train``): sb3-contrib MaskablePPO over worker processes.
+"""Training an exploration policy (``pslam train``): sb3-contrib MaskablePPO over worker processes
+for the goal-selection environments (``*-ExploreGoal-v0``), stable-baselines3 PPO for the low-level
+(v, ω) ones (``*-Explore-v0``; SB3's ``MultiInputPolicy``: a CNN on the map crop, an MLP on the
+state).
 
 One run lives in one folder::
 
@@ -39,6 +42,25 @@ TRAIN_SEEDS = (1000, 1_000_000)
 TEACHERS = ("nearest", "prediction-aware")
 
 
+def is_low_level(env_id: str) -> bool:
+    """Whether ``env_id`` is a low-level (v, ω) exploration env (``PSlamExploreEnv``), not a
+    goal-selection one; ``ValueError`` for an id that is neither."""
+    import gymnasium as gym
+
+    import pslam  # noqa: F401  (registers the environments)
+
+    try:
+        entry = str(gym.spec(env_id).entry_point)
+    except gym.error.Error as e:
+        raise ValueError(f"env_id: {e}") from None
+    if entry.endswith(":PSlamExploreEnv"):
+        return True
+    if entry.endswith(":PSlamGoalEnv"):
+        return False
+    raise ValueError(f"env_id: {env_id!r} is not an exploration environment (a PSlam/*-Explore-v0 or "
+                     "*-ExploreGoal-v0 id)")
+
+
 def _default_env_config() -> dict:
     # the fast training mode: the true pose for mapping, the same predictor and reward
     return {"explore": {"slam": "oracle", "coverage_goal": 0.95}}
@@ -48,7 +70,9 @@ def _default_env_config() -> dict:
 class TrainConfig:
     """Everything a training run depends on (saved as ``config.json``).
 
-    ``env_id``: a goal-selection environment. ``env_config``: its ``config`` (the generator seeds
+    ``env_id``: a goal-selection environment, or a low-level (v, ω) one (then PPO, ``policy``
+    ``"multi-input"`` and no warm start; ``env_config`` is the explore env's own ``config``, e.g.
+    ``{"slam": "oracle"}``, and ``max_episode_steps`` counts simulator steps). ``env_config``: its ``config`` (the generator seeds
     of :data:`TRAIN_SEEDS` are set on the simulator when the world is random). ``total_timesteps``:
     policy decisions (macro steps) over all workers. ``n_envs``: worker processes
     (``SubprocVecEnv``; 1 = in-process). ``checkpoint_every``: env steps between checkpoints.
@@ -92,6 +116,9 @@ class TrainConfig:
             raise ValueError(f"policy must be 'candidate' or 'multi-input', got {self.policy!r}")
         if self.warm_start is not None and self.warm_start not in TEACHERS:
             raise ValueError(f"warm_start must be one of {', '.join(TEACHERS)} or None, got {self.warm_start!r}")
+        if is_low_level(self.env_id) and (self.policy != "multi-input" or self.warm_start is not None):
+            raise ValueError(f"{self.env_id} takes (v, ω) actions: policy must be 'multi-input' and there is "
+                             "no warm start (both are for the goal-selection envs)")
         lo, hi = self.train_seeds
         if not 0 <= lo < hi:
             raise ValueError(f"train_seeds must be [lo, hi) with 0 <= lo < hi, got {self.train_seeds!r}")
@@ -118,7 +145,7 @@ def env_config_for_training(config: TrainConfig) -> dict:
     """The env ``config`` with the training generator seeds set on the simulator."""
     env_config = json.loads(json_out.to_json(config.env_config))         # deep copy, JSON types only
     if "Random" in config.env_id:
-        explore = env_config.setdefault("explore", {})
+        explore = env_config if is_low_level(config.env_id) else env_config.setdefault("explore", {})
         sim = explore.setdefault("sim", {})
         sim.setdefault("generator_seeds", list(config.train_seeds))
     return env_config
@@ -334,12 +361,16 @@ def check_run_folder(config: TrainConfig, out, resume: bool) -> None:
 
 
 def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = True) -> TrainResult:
-    """Train (or, with ``resume``, continue) a MaskablePPO goal-selection policy into ``out``.
+    """Train (or, with ``resume``, continue) a policy into ``out``: MaskablePPO for a goal-selection
+    env, PPO for a low-level one.
 
     Raises ``ValueError`` when ``out`` holds another run's config, or a finished run and no
     ``resume`` / a larger ``total_timesteps``, or when ``resume`` finds no checkpoint.
     """
-    from sb3_contrib import MaskablePPO
+    if is_low_level(config.env_id):
+        from stable_baselines3 import PPO as Algorithm
+    else:
+        from sb3_contrib import MaskablePPO as Algorithm
 
     out = Path(out)
     check_run_folder(config, out, resume)
@@ -356,13 +387,13 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
     pids = [os.getpid()] + [p.pid for p in getattr(vec, "processes", [])]
     rss_start = _rss_mb(pids)
     if ckpt:
-        model = MaskablePPO.load(ckpt[0], env=vec, tensorboard_log=str(out / "tb"))
+        model = Algorithm.load(ckpt[0], env=vec, tensorboard_log=str(out / "tb"))
         _set_rng_state(pickle.loads(ckpt[0].with_suffix(".rng").read_bytes()))
     else:
         from pslam.learning.policy import pass_scores_through, policy_kwargs
 
         extra = {"policy_kwargs": policy_kwargs()} if config.policy == "candidate" else {}
-        model = MaskablePPO("MultiInputPolicy", vec, n_steps=config.n_steps, batch_size=config.batch_size,
+        model = Algorithm("MultiInputPolicy", vec, n_steps=config.n_steps, batch_size=config.batch_size,
                             n_epochs=config.n_epochs, learning_rate=config.learning_rate, gamma=config.gamma,
                             gae_lambda=config.gae_lambda, ent_coef=config.ent_coef, clip_range=config.clip_range,
                             seed=config.seed, tensorboard_log=str(out / "tb"), verbose=0, **extra)

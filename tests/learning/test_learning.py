@@ -37,6 +37,25 @@ def test_tiny_training_saves_loads_and_resumes(tmp_path):
     assert png.is_file() and json.loads(png.with_suffix(".json").read_text())["window"] == 20
 
 
+def test_low_level_env_trains_with_plain_ppo_and_resumes(tmp_path):
+    """A (v, ω) env: PPO (no masks), SB3's multi-input policy, the same run folder and resume."""
+    from stable_baselines3 import PPO
+
+    cfg = dict(env_id="PSlam/LCorridor-Explore-v0", n_envs=1, n_steps=16, batch_size=16, n_epochs=1,
+               checkpoint_every=16, max_episode_steps=30, policy="multi-input",
+               env_config={"slam": "oracle", "prediction": False})
+    out = tmp_path / "ppo"
+    r1 = train(TrainConfig(total_timesteps=16, **cfg), out, progress=False)
+    r2 = train(TrainConfig(total_timesteps=32, **cfg), out, resume=True, progress=False)
+    assert (r1.timesteps, r2.resumed_from, r2.timesteps) == (16, 16, 32)
+    model = PPO.load(out / "policy.zip")
+    assert model.num_timesteps == 32 and model.action_space.shape == (2,)
+    with pytest.raises(ValueError, match="multi-input"):
+        TrainConfig(env_id="PSlam/LCorridor-Explore-v0")               # the candidate scorer is for goals
+    with pytest.raises(ValueError, match="not an exploration environment"):
+        TrainConfig(env_id="PSlam/Office-v0", policy="multi-input")
+
+
 def test_learning_curve_is_a_running_mean(tmp_path):
     (tmp_path / "rank_0.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n1.0,10,0.5\n3.0,10,1.0\n')
     (tmp_path / "rank_1.monitor.csv").write_text('#{"t_start": 0}\nr,l,t\n5.0,20,0.7\n9.0,5\n')  # cut short
