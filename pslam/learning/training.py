@@ -11,7 +11,8 @@ One run lives in one folder::
     OUT/monitor/rank_K.monitor.csv   per-episode return, length, wall time (SB3 Monitor)
     OUT/tb/                  TensorBoard logs (``tensorboard --logdir OUT/tb``)
     OUT/policy.zip           the final policy (written last, atomically)
-    OUT/train.json           wall time, env steps, episodes, resident memory at start / end
+    OUT/train.json           wall time, env steps, episodes, resident memory (trainer + workers) at
+                             start / end and at every checkpoint
 
 Training worlds are generated offices drawn by *generator seed* from ``train_seeds`` (default
 [1000, 10**6)); evaluation uses seeds below 1000 (``gen:0-19`` in ``pslam evaluate``), so the
@@ -197,11 +198,12 @@ def _set_rng_state(state) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def _callbacks(out: Path, config: TrainConfig, total: int, progress: bool):
+def _callbacks(out: Path, config: TrainConfig, total: int, progress: bool, pids, rss_samples: list):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoint(BaseCallback):
-        """Every ``checkpoint_every`` env steps: model + optimizer and the RNG state, atomically."""
+        """Every ``checkpoint_every`` env steps: model + optimizer and the RNG state, atomically, and
+        the resident memory of the trainer and its workers (``rss_samples``: [step, MB])."""
 
         def __init__(self):
             super().__init__()
@@ -211,6 +213,7 @@ def _callbacks(out: Path, config: TrainConfig, total: int, progress: bool):
             if self.num_timesteps - self.last >= config.checkpoint_every:
                 self.last = self.num_timesteps
                 save_checkpoint(self.model, out / "checkpoints", self.num_timesteps)
+                rss_samples.append([int(self.num_timesteps), round(_rss_mb(pids), 1)])
             return True
 
     class Progress(BaseCallback):
@@ -400,12 +403,14 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
         if config.policy == "candidate":
             pass_scores_through(model)
     remaining = config.total_timesteps - model.num_timesteps
+    rss_samples: list = [[int(model.num_timesteps), round(rss_start, 1)]]
     try:
         if config.warm_start and not ckpt:
             cloned = warm_start(model, vec, config, progress)
             write_text_atomic(out / "warm_start.json", json_out.to_json(cloned, indent=1))
         if remaining > 0:
-            model.learn(remaining, callback=_callbacks(out, config, config.total_timesteps, progress),
+            model.learn(remaining, callback=_callbacks(out, config, config.total_timesteps, progress, pids,
+                                                       rss_samples),
                         reset_num_timesteps=not ckpt, tb_log_name="run")
         rss_end = _rss_mb(pids)
         save_checkpoint(model, out / "checkpoints", model.num_timesteps)
@@ -420,7 +425,9 @@ def train(config: TrainConfig, out, *, resume: bool = False, progress: bool = Tr
     log = out / "train.json"
     history = json.loads(log.read_text())["sessions"] if log.exists() else []
     history.append({"timesteps": result.timesteps, "seconds": round(seconds, 1), "resumed_from": result.resumed_from,
-                    "rss_start_mb": round(rss_start, 1), "rss_end_mb": round(rss_end, 1)})
+                    "rss_start_mb": round(rss_start, 1), "rss_end_mb": round(rss_end, 1),
+                    "rss_mb_by_step": [r for r in rss_samples if r[0] != result.timesteps]
+                    + [[result.timesteps, round(rss_end, 1)]]})
     write_text_atomic(log, json_out.to_json({"timesteps": result.timesteps, "episodes": episodes,
                                        "seconds_total": round(sum(h["seconds"] for h in history), 1),
                                        "sessions": history}, indent=1))

@@ -45,7 +45,7 @@ from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
-from pslam.agent.prediction.similarity import crop_window, near_occupied, sample_transformed
+from pslam.agent.prediction.similarity import cell_codes, crop_window, sample_transformed
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
 
@@ -215,7 +215,7 @@ class StructurePredictor:
         self.pruned_cells = 0
         self.features: MapFeatures | None = None
         self._walls: np.ndarray | None = None
-        self._near: np.ndarray | None = None
+        self._codes: np.ndarray | None = None   # cell_codes of the map, once per call
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -366,7 +366,7 @@ class StructurePredictor:
             self.timing["learned"] = self.timing.get("learned", 0.0) + time.perf_counter() - tl
         self.features = None
         self._walls = None
-        self._near = None
+        self._codes = None
         self.attempts.extend(attempts)
         dt = time.perf_counter() - t0
         self.timing["calls"] += 1
@@ -392,9 +392,9 @@ class StructurePredictor:
         if not inwin.any():
             return TargetAttempt(fr.target, win, 0.0, False, None, "no corner in window",
                                  time.perf_counter() - t0), None
-        if self._near is None:
-            self._near = near_occupied(tri)
-        res = register(tri, win, corners.subset(inwin), corners, pw, self.reg_config, self._near)
+        if self._codes is None:
+            self._codes = cell_codes(tri)
+        res = register(tri, win, corners.subset(inwin), corners, pw, self.reg_config, codes=self._codes)
         t1 = time.perf_counter()
         self.timing["register"] += t1 - t0
         if res.transform is None:

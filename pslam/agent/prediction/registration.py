@@ -41,8 +41,8 @@ from pslam.agent.prediction.similarity import (
     JC_,
     JS_,
     OVERLAP_,
+    cell_codes,
     crop_window,
-    near_occupied,
     psi_from_counts,
     psi_tolerant_from_counts,
     score_transforms,
@@ -192,7 +192,7 @@ def _best(psi, valid, counts):
 
 
 def register(grid, window, target: Corners, reference: Corners, predictable=None,
-             config: RegistrationConfig | None = None, near=None) -> RegistrationResult:
+             config: RegistrationConfig | None = None, near=None, codes=None) -> RegistrationResult:
     """Registration search for the target window ``(r0, c0, h, w)`` of tri-state ``grid``.
 
     ``target``: corners inside the window (cell coordinates of ``grid``); ``reference``: corners of
@@ -202,7 +202,8 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
     best one-cell-tolerant Ψ (:func:`~pslam.agent.prediction.similarity.psi_tolerant_from_counts`, robust to
     the one-cell error of a corner estimate) are refined about the window centre; the result is the
     transform of highest exact Ψ passing the acceptance tests. ``near``: precomputed
-    :func:`~pslam.agent.prediction.similarity.near_occupied` of ``grid``.
+    :func:`~pslam.agent.prediction.similarity.near_occupied` of ``grid``, or ``codes``: its
+    :func:`~pslam.agent.prediction.similarity.cell_codes` (shared by the calls on one map).
     """
     config = config or RegistrationConfig()
     t0 = time.perf_counter()
@@ -222,8 +223,8 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
                     np.round(qx / 0.5).astype(np.int64), np.round(qy / 0.5).astype(np.int64)], -1)
     _, first = np.unique(key, axis=0, return_index=True)
     theta, tx, ty = theta[first], tx[first], ty[first]
-    near = near_occupied(grid) if near is None else near
-    counts = score_transforms(grid, window, theta, tx, ty, predictable, near)
+    codes = cell_codes(grid, near) if codes is None else codes
+    counts = score_transforms(grid, window, theta, tx, ty, predictable, codes=codes)
     psi = psi_from_counts(counts)
     rank = psi_tolerant_from_counts(counts)
     shift = _centre_shift(theta, tx, ty, centre)
@@ -262,7 +263,7 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
             tx_r.append(qx1 - (c1 * centre[0] - s1 * centre[1]))
             ty_r.append(qy1 - (s1 * centre[0] + c1 * centre[1]))
         th_r, tx_r, ty_r = np.concatenate(th_r), np.concatenate(tx_r), np.concatenate(ty_r)
-        counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable, near)
+        counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable, codes=codes)
         psi_r = psi_from_counts(counts_r)
         valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), config, n_occ)
         theta = np.concatenate([theta, th_r])
