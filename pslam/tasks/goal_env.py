@@ -14,7 +14,7 @@ from gymnasium import spaces
 
 from pslam.agent.navigation.candidates import CANDIDATE_FEATURES, CandidateSet, goal_candidates
 from pslam.agent.navigation.exploration import ExplorerConfig, trusted_prediction_mask
-from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path, trail_mask
 from pslam.agent.prediction.frontier import frontier_mask
 from pslam.sim.options import dataclass_from, merge_config, require_positive
 from pslam.tasks.explore_env import STATE_FIELDS, PSlamExploreEnv
@@ -178,6 +178,7 @@ class PSlamGoalEnv(gym.Env):
         self._last_goal: np.ndarray | None = None
         self._goal_steps = 0
         self._visited = np.zeros((int(self.config["global_size"]),) * 2, bool)
+        self._trail: list[np.ndarray] = []          # estimated positions (the explorer's squeeze fallback)
         self._mark_visited()
         self._update_candidates()
         return self._observation(), {**copy.deepcopy(info), "candidates": len(self.candidates), "total_sim_steps": 0}
@@ -274,7 +275,9 @@ class PSlamGoalEnv(gym.Env):
         """A path from the estimated pose to ``goal_rc`` on the current map; when that cell is no longer
         reachable (walls seen since are inflated over it), to the reachable cell nearest to it within
         ``blacklist_radius`` (ties: the cheaper); None when there is none."""
-        planner = GridPlanner(observed, spec, self.explorer_config.planner)
+        # with the trail passable when the candidate was found so (the explorer's squeeze fallback)
+        passable = None if self.candidates.planner.passable is None else trail_mask(self._trail, spec)
+        planner = GridPlanner(observed, spec, self.explorer_config.planner, passable)
         dist = planner.distance_from(self._inner_info["pose_estimate"][:2])
         r, c = goal_rc
         if np.isfinite(dist[r, c]):
@@ -312,7 +315,7 @@ class PSlamGoalEnv(gym.Env):
         self.candidates = goal_candidates(observed, spec, pose[:2], trusted, layer, heading=float(pose[2]),
                                           max_candidates=int(self.action_space.n), config=self.explorer_config,
                                           skip_trusted=bool(self.config["skip_trusted"]),
-                                          blacklist=self._blacklist, looked=self._looked)
+                                          blacklist=self._blacklist, looked=self._looked, trail_xy=self._trail)
         self._looked.extend(self.candidates.used_viewpoints)
 
     def _frontier_left(self, target_rc, observed, spec) -> bool:
@@ -345,6 +348,7 @@ class PSlamGoalEnv(gym.Env):
 
     def _mark_visited(self) -> None:
         self._visited[self._global_pixel(self._inner_info["pose_estimate"])] = True
+        self._trail.append(np.asarray(self._inner_info["pose_estimate"][:2], float))
 
     def _global_map(self) -> np.ndarray:
         observed, predicted, spec = self.explore.agent.combined()

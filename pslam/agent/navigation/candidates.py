@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pslam.agent.navigation.exploration import ExplorerConfig, aware_frontiers, viewpoints
-from pslam.agent.navigation.planning import GridPlanner
+from pslam.agent.navigation.planning import GridPlanner, trail_mask
 from pslam.agent.prediction.frontier import Frontier
 from pslam.agent.prediction.hypothesis import RETIRED
 from pslam.core.geometry import GridSpec
@@ -117,7 +117,8 @@ class CandidateSet:
 def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.ndarray | None = None,
                     layer=None, *, heading: float = 0.0, max_candidates: int = 8,
                     config: ExplorerConfig | None = None, skip_trusted: bool = False,
-                    blacklist=(), looked=(), trusted_free: np.ndarray | None = None) -> CandidateSet:
+                    blacklist=(), looked=(), trusted_free: np.ndarray | None = None,
+                    trail_xy=None) -> CandidateSet:
     """Up to ``max_candidates`` goals on ``tri`` from the estimated ``position_xy`` (module docstring).
 
     ``trusted``: bool mask of unknown cells covered by trusted predictions (``trusted_share``);
@@ -126,7 +127,8 @@ def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.nd
     predictor's :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer` on the same raster
     (``psi_mean``). ``heading``: estimated heading (rad) for the bearing features. ``config``: the
     explorer's rules (default :class:`ExplorerConfig`). ``blacklist`` / ``looked``: world points of
-    failed goals and of used viewpoints (the explorer's lists). ``trusted_free``: with
+    failed goals and of used viewpoints (the explorer's lists). ``trail_xy``: the robot's estimated
+    positions so far (world m), for the explorer's squeeze fallback (``config.squeeze_trail``). ``trusted_free``: with
     ``skip_trusted``, the trusted cells predicted free, whose edges onto unknown space are frontiers
     too (frontiers behind predictions, when ``config.behind_predictions`` says, as the explorer's
     ``predicted_free``); default: ``trusted`` cells the ``layer`` predicts free (none without a layer).
@@ -152,11 +154,18 @@ def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.nd
     # the explorer's tiers (FrontierExplorer.choose_goal): frontiers behind predictions last, or with the others
     tiers = [None] if free is None else ([None, free] if c.behind_predictions == "last" else [free])
     used: list[np.ndarray] = []
-    for tier in tiers:
-        frontiers = aware_frontiers(tri, c.min_frontier, skip, tier)
-        out = _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading,
-                          max_candidates, c, blacklist, [*looked, *used])
-        used.extend(out.used_viewpoints)
+    passes = [None]                       # the explorer's squeeze fallback: its trail passable
+    if c.squeeze_trail and trail_xy is not None and len(trail_xy):
+        passes.append(lambda: trail_mask(trail_xy, spec))
+    for passable in passes:
+        passable = passable() if passable is not None else None
+        for tier in tiers:
+            frontiers = aware_frontiers(tri, c.min_frontier, skip, tier)
+            out = _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading,
+                              max_candidates, c, blacklist, [*looked, *used], passable)
+            used.extend(out.used_viewpoints)
+            if len(out):
+                break
         if len(out):
             break
     out.used_viewpoints = used
@@ -164,12 +173,12 @@ def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.nd
 
 
 def _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading, max_candidates,
-                c: ExplorerConfig, blacklist, looked) -> CandidateSet:
-    """:func:`goal_candidates` on one set of frontier clusters."""
+                c: ExplorerConfig, blacklist, looked, passable=None) -> CandidateSet:
+    """:func:`goal_candidates` on one set of frontier clusters (``passable``: see :class:`GridPlanner`)."""
     if not frontiers:
         return CandidateSet([])
     # --- the explorer's per-cell rules (FrontierExplorer._goal_among), kept cell for cell
-    planner = GridPlanner(tri, spec, c.planner)
+    planner = GridPlanner(tri, spec, c.planner, passable)
     dist = planner.distance_from(position_xy)
     cells = np.concatenate([f.cells for f in frontiers])
     cluster = np.repeat(np.arange(len(frontiers)), [len(f.cells) for f in frontiers])

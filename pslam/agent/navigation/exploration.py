@@ -32,6 +32,14 @@ cell left lies in the band along a wall, e.g. where a predicted room meets the u
 along the corridor wall), the **last resort** looks at them from viewpoints, which may stand on
 trusted predicted-free cells: the robot drives into the predicted room until it sees past it.
 
+**Squeezing out** (``squeeze_trail``): a doorway the robot drove through can close on the map (a
+noisy wall cell in a 0.1 m raster) to less than the planner's ``robot_radius + margin``, leaving
+the robot in a room with nothing reachable. Before it finishes, the explorer plans once more with
+the cells of its own (estimated) trail passable — its centre has been there, so it fits — and
+drives out the way it came in. (Measured on the Intel lab as a ROS map, RBPF in the loop: the
+nearest-frontier explorer finished shut in a small room at 0.33 coverage.) Gaps the robot never
+passed stay closed: it does not try to squeeze between the office wing's posts.
+
 **Retrying given-up goals** (``retry_given_up``, on for the prediction-aware explorer of
 :func:`pslam.eval.episodes.run_exploration`): ``give_up_steps`` is a time budget, so a goal farther
 than the robot drives in that time is given up although the robot was getting there, and its
@@ -46,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path
+from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path, trail_mask
 from pslam.agent.prediction.frontier import Frontier, find_frontiers
 from pslam.core.geometry import GridSpec
 
@@ -63,7 +71,9 @@ class ExplorerConfig:
     cells up to this far (m) from a reachable cell get a viewpoint (module docstring); 0 = off.
     ``behind_predictions``: ``"last"`` or ``"nearest"``, when frontiers behind trusted predictions
     count (module docstring; only with a ``predicted_free`` mask). ``retry_given_up``: retry the
-    given-up goals once before finishing (module docstring)."""
+    given-up goals once before finishing (module docstring). ``squeeze_trail``: when no goal is
+    reachable, plan once more with the robot's own trail passable before finishing (module
+    docstring)."""
 
     replan_every: int = 10
     min_frontier: int = 6
@@ -73,6 +83,7 @@ class ExplorerConfig:
     view_range: float = 4.0
     behind_predictions: str = "last"
     retry_given_up: bool = False
+    squeeze_trail: bool = True
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self):
@@ -106,6 +117,7 @@ class FrontierExplorer:
         self._forgiven: list[np.ndarray] = []   # blacklisted goals retried (retry_given_up)
         self._goal_cost = self._best_cost = np.inf   # travel cost to the goal: at the last decision, lowest
         self._stalled = 0                       # steps since the goal last got PROGRESS_M closer
+        self._trail: list = []                  # estimated positions, one a call (squeeze_trail)
         self.follower.reset()
 
     def choose_goal(self, tri: np.ndarray, spec: GridSpec, position_xy,
@@ -121,22 +133,31 @@ class FrontierExplorer:
         tiers = [None]                            # frontiers behind predictions: last, or with the others
         if predicted_free is not None:
             tiers = [None, predicted_free] if c.behind_predictions == "last" else [predicted_free]
-        for free in tiers:
-            frontiers = aware_frontiers(tri, c.min_frontier, predicted, free)
-            goal = self._goal_among(frontiers, tri, spec, position_xy) if frontiers else None
-            if goal is not None:
-                return goal
-        if predicted_free is not None and frontiers:
-            # last resort (module docstring): look at frontier cells in the wall band too, from
-            # trusted predicted-free cells as well
-            return self._goal_among(frontiers, tri, spec, position_xy, look_from=predicted_free)
+        passes = [None]
+        if c.squeeze_trail and self._trail:
+            passes.append(lambda: trail_mask(self._trail, spec))     # built only when needed
+        for passable in passes:
+            passable = passable() if passable is not None else None
+            for free in tiers:
+                frontiers = aware_frontiers(tri, c.min_frontier, predicted, free)
+                goal = self._goal_among(frontiers, tri, spec, position_xy, passable) if frontiers else None
+                if goal is not None:
+                    return goal
+            if predicted_free is not None and frontiers:
+                # last resort (module docstring): look at frontier cells in the wall band too, from
+                # trusted predicted-free cells as well
+                goal = self._goal_among(frontiers, tri, spec, position_xy, passable, look_from=predicted_free)
+                if goal is not None:
+                    return goal
         return None
 
-    def _goal_among(self, frontiers, tri, spec: GridSpec, position_xy, look_from=None) -> np.ndarray | None:
-        """The goal among ``frontiers`` (see :meth:`choose_goal`); ``look_from`` (a mask, the last
-        resort): viewpoints also for cells in the wall band, and standing on its cells too."""
+    def _goal_among(self, frontiers, tri, spec: GridSpec, position_xy, passable=None,
+                    look_from=None) -> np.ndarray | None:
+        """The goal among ``frontiers`` (see :meth:`choose_goal`), planned with ``passable`` cells
+        open (:class:`GridPlanner`); ``look_from`` (a mask, the last resort): viewpoints also for
+        cells in the wall band, and standing on its cells too."""
         c = self.config
-        planner = GridPlanner(tri, spec, c.planner)
+        planner = GridPlanner(tri, spec, c.planner, passable)
         dist = planner.distance_from(position_xy)
         cells = np.concatenate([f.cells for f in frontiers])
         d = dist[cells[:, 0], cells[:, 1]]
@@ -175,6 +196,7 @@ class FrontierExplorer:
         """One action from the current map and the *estimated* pose ``(x, y, θ)``; ``predicted`` /
         ``predicted_free`` as :meth:`choose_goal`."""
         c = self.config
+        self._trail.append(np.asarray(pose_xyt[:2], float))
         self._since_plan += 1
         self._goal_steps += 1
         self._stalled += 1

@@ -106,20 +106,41 @@ class PlannerConfig:
     unknown_cost: float = 1.5
 
 
-class GridPlanner:
-    """Distance fields and paths over one tri-state raster (build one per map update)."""
+def trail_mask(trail_xy, spec: GridSpec) -> np.ndarray:
+    """Boolean raster of ``spec``: the cells on the polyline through the world points ``trail_xy``
+    ``(N, 2)`` (m), 8-connected — where the robot's centre has been."""
+    mask = np.zeros(spec.shape, np.uint8)
+    pts = np.asarray(trail_xy, float).reshape(-1, 2)
+    if len(pts):
+        rc = spec.world_to_cell(pts)
+        cv2.polylines(mask, [np.ascontiguousarray(rc[:, ::-1], np.int32).reshape(-1, 1, 2)], False, 1)
+    return mask.astype(bool)
 
-    def __init__(self, tri_state: np.ndarray, spec: GridSpec, config: PlannerConfig | None = None):
+
+class GridPlanner:
+    """Distance fields and paths over one tri-state raster (build one per map update).
+
+    ``passable``: optional boolean raster of cells that stay open although nearer than
+    ``robot_radius + margin`` to an obstacle (the robot's own trail: its centre has been there, so
+    it fits; an occupied cell stays blocked), at the highest comfort cost.
+    """
+
+    def __init__(self, tri_state: np.ndarray, spec: GridSpec, config: PlannerConfig | None = None,
+                 passable: np.ndarray | None = None):
         self.config = config or PlannerConfig()
         self.spec = spec
         self.tri_state = np.asarray(tri_state)
+        self.passable = passable
         c = self.config
         clear = clearance_map(self.tri_state, spec)
         blocked_dist = c.robot_radius + c.margin
         cost = 1.0 + c.comfort_weight * np.clip(1.0 - (clear - blocked_dist) / c.comfort, 0.0, 1.0)
         cost = cost.astype(np.float64)
         cost[self.tri_state == -1] *= c.unknown_cost
-        cost[clear < blocked_dist] = np.inf
+        blocked = clear < blocked_dist
+        if passable is not None:
+            blocked &= ~(np.asarray(passable, bool) & (self.tri_state != 1))
+        cost[blocked] = np.inf
         self.step_cost = cost * spec.resolution          # metres per cell step
         self.clearance = clear
         self._dist = None

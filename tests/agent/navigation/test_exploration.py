@@ -83,6 +83,38 @@ def test_unreachable_open_frontier_gets_a_viewpoint():
     assert FrontierExplorer(ExplorerConfig(view_range=0.0)).choose_goal(tri, spec, (1.0, 2.0)) is None
 
 
+def test_shut_in_robot_squeezes_out_along_its_trail():
+    """A room (x 0-4 m) whose doorway closed on the map to 0.5 m (a noisy jamb cell: centre
+    clearance 0.3 m < robot radius + margin 0.367 m) and a corridor beyond it with a frontier. The
+    robot drove in through the doorway: with its trail passable the explorer plans out the way
+    it came; without, or for a gap it never passed, it finishes."""
+    from pslam.agent.navigation.exploration import ExplorerConfig
+    from pslam.agent.navigation.planning import GridPlanner, trail_mask
+    from pslam.core.geometry import GridSpec
+
+    spec = GridSpec(0.1, 0.0, 0.0, 120, 40)
+    tri = np.full((40, 120), -1, np.int8)
+    tri[:, 0:110] = 0                        # beyond x = 11 m unknown: a frontier out of view range
+    tri[[0, 39], :] = 1
+    tri[:, [0, 40]] = 1
+    tri[17:22, 40] = 0                       # the doorway: rows 17-21 free (0.5 m between wall cells)
+    trail = [(x, 1.95) for x in np.arange(6.0, 1.0, -0.05)]      # in from the corridor through the door
+    here = trail[-1]
+    assert GridPlanner(tri, spec).plan(here, (6.0, 2.0)) is None            # shut in on the map
+    assert GridPlanner(tri, spec, passable=trail_mask(trail, spec)).plan(here, (6.0, 2.0)) is not None
+
+    def explorer(trail_xy, squeeze=True):
+        ex = FrontierExplorer(ExplorerConfig(squeeze_trail=squeeze))
+        ex._trail = [np.array(p) for p in trail_xy]
+        return ex
+
+    goal = explorer(trail).choose_goal(tri, spec, here)
+    assert goal is not None and goal[0] > 10.5
+    assert explorer(trail, squeeze=False).choose_goal(tri, spec, here) is None
+    # a trail that never went through the doorway opens nothing
+    assert explorer([(x, 1.95) for x in np.arange(3.5, 1.0, -0.05)]).choose_goal(tri, spec, here) is None
+
+
 def test_trusted_prediction_mask_rules():
     from pslam.agent.navigation.exploration import trusted_prediction_mask
     from pslam.agent.prediction.hypothesis import HypothesisLayer
