@@ -73,8 +73,9 @@ class TrainConfig:
 
     ``env_id``: a goal-selection environment, or a low-level (v, ω) one (then PPO, ``policy``
     ``"multi-input"`` and no warm start; ``env_config`` is the explore env's own ``config``, e.g.
-    ``{"slam": "oracle"}``, and ``max_episode_steps`` counts simulator steps). ``env_config``: its ``config`` (the generator seeds
-    of :data:`TRAIN_SEEDS` are set on the simulator when the world is random). ``total_timesteps``:
+    ``{"slam": "oracle"}``, and ``max_episode_steps`` counts simulator steps). ``env_config``: its
+    ``config`` (the generator seeds of :data:`TRAIN_SEEDS` are set on the simulator when the world
+    is random). ``total_timesteps``:
     policy decisions (macro steps) over all workers. ``n_envs``: worker processes
     (``SubprocVecEnv``; 1 = in-process). ``checkpoint_every``: env steps between checkpoints.
     ``policy``: ``"candidate"`` (:class:`~pslam.learning.policy.CandidateScorer`: one network

@@ -261,7 +261,8 @@ def aware_frontiers(tri, min_size: int, predicted=None, predicted_free=None) -> 
 
 
 def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_goal_distance: float = 0.4,
-               blacklist_radius: float = 0.5, looked=(), stand_on=None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+               blacklist_radius: float = 0.5, looked=(),
+               stand_on=None) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
     """For unreachable frontier cells ``targets`` (K, 2): the best viewpoint (row, col) and its
     cost (travel + straight distance, m; inf where none qualifies), and the viewpoints found where
     the robot stands (world xy, to be recorded as used by the caller).
