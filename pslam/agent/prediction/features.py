@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from pslam.agent.prediction.fit_memo import FitMemo, cached  # noqa: F401  (FitMemo: for the predictor)
 from pslam.core.geometry import GridSpec, wrap_angle
 from pslam.core.tristate import OCCUPIED, check_tristate
 
@@ -160,8 +161,9 @@ def _as_occupied(occ) -> np.ndarray:
     return check_tristate(a, "occupied") == OCCUPIED
 
 
-def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
-    """Wall segments of an occupied mask (bool, or tri-state int8 where ``1`` = occupied).
+def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> Lines:
+    """Wall segments of an occupied mask (bool, or tri-state int8 where ``1`` = occupied); ``memo``:
+    a :class:`~pslam.agent.prediction.fit_memo.FitMemo` kept over similar maps (the same result).
 
     Hough pieces are merged and refitted as described in the module docstring. The total-least-
     squares fit of the cells ``q_k`` of one wall: centroid ``m = mean(q_k)``, direction ``d`` = unit
@@ -170,6 +172,8 @@ def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
     """
     p = params or FeatureParams()
     occ = _as_occupied(occupied)
+    if memo is not None:
+        memo.new_generation(p)
     if not occ.any():
         return Lines.empty()
     img = occ.astype(np.uint8) * 255
@@ -210,28 +214,22 @@ def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
         q = pts[band]
         if len(q) < p.min_length:
             continue
-        m, dd = _pca_line(q)
+        m, dd = cached(memo, "band", (q,), _pca_line, q)
         nn = np.array([-dd[1], dd[0]])
         # re-select the band around the refitted line, then split at gaps
         off = (pts - m) @ nn
-        band = np.abs(off) <= p.merge_offset
-        idx = np.nonzero(band)[0]
-        s = (pts[idx] - m) @ dd
-        o = np.argsort(s)
-        s, idx = s[o], idx[o]
-        brk = np.nonzero(np.diff(s) > p.max_gap)[0]
-        starts = np.concatenate([[0], brk + 1])
-        ends = np.concatenate([brk, [len(s) - 1]])
-        for a, b in zip(starts, ends):
-            if s[b] - s[a] + 1.0 < p.min_length:
+        idx = np.nonzero(np.abs(off) <= p.merge_offset)[0]
+        q = pts[idx]
+        o, runs = cached(memo, "runs", (m, dd, q), _split_runs, q, m, dd, p)
+        idx = idx[o]
+        for r in runs:                           # [first, last, segment or None] in idx order
+            run = idx[r[0]:r[1] + 1]
+            if np.count_nonzero(covered[run]) * 5 > 4 * len(run):   # > 80 % explained: a wall seen again
                 continue
-            run = idx[a:b + 1]
-            if covered[run].mean() > 0.8:        # an already extracted wall, seen again
-                continue
-            mm, dr = _robust_line_fit(pts[run], m, dd)
-            ss = (pts[run] - mm) @ dr
-            out_p0.append(mm + ss.min() * dr)
-            out_p1.append(mm + ss.max() * dr)
+            if r[2] is None:                     # a pure function of the run's cells, m and dd
+                r[2] = _segment(pts[run], m, dd, memo)
+            out_p0.append(r[2][0])
+            out_p1.append(r[2][1])
             out_sup.append(len(run))
             covered[run] = True
     if not out_p0:
@@ -247,11 +245,30 @@ def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
     return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
 
 
+def _split_runs(q: np.ndarray, m: np.ndarray, d: np.ndarray, p: FeatureParams):
+    """``(o, runs)``: ``o`` orders the band cells ``q`` along the line ``(m, d)``; ``runs``: ``[first, last,
+    None]`` (positions in that order) of the runs split at gaps > ``max_gap`` of ``min_length`` or more."""
+    s = (q - m) @ d
+    o = np.argsort(s)
+    s = s[o]
+    brk = np.nonzero(np.diff(s) > p.max_gap)[0]
+    starts = np.concatenate([[0], brk + 1])
+    ends = np.concatenate([brk, [len(s) - 1]])
+    return o, [[a, b, None] for a, b in zip(starts, ends) if not s[b] - s[a] + 1.0 < p.min_length]
+
+
+def _segment(q: np.ndarray, m: np.ndarray, d: np.ndarray, memo=None):
+    """End points ``(p0, p1)``: the extreme projections of cells ``q`` on their robust fit seeded by ``(m, d)``."""
+    mm, dr = _robust_line_fit(q, m, d, memo=memo)
+    ss = (q - mm) @ dr
+    return mm + ss.min() * dr, mm + ss.max() * dr
+
+
 def _pca_line(q: np.ndarray):
     """Centroid and unit principal direction of points ``q`` ``(k, 2)``: with the scatter
     ``sxx, syy, sxy`` about the centroid, the direction angle is ``½ atan2(2 sxy, sxx − syy)``
     (closed form of the 2×2 eigenproblem)."""
-    m = q.mean(0)
+    m = q.sum(0) / len(q)                  # = q.mean(0) bit for bit (the same sum, one division)
     d = q - m
     sxx = float((d[:, 0] ** 2).sum())
     syy = float((d[:, 1] ** 2).sum())
@@ -260,16 +277,29 @@ def _pca_line(q: np.ndarray):
     return m, np.array([math.cos(a), math.sin(a)])
 
 
-def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0.8, iters: int = 2):
+def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0.8, iters: int = 2, memo=None):
     """Total-least-squares line through cells ``q`` ``(k, 2)``, refitted ``iters`` times on the cells
     within ``tol`` cells of the previous fit (so that the first cells of a perpendicular wall, which
-    fall inside the merge band at a corner, do not tilt a short segment). Returns (point, direction)."""
-    for _ in range(iters + 1):
+    fall inside the merge band at a corner, do not tilt a short segment). Returns (point, direction).
+    After the first selection the result depends on ``q`` and that selection only: the ``memo`` key."""
+    n = np.array([-d[1], d[0]])
+    sel = np.abs((q - m) @ n) <= tol
+    if sel.sum() < 3:
+        return m, d
+    key = None if memo is None else ("fit", tol, iters, q.tobytes(), sel.tobytes())
+    hit = None if key is None else memo.get(key)
+    if hit is not None:
+        return hit
+    m, d = _pca_line(q[sel])
+    for _ in range(iters):
         n = np.array([-d[1], d[0]])
-        sel = np.abs((q - m) @ n) <= tol
-        if sel.sum() < 3:
+        new = np.abs((q - m) @ n) <= tol
+        if new.sum() < 3 or np.array_equal(new, sel):   # the same cells would give (m, d) again
             break
+        sel = new
         m, d = _pca_line(q[sel])
+    if key is not None:
+        memo.put(key, (m, d))
     return m, d
 
 
@@ -353,13 +383,13 @@ def extract_ends(lines: Lines, corners: Corners, params: FeatureParams | None = 
                    np.stack([seg[free], np.full(int(free.sum()), -1)], -1))
 
 
-def extract_features(occupied, params: FeatureParams | None = None) -> MapFeatures:
-    """:func:`extract_lines`, then :func:`extract_corners` and (``params.use_ends``)
-    :func:`extract_ends`, on one raster. ``MapFeatures.corners`` holds the corners followed by the
-    ends (``opening == 0``)."""
+def extract_features(occupied, params: FeatureParams | None = None, memo=None) -> MapFeatures:
+    """:func:`extract_lines` (with its ``memo``), then :func:`extract_corners` and
+    (``params.use_ends``) :func:`extract_ends`, on one raster. ``MapFeatures.corners`` holds the
+    corners followed by the ends (``opening == 0``)."""
     p = params or FeatureParams()
     occ = _as_occupied(occupied)
-    lines = extract_lines(occ, p)
+    lines = extract_lines(occ, p, memo)
     corners = extract_corners(lines, p)
     if p.use_ends:
         ends = extract_ends(lines, corners, p)

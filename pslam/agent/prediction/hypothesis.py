@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pslam.agent.prediction.layer_ops import agreement_at, prune_cells
 from pslam.agent.prediction.registration import RigidTransform
 from pslam.core.tristate import FREE, OCCUPIED, check_tristate
 
@@ -224,14 +225,16 @@ class HypothesisLayer:
         act = [h for h in self.hypotheses if h.status == ACTIVE]
         if not act:
             return [], []
-        observed, agrees = self.agreement_masks(tri)
         rows = np.concatenate([h.rows for h in act])
         cols = np.concatenate([h.cols for h in act])
         idx = np.repeat(np.arange(len(act)), [h.n_cells for h in act])
         ids = np.repeat(np.array([h.id for h in act]), [h.n_cells for h in act])
         held = self.owner[rows, cols] == ids          # cells pruned from the layer no longer count
-        obs = observed[rows, cols] & held
-        agr = obs & agrees[rows, cols]
+        # agreement_masks evaluated at the hypotheses' cells only
+        observed, agrees = agreement_at(np.ascontiguousarray(tri, np.int8), self.state, rows, cols,
+                                        int(config.tolerance), bool(config.grazing_guard))
+        obs = observed & held
+        agr = obs & agrees
         is_occ = (np.concatenate([h.states for h in act]) == 1) & held
         nb = len(act)
         n_obs = np.bincount(idx, weights=obs, minlength=nb).astype(np.int64)
@@ -274,25 +277,11 @@ class HypothesisLayer:
         the remaining passable space.
         """
         tri = check_tristate(tri, "map", self.shape)
-        unk = tri < 0
-        pfree = unk & (self.state == 0)
-        passable = ((tri == 0) | pfree).astype(np.uint8)
-        n, lab = cv2.connectedComponents(passable, connectivity=4)
-        anchored = np.zeros(n, bool)
-        anchored[np.unique(lab[tri == 0])] = True
-        anchored[0] = False
-        keep_space = anchored[lab]
-        drop = pfree & ~keep_space
-        pocc = unk & (self.state == 1)
-        near = keep_space.copy()
-        k3 = np.ones((3, 3), np.uint8)
-        for _ in range(int(wall_cells)):
-            near |= cv2.dilate(near.astype(np.uint8), k3).astype(bool) & pocc
-        drop |= pocc & ~near
-        if drop.any():
-            self.state[drop] = -1
-            self.owner[drop] = -1
-        return int(drop.sum())
+        # flood fills over the layer's cells (layer_ops.prune_cells), not components of the raster
+        drop = prune_cells(np.ascontiguousarray(tri, np.int8), self.state, int(wall_cells))
+        self.state.flat[drop] = -1
+        self.owner.flat[drop] = -1
+        return len(drop)
 
     def retire(self, h: Hypothesis, step: int = 0) -> None:
         """Mark ``h`` retired and remove its cells from the layer."""

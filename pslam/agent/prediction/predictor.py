@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
+from pslam.agent.prediction.features import FeatureParams, FitMemo, MapFeatures, extract_features
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
@@ -214,8 +214,8 @@ class StructurePredictor:
         self._memo: dict[tuple[int, int], int] = {}
         self.pruned_cells = 0
         self.features: MapFeatures | None = None
-        self._walls: np.ndarray | None = None
-        self._codes: np.ndarray | None = None   # cell_codes of the map, once per call
+        self._fit_memo = FitMemo()               # wall fits of the previous extraction (exact reuse)
+        self._walls = self._codes = None        # per call: the wall mask, cell_codes of the map
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -347,7 +347,7 @@ class StructurePredictor:
             n_tried += 1
             if self.features is None:
                 tf0 = time.perf_counter()
-                self.features = extract_features(tri == 1, self._feature_params)
+                self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
             att.step = int(step)

@@ -45,7 +45,7 @@ from pslam.agent.prediction.similarity import (
     crop_window,
     psi_from_counts,
     psi_tolerant_from_counts,
-    score_transforms,
+    score_for_search,
 )
 from pslam.core.geometry import GridSpec
 
@@ -177,18 +177,27 @@ def acceptance_mask(counts: np.ndarray, shift: np.ndarray, config: RegistrationC
                     target_occupied: int = 0) -> np.ndarray:
     """Boolean per transform: passes the acceptance tests of the module docstring
     (``target_occupied``: occupied cells of the whole target window)."""
-    need_js = max(config.min_occupied, int(math.ceil(config.min_structure_frac * target_occupied)))
+    need_js = _need_js(config, target_occupied)
     return ((counts[:, OVERLAP_] >= config.min_overlap) & (counts[:, JS_] >= need_js)
             & (counts[:, JC_] >= config.min_occupied) & (counts[:, GAIN_] >= config.min_gain)
             & (shift >= config.min_shift))
+
+
+def _need_js(config: RegistrationConfig, target_occupied: int) -> int:
+    """Smallest ``Σ J(S)`` passing the acceptance tests."""
+    return max(config.min_occupied, int(math.ceil(config.min_structure_frac * target_occupied)))
+
+
+def _search_key(psi, valid, counts):
+    """The order of :func:`_best`: Ψ, then gain, as one float per transform."""
+    return np.where(valid, psi, -1.0) * 1e6 + np.where(valid, counts[:, GAIN_], 0) * 1e-3
 
 
 def _best(psi, valid, counts):
     """Index of the best valid transform: highest Ψ, then highest gain."""
     if not valid.any():
         return -1
-    key = np.where(valid, psi, -1.0) * 1e6 + np.where(valid, counts[:, GAIN_], 0) * 1e-3
-    return int(np.argmax(key))
+    return int(np.argmax(_search_key(psi, valid, counts)))
 
 
 def register(grid, window, target: Corners, reference: Corners, predictable=None,
@@ -219,35 +228,43 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
     c, s = np.cos(theta), np.sin(theta)
     qx = c * centre[0] - s * centre[1] + tx
     qy = s * centre[0] + c * centre[1] + ty
-    key = np.stack([np.round(np.degrees(np.mod(theta, 2 * np.pi)) / 0.25).astype(np.int64) % 1440,
-                    np.round(qx / 0.5).astype(np.int64), np.round(qy / 0.5).astype(np.int64)], -1)
-    _, first = np.unique(key, axis=0, return_index=True)
+    k0 = np.round(np.degrees(np.mod(theta, 2 * np.pi)) / 0.25).astype(np.int64) % 1440
+    k1, k2 = np.round(qx / 0.5).astype(np.int64), np.round(qy / 0.5).astype(np.int64)
+    # first occurrence of each distinct key in lexicographic order, as np.unique(axis=0, return_index=True)
+    order = np.lexsort((k2, k1, k0))
+    k0, k1, k2 = k0[order], k1[order], k2[order]
+    new = np.ones(len(order), bool)
+    new[1:] = (k0[1:] != k0[:-1]) | (k1[1:] != k1[:-1]) | (k2[1:] != k2[:-1])
+    first = order[new]
     theta, tx, ty = theta[first], tx[first], ty[first]
     codes = cell_codes(grid, near) if codes is None else codes
-    counts = score_transforms(grid, window, theta, tx, ty, predictable, codes=codes)
+    n_occ = int((crop_window(np.asarray(grid), window) == 1).sum())
+    need_js = _need_js(config, n_occ)   # rows below it are left partly counted: they are invalid anyway
+    counts, skip = score_for_search(grid, window, theta, tx, ty, predictable, codes=codes, need_js=need_js)
     psi = psi_from_counts(counts)
     rank = psi_tolerant_from_counts(counts)
     shift = _centre_shift(theta, tx, ty, centre)
-    n_occ = int((crop_window(np.asarray(grid), window) == 1).sum())
-    valid = acceptance_mask(counts, shift, config, n_occ)
+    valid = acceptance_mask(counts, shift, config, n_occ) & ~skip
     n_cand, n_valid = len(theta), int(valid.sum())
     if config.refine_top > 0 and valid.any():
         # rank by the one-cell-tolerant Ψ (a candidate one cell off its best placement still ranks
         # high), refine the best distinct ones by exact Ψ
         order = np.argsort(-np.where(valid, rank, -1.0), kind="stable")
-        seeds = [k for k in order[:config.refine_top * 8] if valid[k]]
-        # keep distinct seeds (different pose of the centre by > 2 cells or > 2 deg)
+        seeds = [k for k in order[:config.refine_top * 8].tolist() if valid[k]]
+        # keep distinct seeds (centre pose differs by > 2 cells or > 2 deg); Python floats: numpy's IEEE ops
         chosen = []
+        cx, cy = float(centre[0]), float(centre[1])
         for k in seeds:
-            qk = np.array([math.cos(theta[k]) * centre[0] - math.sin(theta[k]) * centre[1] + tx[k],
-                           math.sin(theta[k]) * centre[0] + math.cos(theta[k]) * centre[1] + ty[k]])
+            th, c, s = float(theta[k]), math.cos(theta[k]), math.sin(theta[k])
+            qk = (c * cx - s * cy + float(tx[k]), s * cx + c * cy + float(ty[k]))
             dup = False
             for th2, q2 in chosen:
-                if abs(math.remainder(theta[k] - th2, 2 * math.pi)) < math.radians(2) and np.hypot(*(qk - q2)) < 2:
+                if (abs(math.remainder(th - th2, 2 * math.pi)) < math.radians(2)
+                        and np.hypot(qk[0] - q2[0], qk[1] - q2[1]) < 2):
                     dup = True
                     break
             if not dup:
-                chosen.append((theta[k], qk))
+                chosen.append((th, qk))
             if len(chosen) >= config.refine_top:
                 break
         dth = np.radians(np.arange(-config.refine_deg, config.refine_deg + 1e-9, config.refine_step_deg))
@@ -263,9 +280,12 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
             tx_r.append(qx1 - (c1 * centre[0] - s1 * centre[1]))
             ty_r.append(qy1 - (s1 * centre[0] + c1 * centre[1]))
         th_r, tx_r, ty_r = np.concatenate(th_r), np.concatenate(tx_r), np.concatenate(ty_r)
-        counts_r = score_transforms(grid, window, th_r, tx_r, ty_r, predictable, codes=codes)
+        # refined transforms that cannot beat the best so far are not counted to the end
+        beat = float(_search_key(psi, valid, counts)[valid].max())
+        counts_r, skip_r = score_for_search(grid, window, th_r, tx_r, ty_r, predictable, codes=codes,
+                                            need_js=need_js, beat_key=beat)
         psi_r = psi_from_counts(counts_r)
-        valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), config, n_occ)
+        valid_r = acceptance_mask(counts_r, _centre_shift(th_r, tx_r, ty_r, centre), config, n_occ) & ~skip_r
         theta = np.concatenate([theta, th_r])
         tx = np.concatenate([tx, tx_r])
         ty = np.concatenate([ty, ty_r])

@@ -18,15 +18,17 @@ unknown cell cannot agree or disagree). Ψ ∈ [0, 1]; Ψ = 0 when neither has a
 Transforms act on **cell coordinates** ``(x, y) = (col, row)`` (see :mod:`pslam.agent.prediction.features`):
 a target cell at ``p`` takes the state of the map cell nearest to ``q = R(θ) p + t``, i.e.
 ``map[floor(q_y + 0.5), floor(q_x + 0.5)]`` (nearest neighbour; cells outside the map are
-unknown). :func:`score_transforms` evaluates many transforms at once (numba, one thread) and returns per transform the counts that Ψ and the predictor's acceptance tests need.
+unknown). :func:`score_transforms` evaluates many transforms at once (numba, one thread:
+:mod:`pslam.agent.prediction.score_kernel`) and returns per transform the counts that Ψ and the
+predictor's acceptance tests need.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from numba import njit
 
+from pslam.agent.prediction.score_kernel import KNOWN_BIT, NEAR_BIT, OCC_BIT, score_cells
 from pslam.core.tristate import OCCUPIED, check_tristate
 
 #: Columns of the count matrix returned by :func:`score_transforms`.
@@ -64,87 +66,14 @@ def psi_from_counts(counts: np.ndarray) -> np.ndarray:
     return np.where(den > 0, 2.0 * c[..., I_] / np.maximum(den, 1.0), 0.0)
 
 
-#: Cell codes of :func:`cell_codes`: bit 0 known, bit 1 occupied, bit 2 an occupied cell within one cell.
-KNOWN_BIT, OCC_BIT, NEAR_BIT = 1, 2, 4
-_FIELD_BITS = 16            # the kernel adds counts in 16-bit fields of two int64s ...
-_MAX_CHUNK = (1 << _FIELD_BITS) - 1   # ... over at most this many target cells per call
-
-
-def _count_table() -> np.ndarray:
-    """``(64, 2)`` int64: for target code ``t`` and reference code ``r`` (:func:`cell_codes`; a
-    predictable unknown target cell has code 0), the increments of the 8 counts
-    (:data:`COUNT_FIELDS`) packed as 16-bit fields, counts 0-3 in column 0 and 4-7 in column 1,
-    at row ``t << 3 | r``."""
-    lut = np.zeros((64, 2), np.int64)
-    for t in range(8):
-        for r in range(8):
-            if not r & KNOWN_BIT:            # unknown reference: the cell counts nowhere
-                continue
-            tk, to, tn = t & KNOWN_BIT, t & OCC_BIT, t & NEAR_BIT
-            ro, rn = bool(r & OCC_BIT), bool(r & NEAR_BIT)
-            c = [0] * 8
-            if tk:                           # in M
-                c[OVERLAP_] = 1
-                if to:
-                    c[JS_], c[I_], c[NEAR_S_] = 1, int(ro), int(rn)
-                if ro:
-                    c[JC_], c[NEAR_C_] = 1, int(bool(tn))
-            else:                            # predictable unknown target cell
-                c[GAIN_], c[GAIN_OCC_] = 1, int(ro)
-            for f in range(8):
-                lut[t << 3 | r, f // 4] += c[f] << (_FIELD_BITS * (f % 4))
-    return lut
-
-
-_COUNT_TABLE = _count_table()
-
-
-@njit(cache=True)
-def _score_kernel(codes, xs, ys, tcodes, starts, cs, sn, tx, ty, lut, out):
-    """Adds to ``out`` the counts (:data:`COUNT_FIELDS`) of transforms ``k`` over the target cells
-    ``(xs, ys)`` (cell coordinates, codes ``tcodes``, at most ``2**16 - 1`` of them); transforms
-    ``starts[g] .. starts[g+1]-1`` share one rotation, so ``R p`` is computed once per group. The
-    reference cell of ``p`` is ``floor(c·x − s·y + tx + 0.5)``, ``floor(s·x + c·y + ty + 0.5)``
-    evaluated in this order (bit for bit the sampling of :func:`sample_transformed`)."""
-    H, W = codes.shape
-    n = xs.shape[0]
-    u = np.empty(n)
-    v = np.empty(n)
-    for g in range(starts.shape[0] - 1):
-        k0 = starts[g]
-        k1 = starts[g + 1]
-        c = cs[k0]
-        s = sn[k0]
-        for m in range(n):
-            u[m] = c * xs[m] - s * ys[m]
-            v[m] = s * xs[m] + c * ys[m]
-        for k in range(k0, k1):
-            txk = tx[k]
-            tyk = ty[k]
-            acc0 = np.int64(0)
-            acc1 = np.int64(0)
-            for m in range(n):
-                qc = int(math.floor(u[m] + txk + 0.5))
-                qr = int(math.floor(v[m] + tyk + 0.5))
-                r = 0
-                if qr >= 0 and qr < H and qc >= 0 and qc < W:
-                    r = codes[qr, qc]
-                i = (tcodes[m] << 3) | r
-                acc0 += lut[i, 0]
-                acc1 += lut[i, 1]
-            for f in range(4):
-                out[k, f] += (acc0 >> (16 * f)) & 0xFFFF
-                out[k, 4 + f] += (acc1 >> (16 * f)) & 0xFFFF
-
-
 def cell_codes(grid, near=None) -> np.ndarray:
     """uint8 ``(H, W)`` codes of a tri-state raster for :func:`score_transforms`: bit 0
     (:data:`KNOWN_BIT`) known, bit 1 occupied, bit 2 ``near`` (:func:`near_occupied`, computed if None)."""
     grid = np.asarray(grid)
     near = near_occupied(grid) if near is None else np.asarray(near)
-    codes = (grid >= 0).view(np.uint8).copy()
-    codes |= (grid == OCCUPIED).view(np.uint8) << 1
-    codes |= (near != 0).view(np.uint8) << 2
+    codes = (grid >= 0).view(np.uint8) * np.uint8(KNOWN_BIT)
+    codes |= (grid == OCCUPIED).view(np.uint8) * np.uint8(OCC_BIT)
+    codes |= (near != 0).view(np.uint8) * np.uint8(NEAR_BIT)
     return codes
 
 
@@ -179,9 +108,18 @@ def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None, c
     known, ``gain_occ`` = those whose reference is occupied, ``near_S`` / ``near_C`` = target /
     reference occupied cells (in M) with an occupied cell of the other within one cell.
     ``codes``: :func:`cell_codes` of ``grid`` (with ``near``), to share between calls on one map.
-    Only the target cells that can count (known, or predictable) are visited; transforms with the
-    same θ in a row share the rotation of the cells.
+    The work is done by :func:`~pslam.agent.prediction.score_kernel.score_cells` (only the target
+    cells that can count are visited; transforms with the same θ in a row share the rotation).
     """
+    return score_for_search(grid, window, theta, tx, ty, predictable, near, codes)[0]
+
+
+def score_for_search(grid, window, theta, tx, ty, predictable=None, near=None, codes=None,
+                     need_js: int = 0, beat_key: float = -math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`score_transforms` for the registration search: ``(counts, skipped)``, where the rows
+    of ``skipped`` are only partly counted because they cannot pass ``Σ J(S) ≥ need_js`` or reach
+    the search key ``Ψ·1e6 + gain·1e-3 ≥ beat_key``
+    (:mod:`pslam.agent.prediction.score_kernel`); the other rows are exact."""
     grid = np.ascontiguousarray(check_tristate(grid, "grid"), np.int8)
     r0, c0, h, w = (int(v) for v in window)
     if h <= 0 or w <= 0:
@@ -201,19 +139,15 @@ def score_transforms(grid, window, theta, tx, ty, predictable=None, near=None, c
     elif codes.shape != grid.shape or codes.dtype != np.uint8:
         raise ValueError(f"codes must be uint8 with the grid's shape {grid.shape}")
     out = np.zeros((len(theta), 8), np.int64)
+    skipped = np.zeros(len(theta), bool)
     if len(theta):
         tc = crop_window(codes, window, 0)
         ii, jj = np.nonzero((tc & KNOWN_BIT).astype(bool) | predictable)   # cells that can count
-        # a known cell keeps its code, a predictable unknown one has code 0
-        tcodes = tc[ii, jj].astype(np.int64)
-        starts = np.concatenate([[0], np.flatnonzero(np.diff(theta) != 0) + 1, [len(theta)]]).astype(np.int64)
-        xs, ys = (jj + c0).astype(np.float64), (ii + r0).astype(np.float64)
-        codes = np.ascontiguousarray(codes)
-        cs, sn = np.cos(theta), np.sin(theta)
-        for a in range(0, len(xs), _MAX_CHUNK):   # the 16-bit count fields: one chunk up to 65535 cells
-            b = a + _MAX_CHUNK
-            _score_kernel(codes, xs[a:b], ys[a:b], tcodes[a:b], starts, cs, sn, tx, ty, _COUNT_TABLE, out)
-    return out
+        # the kernel counts a target cell without the known bit as predictable unknown
+        skipped = score_cells(np.ascontiguousarray(codes), (jj + c0).astype(np.float64),
+                              (ii + r0).astype(np.float64), tc[ii, jj].astype(np.int64), theta, tx, ty, out,
+                              need_js, beat_key)
+    return out, skipped
 
 
 def sample_transformed(grid, window, theta: float, tx: float, ty: float) -> np.ndarray:

@@ -1,0 +1,343 @@
+"""The predictor's fast paths give exactly what the direct computations they replace give.
+
+* the wall-fit memo (:class:`~pslam.agent.prediction.fit_memo.FitMemo`) kept over a sequence of
+  maps gives the features and predictor steps of a fresh extraction at every map;
+* the scoring kernel gives the counts of the direct sampling, and its early stop only drops
+  transforms that cannot pass the tests or be the registration's result;
+* the layer kernels (verification at the hypotheses' cells, pruning by flood fill) and the frontier
+  kernels give the masks of the whole-raster OpenCV versions they replaced (kept here as references).
+"""
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from pslam.agent.prediction import registration as registration_module
+from pslam.agent.prediction.features import FeatureParams, extract_features
+from pslam.agent.prediction.fit_memo import FitMemo
+from pslam.agent.prediction.frontier import find_frontiers, predictable_unknown
+from pslam.agent.prediction.hypothesis import HypothesisLayer, VerificationConfig
+from pslam.agent.prediction.layer_ops import agreement_at, prune_mask
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
+from pslam.agent.prediction.registration import RegistrationConfig, register
+from pslam.agent.prediction.similarity import (
+    crop_window,
+    near_occupied,
+    sample_transformed,
+    score_for_search,
+    score_transforms,
+)
+from pslam.core.geometry import GridSpec
+
+RES = 0.1
+
+
+# the synthetic maps of test_predictor.py
+def _raster(walls, shape):
+    img = np.zeros(shape, np.uint8)
+    for (ax, ay), (bx, by) in walls:       # metres -> cells (x = col, y = row)
+        cv2.line(img, (int(round(ax / RES * 16)), int(round(ay / RES * 16))),
+                 (int(round(bx / RES * 16)), int(round(by / RES * 16))), 1, 1, cv2.LINE_8, shift=4)
+    return img.astype(bool)
+
+
+def _visible(occ, viewpoints, max_range=15.0, n_rays=1440):
+    """Cells seen from the viewpoints (metres): free up to and including the first occupied cell."""
+    H, W = occ.shape
+    seen = np.zeros(occ.shape, bool)
+    # rays stop at 4-connected walls (a ray cannot slip between the diagonal cells of a slanted wall)
+    block = cv2.dilate(occ.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))).astype(bool)
+    steps = np.arange(0, max_range / RES, 0.25)
+    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
+    for vx, vy in viewpoints:
+        x = vx / RES + np.cos(ang)[:, None] * steps[None]
+        y = vy / RES + np.sin(ang)[:, None] * steps[None]
+        c = np.clip(np.floor(x + 0.5).astype(int), 0, W - 1)
+        r = np.clip(np.floor(y + 0.5).astype(int), 0, H - 1)
+        hit = block[r, c]
+        first = np.where(hit.any(1), hit.argmax(1), len(steps) - 1)
+        keep = np.arange(len(steps))[None, :] <= first[:, None]
+        seen[r[keep], c[keep]] = True
+    # the wall cells next to seen floor are seen too
+    near = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    return seen | (near & occ)
+
+
+def _room_row(widths, depth=5.0, y0=2.0, corridor=2.0, door=(0.4, 1.3)):
+    """South rooms of the given widths along a corridor (metres); door near each room's west end."""
+    walls = []
+    x = 1.0
+    y1 = y0 + depth
+    for w in widths:
+        walls += [((x, y0), (x + w, y0)), ((x, y0), (x, y1)), ((x + w, y0), (x + w, y1)),
+                  ((x, y1), (x + door[0], y1)), ((x + door[1], y1), (x + w, y1))]
+        x += w
+    walls += [((1.0, y1 + corridor), (x, y1 + corridor)), ((1.0, y1), (1.0, y1 + corridor)),
+              ((x, y1), (x, y1 + corridor))]
+    return walls, x
+
+
+def _exploration(n_maps=9, widths=(4.0, 4.0, 3.0, 4.0, 4.0)):
+    """Maps of a growing exploration of a row of rooms (more viewpoints each time), then a wall
+    moved by one cell, then an earlier map again (int8 tri-state, 0.1 m cells)."""
+    walls, x_end = _room_row(list(widths))
+    occ = _raster(walls, (110, 240))
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    xs = np.cumsum([1.0] + list(widths))
+    vps = [(x, 8.0) for x in np.arange(1.6, x_end - 1.0, 0.5)]
+    for k in range(len(widths) - 1):
+        vps += [(xs[k] + 0.85, 6.2), (xs[k] + widths[k] / 2, 4.5), (xs[k] + widths[k] - 0.8, 3.0)]
+    maps = []
+    for j in range(1, n_maps + 1):
+        seen = _visible(occ, vps[:max(2, len(vps) * j // n_maps)])
+        maps.append(np.where(seen, truth, -1).astype(np.int8))
+    moved = maps[-1].copy()
+    band = moved[60:75, :] == 1                     # a piece of wall one cell lower
+    moved[60:75, :][band] = 0
+    moved[59:74, :][band[:15]] = 1
+    return maps + [moved, maps[len(maps) // 2], maps[-1]]
+
+
+def _lines_equal(a, b):
+    for f in ("p0", "p1", "angle", "length", "support"):
+        assert np.array_equal(getattr(a.lines, f), getattr(b.lines, f)), f
+    for f in ("xy", "phi", "opening", "lines"):
+        assert np.array_equal(getattr(a.corners, f), getattr(b.corners, f)), f
+
+
+def test_fit_memo_over_a_map_sequence_equals_fresh_extraction():
+    maps = _exploration()
+    memo = FitMemo()
+    for params in (FeatureParams(), FeatureParams(use_ends=True, merge_offset=2.0)):
+        for tri in maps:
+            _lines_equal(extract_features(tri == 1, params, memo), extract_features(tri == 1, params))
+    assert memo.hits > 0 and memo.misses > 0       # the memo was used, and not only hit
+    assert len(memo) < 2000                        # two generations at most
+
+
+def test_fit_memo_on_perturbed_walls_equals_fresh_extraction():
+    # walls that keep their cells while cells elsewhere in their band come and go: the memo must
+    # not hand back a fit made for another band fit (the keys hold the exact inputs of each step)
+    rng = np.random.default_rng(5)
+    base = _exploration(n_maps=3)[-1] == 1
+    rr, cc = np.nonzero(cv2.dilate(base.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0)
+    memo = FitMemo()
+    for params in (FeatureParams(), FeatureParams(merge_offset=1.0, max_gap=1.5)):
+        for _ in range(15):
+            occ = base.copy()
+            k = rng.choice(len(rr), 25, replace=False)
+            occ[rr[k], cc[k]] = ~occ[rr[k], cc[k]]      # a few cells flipped next to the walls
+            _lines_equal(extract_features(occ, params, memo), extract_features(occ, params))
+    assert memo.hits > 0
+
+
+def test_robust_fit_memo_keys_on_the_first_selection():
+    from pslam.agent.prediction.features import _robust_line_fit
+    q = np.array([[x, 10.0 + (x % 3 == 0)] for x in range(30)], float)
+    memo = FitMemo()
+    memo.new_generation()
+    for m, d in (((15.0, 10.0), (1.0, 0.0)), ((15.0, 10.6), (1.0, 0.0)), ((15.0, 10.0), (0.999, 0.0447))):
+        m, d = np.array(m), np.array(d) / np.hypot(*d)
+        got = _robust_line_fit(q, m, d, memo=memo)
+        want = _robust_line_fit(q, m, d)
+        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+
+
+def _state(p, res):
+    return ([(h.id, h.rows.tolist(), h.cols.tolist(), h.states.tolist(), h.psi, h.transform, h.window)
+             for h in res.new], res.confirmed, res.retired,
+            [(a.target, a.window, a.psi, a.reason, a.n_candidates) for a in res.attempts],
+            p.layer.state.copy(), p.layer.owner.copy(), p.attempted.copy(), dict(p._memo), p.pruned_cells)
+
+
+def test_predictor_with_memo_equals_predictor_without():
+    maps = _exploration()
+    spec = GridSpec(RES, 0.0, 0.0, maps[0].shape[1], maps[0].shape[0])
+    config = PredictorConfig(max_targets=6, ends_fallback=True)
+    kept, fresh = StructurePredictor(spec, config), StructurePredictor(spec, config)
+    n_new = 0
+    for k, tri in enumerate(maps):
+        fresh._fit_memo = FitMemo()                # a fresh memo: every fit computed
+        a, b = kept.step(tri, None, k), fresh.step(tri, None, k)
+        sa, sb = _state(kept, a), _state(fresh, b)
+        for x, y in zip(sa, sb):
+            assert (np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y), k
+        n_new += len(a.new)
+    assert n_new > 0 and kept._fit_memo.hits > 0
+
+
+def _reference_counts(grid, window, theta, tx, ty, predictable):
+    """The eight counts of :func:`score_transforms` from the sampled reference, cell by cell."""
+    S = crop_window(grid, window)
+    near = near_occupied(grid).astype(np.int8)
+    Sn = crop_window(near, window, 0)
+    out = []
+    for th, x, y in zip(theta, tx, ty):
+        C = sample_transformed(grid, window, th, x, y)
+        Cn = sample_transformed(near, window, th, x, y)
+        M = (S >= 0) & (C >= 0)
+        g = (S < 0) & predictable & (C >= 0)
+        out.append([((S == 1) & (C == 1) & M).sum(), ((S == 1) & M).sum(), ((C == 1) & M).sum(), M.sum(),
+                    g.sum(), (g & (C == 1)).sum(), ((S == 1) & M & (Cn == 1)).sum(),
+                    ((C == 1) & M & (Sn == 1)).sum()])
+    return np.array(out, np.int64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_score_kernel_equals_direct_sampling(seed):
+    rng = np.random.default_rng(seed)
+    grid = rng.choice(np.array([-1, 0, 1], np.int8), size=(70, 90), p=[0.35, 0.45, 0.2])
+    win = (-5, 60, 30, 40)                          # partly outside the raster
+    pred = rng.random((30, 40)) < 0.7
+    th0 = rng.uniform(-math.pi, math.pi, 6)
+    theta = np.concatenate([th0, np.repeat(th0[:2], 5)])   # runs of equal θ share the rotation
+    # the window centre (79.5, 9.5) lands somewhere in the raster
+    qx, qy = rng.uniform(10, 80, len(theta)), rng.uniform(5, 65, len(theta))
+    tx = qx - (np.cos(theta) * 79.5 - np.sin(theta) * 9.5)
+    ty = qy - (np.sin(theta) * 79.5 + np.cos(theta) * 9.5)
+    tx[-3:] = np.round(tx[-3:]) - 0.5               # translations on the half-cell rounding edge
+    theta[-3:] = 0.0
+    want = _reference_counts(grid, win, theta, tx, ty, pred)
+    assert np.array_equal(score_transforms(grid, win, theta, tx, ty, pred), want)
+    # early stop: the rows kept are counted in full, the skipped ones cannot pass or win
+    n_occ = int((crop_window(grid, win) == 1).sum())
+    need_js = max(1, int(np.percentile(want[:, 1], 30)))
+    psi = np.where(want[:, 1] + want[:, 2] > 0, 2.0 * want[:, 0] / np.maximum(want[:, 1] + want[:, 2], 1), 0.0)
+    key = psi * 1e6 + want[:, 4] * 1e-3
+    beat = float(np.percentile(key[want[:, 1] >= need_js], 50))
+    counts, skipped = score_for_search(grid, win, theta, tx, ty, pred, need_js=need_js, beat_key=beat)
+    assert np.array_equal(counts[~skipped], want[~skipped])
+    assert ((want[skipped, 1] < need_js) | (key[skipped] < beat)).all()
+    assert ((want[:, 1] < need_js) & skipped).any() and n_occ > 0
+    # a key no transform reaches: every row stops after the occupied cells, where I and Σ J(S) are final
+    counts, skipped = score_for_search(grid, win, theta, tx, ty, pred, beat_key=2e6)
+    assert skipped.all() and np.array_equal(counts[:, :2], want[:, :2])
+    # the best key itself is never skipped
+    best = int(np.argmax(key))
+    assert not score_for_search(grid, win, theta, tx, ty, pred, beat_key=float(key[best]))[1][best]
+
+
+def test_register_with_early_stop_equals_full_counting(monkeypatch):
+    walls, _ = _room_row([4.0, 4.0, 4.0])
+    occ = _raster(walls, (110, 160))
+    truth = np.where(occ, 1, 0).astype(np.int8)
+    vps = [(x, 8.0) for x in np.arange(1.6, 11.0, 0.5)] + [(1.85, 6.2), (3.0, 4.5), (4.2, 3.0),
+                                                          (5.85, 6.2), (7.0, 4.5)]
+    tri = np.where(_visible(occ, vps), truth, -1).astype(np.int8)
+    f = extract_features(tri == 1)
+    xy = f.corners.xy
+    config = RegistrationConfig(min_gain=100, min_shift=30)
+    results = {}
+    for mode in ("early stop", "full"):
+        if mode == "full":
+            def full(*args, need_js=0, beat_key=-math.inf, **kw):
+                c = score_transforms(*args, **kw)
+                return c, np.zeros(len(c), bool)
+            monkeypatch.setattr(registration_module, "score_for_search", full)
+        out = []
+        for r0, c0 in ((20, 85), (20, 90), (15, 100), (30, 80)):
+            win = (r0, c0, 60, 60)
+            inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + 60) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + 60)
+            pw = crop_window(predictable_unknown(tri, 100).astype(np.int8), win, 0).astype(bool)
+            res = register(tri, win, f.corners.subset(inwin), f.corners, pw, config)
+            out.append((res.transform, res.psi, res.counts.tolist(), res.n_candidates, res.n_valid))
+        results[mode] = out
+    assert results["early stop"] == results["full"]
+    assert any(t is not None for t, *_ in results["full"])
+
+
+def _agreement_reference(layer, tri):
+    """HypothesisLayer.agreement_masks: whole-raster dilations."""
+    return layer.agreement_masks(tri)
+
+
+def _prune_reference(state, tri, wall_cells):
+    """The drop mask of the former prune_disconnected: passable components and repeated dilations."""
+    unk = tri < 0
+    pfree = unk & (state == 0)
+    passable = ((tri == 0) | pfree).astype(np.uint8)
+    n, lab = cv2.connectedComponents(passable, connectivity=4)
+    anchored = np.zeros(n, bool)
+    anchored[np.unique(lab[tri == 0])] = True
+    anchored[0] = False
+    keep_space = anchored[lab]
+    drop = pfree & ~keep_space
+    pocc = unk & (state == 1)
+    near = keep_space.copy()
+    for _ in range(int(wall_cells)):
+        near |= cv2.dilate(near.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & pocc
+    return drop | (pocc & ~near)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_layer_kernels_equal_whole_raster_masks(seed):
+    rng = np.random.default_rng(seed)
+    shape = (40, 50)
+    tri = rng.choice(np.array([-1, 0, 1], np.int8), size=shape, p=[0.55, 0.35, 0.1])
+    tri[:, 20:23] = -1                              # an unknown band: components cut off from the free space
+    for tol, graze, wall_cells in ((1, False, 2), (0, True, 0), (2, True, 3)):
+        layer = HypothesisLayer(shape, VerificationConfig(tolerance=tol, grazing_guard=graze, min_cells=1))
+        cells = rng.random(shape) < 0.5
+        rr, cc = np.nonzero(cells & (tri < 0))
+        states = rng.choice(np.array([0, 1], np.int8), len(rr), p=[0.7, 0.3])
+        layer.add(tri, rr, cc, states, 0.9, None, (0, 0, 1, 1), (0, 0))
+        # the observed map then reveals some of the predicted cells
+        later = tri.copy()
+        reveal = rng.random(shape) < 0.2
+        later[reveal] = rng.choice(np.array([0, 1], np.int8), int(reveal.sum()))
+        obs, agr = _agreement_reference(layer, later)
+        h = layer.hypotheses[0]
+        o2, a2 = agreement_at(later, layer.state, h.rows.astype(np.int64), h.cols.astype(np.int64), tol, graze)
+        assert np.array_equal(o2, obs[h.rows, h.cols]) and np.array_equal(a2, agr[h.rows, h.cols])
+        want = _prune_reference(layer.state, later, wall_cells)
+        assert np.array_equal(prune_mask(later, layer.state, wall_cells), want)
+        assert want.any() and (~want & (layer.state >= 0) & (later < 0)).any()
+        assert layer.prune_disconnected(later, wall_cells) == int(want.sum())
+
+
+def _frontiers_reference(tri, min_size, predictable, include_occupied=False):
+    """The former find_frontiers: OpenCV connected components with stats."""
+    unk = (tri < 0) if predictable is None else predictable
+    near = cv2.dilate(unk.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    fm = (near & ((tri == 0) | (include_occupied & (tri == 1)))).astype(np.uint8)
+    n, lab, stats, cent = cv2.connectedComponentsWithStats(fm, connectivity=8)
+    out = []
+    for k in range(1, n):
+        if stats[k, cv2.CC_STAT_AREA] < min_size:
+            continue
+        rr, cc = np.nonzero(lab == k)
+        rc = np.stack([rr, cc], -1)
+        c = np.array([cent[k, 1], cent[k, 0]])
+        i = int(np.argmin(((rc - c) ** 2).sum(1)))
+        out.append((rc, c, (int(rc[i, 0]), int(rc[i, 1]))))
+    out.sort(key=lambda f: -len(f[0]))
+    return out
+
+
+def _predictable_reference(tri, min_area):
+    unk = cv2.morphologyEx((tri < 0).astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8),
+                           borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    if min_area <= 1:
+        return unk.astype(bool)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(unk, connectivity=4)
+    big = stats[:, cv2.CC_STAT_AREA] >= min_area
+    big[0] = False
+    return big[lab]
+
+
+def test_frontier_kernels_equal_opencv_stats():
+    maps = _exploration(n_maps=5)
+    rng = np.random.default_rng(0)
+    maps.append(rng.choice(np.array([-1, 0, 1], np.int8), size=(60, 80), p=[0.4, 0.5, 0.1]))
+    for tri in maps:
+        for min_area in (1, 20, 100):
+            pu = predictable_unknown(tri, min_area)
+            assert np.array_equal(pu, _predictable_reference(tri, min_area))
+            for inc in (False, True):
+                got = find_frontiers(tri, 3, pu, inc)
+                want = _frontiers_reference(tri, 3, pu, inc)
+                assert len(got) == len(want)
+                for f, (rc, c, t) in zip(got, want):
+                    assert np.array_equal(f.cells, rc) and np.array_equal(f.centroid, c) and f.target == t
