@@ -2,8 +2,8 @@
 
     pslam slam LOG_OR_WORLD --particles N --out DIR [--ref REF.tum] [--seed S] [--max-scans K]
 
-``LOG_OR_WORLD`` is a CARMEN log (plain or gzip), or a world (built-in name such as ``office``, or a
-world YAML/JSON), in which case the robot drives one of the world's scripted routes in the simulator
+``LOG_OR_WORLD`` is a CARMEN log (plain or gzip), or a world (built-in name such as ``office``, a
+world YAML/JSON, or ``gen:N``, the generated office of generator seed N), in which case the robot drives one of the world's scripted routes in the simulator
 and SLAM is scored against the true pose and the world's occupancy raster.
 
 Writes to ``DIR``: ``trajectory.tum`` (the final best particle's whole path, the SLAM estimate),
@@ -29,7 +29,8 @@ def register(sub) -> None:
                        description="RBPF occupancy-grid SLAM (GMapping-style improved proposal) on a "
                                    "CARMEN laser log or on a simulated drive through a world.")
     p.add_argument("source", metavar="LOG_OR_WORLD",
-                   help="CARMEN log (.log / .log.gz) or a world (built-in name, YAML/JSON file)")
+                   help="CARMEN log (.log / .log.gz) or a world (built-in name, YAML/JSON file, "
+                        "gen:N = the generated office of generator seed N)")
     p.add_argument("--particles", type=int, default=30, help="number of particles (default: 30)")
     p.add_argument("--out", default="out/slam", help="output folder (default: out/slam)")
     add_overwrite_option(p)
@@ -107,6 +108,7 @@ def _run_log(args, config, tqdm) -> dict:
 def _run_world(args, config, tqdm) -> dict:
     from pslam.eval.runs import run_sim
     from pslam.eval.slam_report import sim_run_metrics
+    from pslam.eval.sources import world_of
     from pslam.io.tum import Trajectory
 
     bar = []                      # created on the first step, so a bad world gives no empty bar
@@ -117,7 +119,7 @@ def _run_world(args, config, tqdm) -> dict:
         bar[0].update(k)
 
     try:
-        r = run_sim(args.source, config, seed=args.seed, max_steps=args.max_scans, route=args.route,
+        r = run_sim(world_of(args.source), config, seed=args.seed, max_steps=args.max_scans, route=args.route,
                     progress=progress)
     finally:
         if bar:

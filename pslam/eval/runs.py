@@ -151,9 +151,44 @@ class SimRunResult:
         return 1000.0 * self.seconds / max(self.n_scans, 1)
 
 
+def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
+    """``config`` with the odometry model of the simulator's own sensors (``env``: a
+    :class:`~pslam.sim.slam_env.PSlamEnv`), which are known, in place of the defaults chosen for
+    the CARMEN logs' much noisier odometry (measured on the office tour, 30 particles, seeds 0 / 1,
+    docs/slam.md: ATE 0.060 / 0.034 m instead of 0.061 / 0.076 m, RPE 2.8 / 3.1 mm and 0.085 /
+    0.083 deg instead of 12.6 / 12.3 mm and 0.118 / 0.127 deg):
+
+    * **gating** ``linear_update`` 0.1 m / ``angular_update`` 0.05 rad: at 10 Hz and 0.36 m/s,
+      consecutive scans are 3.6 cm apart; encoders + FOG over 0.1 m (trans sd ~0.5 mm, heading sd
+      ~0.02 deg) are more accurate than a scan match (~1 mm, ~0.05 deg), so matching every scan
+      only adds the proposal's jitter (28 draws per metre: RPE 12 mm).
+    * **motion noise** from the sensors: ``a3`` = the encoders' per-wheel ``noise_std`` (m/m, an
+      upper bound of the forward noise ``noise_std / sqrt 2`` plus the wheel-scale error), floors
+      1 mm and 0.5 mrad per processed scan (2-3x the FOG's white noise over a gated interval,
+      ``noise_density * sqrt(0.3 s)`` = 0.27 mrad), small rotation alphas (the FOG has no scale
+      error; they cover the integration of turns between gyro samples).
+    * **gyro bias** (``heading_bias_tau_s`` 10 s) when the gyro drifts (``initial_bias_std`` or
+      ``bias_walk`` > 0): a tight heading prior otherwise passes the bias (up to ~2e-3 rad/s here,
+      0.01 deg per scan) straight into the estimate (office seed 0: ATE 0.19 m, 1.3 deg mean
+      heading error).
+
+    A noiseless env (``noise: False``) keeps these values (floors, not fits to the noise).
+    """
+    from dataclasses import replace
+
+    from pslam.agent.slam.motion_model import MotionConfig
+
+    enc, gyro = env.encoder_params, env.gyro_params
+    motion = MotionConfig(alphas=(0.02, 0.005, max(enc.noise_std, 1e-3), 0.001), min_sd_xy=1e-3,
+                          min_sd_theta=5e-4)
+    drifts = env.noise and (gyro.initial_bias_std > 0 or gyro.bias_walk > 0)
+    return replace(config, motion=motion, linear_update=0.1, angular_update=0.05,
+                   heading_bias_tau_s=10.0 if drifts else 0.0)
+
+
 def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
             max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
-            texture: bool = True, progress=None) -> SimRunResult:
+            texture: bool = True, progress=None, sensor_model: bool = True) -> SimRunResult:
     """Drive the simulator along one of the world's scripted routes (``route``, default as
     :func:`~pslam.eval.routes.choose_route`; the driver steers with the privileged true pose), run
     SLAM on the encoder + gyro odometry and the lidar, and return the estimate with the truth and
@@ -162,6 +197,9 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
 
     The map frame is the true start pose (both SLAM and dead reckoning start there), so no
     alignment is needed for the metrics.
+
+    ``sensor_model`` (default): replace ``config``'s odometry model and update gating by the
+    simulator's own (:func:`sim_sensor_config`); False runs ``config`` as given.
     """
     from pslam.agent.agent import AgentConfig, PSlamAgent
     from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
@@ -174,6 +212,8 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     rp = env.robot_params
     wheel = WheelParams(rp.wheel_radius, rp.track_width, rp.ticks_per_rev)
     config = config or RBPFConfig()
+    if sensor_model:
+        config = sim_sensor_config(env, config)
     check_map_memory(env.world.bounds, config.grid.resolution, config.n_particles, "--resolution or --particles",
                      scan_reach_m=config.grid.usable_range)
     # the same agent as the exploration envs (bumper-aware odometry → RBPF), without prediction

@@ -91,8 +91,16 @@ class RBPFConfig:
     #: odometry travel (m) between consecutive scans beyond which the increment is not trusted:
     #: the step is a kidnapping (see :meth:`RBPF.process`). The data sets' largest is 1.5 m a scan.
     max_odometry_jump_m: float = 5.0
+    #: time constant (s) of the online estimate of a constant-rate drift of the odometry's heading
+    #: (a gyro's bias, rad/s): after each processed scan the particles' mean heading correction
+    #: (matched minus predicted) over ``tau`` is subtracted from the estimate, which is then removed from
+    #: every later odometry heading increment (rate x elapsed timestamp). 0 = off (CARMEN logs:
+    #: their heading noise is per-scan, not a rate); the simulator's FOG drifts (``run_sim``).
+    heading_bias_tau_s: float = 0.0
 
     def __post_init__(self):
+        if not self.heading_bias_tau_s >= 0:
+            raise ValueError(f"heading_bias_tau_s must be >= 0 s, got {self.heading_bias_tau_s}")
         if not self.max_odometry_jump_m > 0:
             raise ValueError(f"max_odometry_jump_m must be > 0 m, got {self.max_odometry_jump_m}")
         if self.n_particles < 1:
@@ -155,6 +163,9 @@ class RBPF:
         #: no resampling) — what a consumer needs to update views of a map incrementally
         self.mapped_poses: np.ndarray | None = None
         self.parents: np.ndarray | None = None
+        #: estimated heading drift rate of the odometry (rad/s, see ``RBPFConfig.heading_bias_tau_s``)
+        self.heading_bias = 0.0
+        self._prev_ts = self._update_ts = None
 
     # ------------------------------------------------------------------ estimates
     @property
@@ -238,13 +249,14 @@ class RBPF:
         if self.prev_odom is None:
             if not np.all(np.isfinite(odom)):
                 raise ValueError(f"odometry pose of the first scan is not finite: {odom.tolist()}")
-            info = self._first(odom, ranges, angles, max_range)
+            info = self._first(odom, ranges, angles, max_range, ts)
         elif self._odometry_jump(odom):
             self.last_update_odom = odom
             info = StepInfo(step, False, False, self.neff(), 0, float("nan"))
         else:
-            info = self._step(odom, ranges, angles, max_range, float(extra_xy_sd))
+            info = self._step(odom, ranges, angles, max_range, float(extra_xy_sd), ts)
         self.prev_odom = odom
+        self._prev_ts = ts
         self.timestamps.append(ts)
         self.nodes = self.tree.add(self.poses, self.nodes, step)
         b = self.best_index
@@ -274,7 +286,7 @@ class RBPF:
                           RuntimeWarning, stacklevel=3)
         return True
 
-    def _first(self, odom, ranges, angles, max_range) -> StepInfo:
+    def _first(self, odom, ranges, angles, max_range, ts: float) -> StepInfo:
         n = self.n
         self.poses = np.tile(odom, (n, 1))
         sd = np.asarray(self.config.initial_pose_sd, float)
@@ -293,22 +305,26 @@ class RBPF:
             g.integrate_scan(odom, ranges, angles, max_range)
             self.grids = [g] + [g.copy() for _ in range(n - 1)]
         self.last_update_odom = odom
+        self._update_ts = ts
         self.n_updates += 1
         return StepInfo(0, True, False, float(n), 0, 1.0)
 
-    def _step(self, odom, ranges, angles, max_range, extra_xy_sd: float = 0.0) -> StepInfo:
+    def _step(self, odom, ranges, angles, max_range, extra_xy_sd: float = 0.0,
+              ts: float = 0.0) -> StepInfo:
         """One step after the first: the five steps of the module docstring, in order."""
         step = self.step_count
+        drift = self.heading_bias * (ts - self._prev_ts) if self._prev_ts is not None else 0.0
         if not self._scan_due(odom):
             r1, tr, r2 = odometry_increment(self.prev_odom, odom)
-            self.poses = apply_increment(self.poses, r1, tr, r2)
+            self.poses = apply_increment(self.poses, r1, tr, r2 - drift)
             return StepInfo(step, False, False, self.neff(), 0, float("nan"))
         t_start = time.perf_counter()
-        pred, rel, sampled = self._predict(odom, extra_xy_sd)                       # 1.
+        pred, rel, sampled = self._predict(odom, extra_xy_sd, drift, ts)            # 1.
         t0 = time.perf_counter()
         self.timing["predict"] += t0 - t_start
         pts = scan_points(ranges, angles, max_range, self.config.measurement)
         fractions = self._propose(pred, rel, sampled, pts, extra_xy_sd)            # 2.
+        self._track_heading_bias(pred, fractions)
         good = self._weight(pts)                                                   # 3.
         if good is not None and self.config.proposal != "improved":
             fractions = good / len(pts)
@@ -319,6 +335,7 @@ class RBPF:
         self.timing["map_update"] += t2 - t1
         self.n_updates += 1
         self.last_update_odom = odom
+        self._update_ts = ts
         neff, resampled = self._resample_if_degenerate()                           # 5.
         self.timing["resample"] += time.perf_counter() - t2
         return StepInfo(step, True, resampled, neff, 0, float(np.mean(fractions)))
@@ -333,14 +350,19 @@ class RBPF:
         turned = abs(float(wrap_angle(odom[2] - ref[2])))
         return moved >= lu or turned >= au
 
-    def _predict(self, odom, extra_xy_sd: float) -> tuple[np.ndarray, tuple, np.ndarray]:
+    def _predict(self, odom, extra_xy_sd: float, drift: float = 0.0,
+                 ts: float = 0.0) -> tuple[np.ndarray, tuple, np.ndarray]:
         """Step 1: ``(pred, rel, sampled)``: the noise-free odometry prediction of every particle
         (skipped steps already followed the odometry), the odometry increment since the last
-        processed scan (relative pose in that scan's odometry frame) and the motion samples."""
+        processed scan (relative pose in that scan's odometry frame) and the motion samples.
+        ``drift`` (rad): the estimated heading drift of this step's odometry increment, removed
+        (and that of the whole interval since the last processed scan from ``rel``)."""
         n = self.n
         r1, tr, r2 = odometry_increment(self.prev_odom, odom)
-        pred = apply_increment(self.poses, r1, tr, r2)
+        pred = apply_increment(self.poses, r1, tr, r2 - drift)
         rel = _relative(self.last_update_odom, odom)
+        if self.heading_bias != 0.0 and self._update_ts is not None:
+            rel = (rel[0], rel[1], float(wrap_angle(rel[2] - self.heading_bias * (ts - self._update_ts))))
         noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, self.config.motion, self.rng)
         sampled = _perturb(pred, noisy, np.array(rel))
         if extra_xy_sd > 0:
@@ -381,6 +403,18 @@ class RBPF:
             new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
         self.poses = new
         return fractions
+
+    def _track_heading_bias(self, pred, fractions) -> None:
+        """Update :attr:`heading_bias` (rad/s) from this scan's heading corrections: the weighted
+        mean over matched particles of (new - predicted) heading, divided by ``heading_bias_tau_s``
+        (an exponential average of the residual drift rate with that time constant)."""
+        tau = self.config.heading_bias_tau_s
+        ok = fractions >= self.config.min_match_fraction
+        if not (tau > 0 and ok.any()):
+            return
+        w = self.weights[ok]
+        innov = float(w @ wrap_angle(self.poses[ok, 2] - pred[ok, 2])) / float(w.sum())
+        self.heading_bias -= innov / tau      # the scan turned the odometry back by innov
 
     def _weight(self, pts) -> np.ndarray | None:
         """Step 3: ``log w += likelihood_gain * log p(z | x, m)`` (plus the :attr:`weight_hook`

@@ -99,3 +99,18 @@ def test_trajectory_tree_compaction_keeps_paths():
     for i in range(8):
         assert np.array_equal(slam.trajectory(i)[1], before[i])
     assert len(slam.trajectory()[0]) == 40
+
+
+def test_heading_bias_estimate_tracks_odometry_drift():
+    """The synthetic odometry turns 0.004 rad too far per step (1 s): with ``heading_bias_tau_s``
+    the filter learns that rate and stays as accurate; without it the estimate stays 0."""
+    _, truth, odo, angles, scans = _synthetic_run(n_steps=200)
+    slam = RBPF(RBPFConfig(n_particles=10, heading_bias_tau_s=20.0), seed=1)
+    for k, (o, r) in enumerate(zip(odo, scans)):
+        slam.process(o, np.minimum(r, 10.0), angles, 10.0, timestamp=float(k))
+    assert 0.002 < slam.heading_bias < 0.006
+    ts, est = slam.trajectory()
+    assert trajectory_scores(ts, est, np.arange(len(truth), dtype=float), truth).ate_m < 0.1
+    assert _run(odo[:20], angles, scans[:20], seed=1).heading_bias == 0.0
+    with pytest.raises(ValueError):
+        RBPFConfig(heading_bias_tau_s=-1.0)
