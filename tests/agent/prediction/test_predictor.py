@@ -1,58 +1,18 @@
 """The predictor on synthetic maps: a repeated room is predicted, a unique one is not."""
 
-import cv2
 import numpy as np
 import pytest
 
 from pslam.agent.prediction.frontier import find_frontiers, frontier_mask, predictable_unknown, select_targets
 from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
 from pslam.core.geometry import GridSpec
+from synthetic import room_row, visible_cells, wall_raster
 
 RES = 0.1
 
-
-def _raster(walls, shape):
-    img = np.zeros(shape, np.uint8)
-    for (ax, ay), (bx, by) in walls:       # metres -> cells (x = col, y = row)
-        cv2.line(img, (int(round(ax / RES * 16)), int(round(ay / RES * 16))),
-                 (int(round(bx / RES * 16)), int(round(by / RES * 16))), 1, 1, cv2.LINE_8, shift=4)
-    return img.astype(bool)
+_raster, _visible, _room_row = wall_raster, visible_cells, room_row
 
 
-def _visible(occ, viewpoints, max_range=15.0, n_rays=1440):
-    """Cells seen from the viewpoints (metres): free up to and including the first occupied cell."""
-    H, W = occ.shape
-    seen = np.zeros(occ.shape, bool)
-    # rays stop at 4-connected walls (a ray cannot slip between the diagonal cells of a slanted wall)
-    block = cv2.dilate(occ.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))).astype(bool)
-    steps = np.arange(0, max_range / RES, 0.25)
-    ang = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    for vx, vy in viewpoints:
-        x = vx / RES + np.cos(ang)[:, None] * steps[None]
-        y = vy / RES + np.sin(ang)[:, None] * steps[None]
-        c = np.clip(np.floor(x + 0.5).astype(int), 0, W - 1)
-        r = np.clip(np.floor(y + 0.5).astype(int), 0, H - 1)
-        hit = block[r, c]
-        first = np.where(hit.any(1), hit.argmax(1), len(steps) - 1)
-        keep = np.arange(len(steps))[None, :] <= first[:, None]
-        seen[r[keep], c[keep]] = True
-    # the wall cells next to seen floor are seen too
-    near = cv2.dilate(seen.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    return seen | (near & occ)
-
-
-def _room_row(widths, depth=5.0, y0=2.0, corridor=2.0, door=(0.4, 1.3)):
-    """South rooms of the given widths along a corridor (metres); door near each room's west end."""
-    walls = []
-    x = 1.0
-    y1 = y0 + depth
-    for w in widths:
-        walls += [((x, y0), (x + w, y0)), ((x, y0), (x, y1)), ((x + w, y0), (x + w, y1)),
-                  ((x, y1), (x + door[0], y1)), ((x + door[1], y1), (x + w, y1))]
-        x += w
-    walls += [((1.0, y1 + corridor), (x, y1 + corridor)), ((1.0, y1), (1.0, y1 + corridor)),
-              ((x, y1), (x, y1 + corridor))]
-    return walls, x
 
 
 def _scenario(widths, shape=(110, 220)):
