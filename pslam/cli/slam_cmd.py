@@ -3,8 +3,9 @@
     pslam slam LOG_OR_WORLD --particles N --out DIR [--ref REF.tum] [--seed S] [--max-scans K]
 
 ``LOG_OR_WORLD`` is a CARMEN log (plain or gzip), or a world (built-in name such as ``office``, a
-world YAML/JSON, or ``gen:N``, the generated office of generator seed N), in which case the robot drives one of the world's scripted routes in the simulator
-and SLAM is scored against the true pose and the world's occupancy raster.
+world YAML/JSON, or ``gen:N``, the generated office of generator seed N), in which case the robot
+drives one of the world's scripted routes in the simulator and SLAM is scored against the true
+pose and the world's occupancy raster.
 
 Writes to ``DIR``: ``trajectory.tum`` (the final best particle's whole path, the SLAM estimate),
 ``trajectory_online.tum`` (the best particle's pose as it was at each scan), ``odometry.tum`` (dead
@@ -41,10 +42,13 @@ def register(sub) -> None:
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution in m (default: 0.05)")
     p.add_argument("--route", default=None, help="simulator: route to drive (default: tour, or the first)")
     p.add_argument("--backend", choices=("rbpf", "graph"), default="rbpf",
-                   help="log: 'rbpf' = the filter's final best particle (default); 'graph' = plus a "
+                   help="'rbpf' = the filter's final best particle (default); 'graph' = plus a "
                         "loop-closing pose-graph back end (docs/slam.md, seed 0: infinite corridor aligned "
                         "ATE 0.49 m instead of 6.0 m; intel 0.057 instead of 0.051 m, belgioioso 0.20 "
-                        "instead of 0.17 m; 1.1-1.4x the CPU time)")
+                        "instead of 0.17 m; 1.1-1.4x the CPU time). Simulator (office seeds 0/1/2, "
+                        "30 particles): ATE 0.040 / 0.043 / "
+                        "0.060 m instead of 0.060 / 0.034 / 0.051 m, RPE 3.5 mm / 0.10 deg instead of 2.9 mm / "
+                        "0.09 deg, ~2x the time: no gain, the closures are ~4 cm / 0.25 deg off)")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
@@ -120,11 +124,14 @@ def _run_world(args, config, tqdm) -> dict:
 
     try:
         r = run_sim(world_of(args.source), config, seed=args.seed, max_steps=args.max_scans, route=args.route,
-                    progress=progress)
+                    progress=progress, backend=args.backend)
     finally:
         if bar:
             bar[0].close()
     t = np.arange(r.n_scans) * r.extra["control_period"]
+    metrics = sim_run_metrics(r, args.seed)
+    if "backend" in r.extra:
+        metrics["backend"] = r.extra["backend"]          # closures, searches, timing (metrics.json)
     return {"slam": r.slam, "timestamps": r.timestamps, "poses": r.poses, "online": r.online_poses,
             "odometry": r.odometry, "ref": Trajectory(t, r.truth), "colors": True,
-            "metrics": sim_run_metrics(r, args.seed)}
+            "metrics": metrics}

@@ -186,9 +186,34 @@ def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
                    heading_bias_tau_s=10.0 if drifts else 0.0)
 
 
+def sim_backend_config(config: RBPFConfig | None = None):
+    """The back end (:class:`~pslam.agent.slam.graph_backend.BackendConfig`) for a filter run with
+    :func:`sim_sensor_config` (``config`` is not used yet). The log defaults assume the CARMEN
+    logs' relative error (RPE ~24 mm and 0.45 deg per metre, a node per scan every ~0.7 m); with
+    the simulator's sensors the filter is ~8x tighter (RPE ~3 mm / 0.09 deg per metre) and a node
+    is a filter update, every ~0.08 m. Per node:
+
+    * **sequential sds** from the simulator's measured RPE, inflated 2x as the log defaults are:
+      ~2 mm and ~1 mrad per 0.08 m node (``seq_sd_xy`` 1 mm + 12 mm/m, ``seq_sd_theta`` 0.5 mrad
+      + 8 mrad/m + 0.01 rad/rad); with the log sds (5 cm / 0.4 deg per node) the loop edges bend
+      the path between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
+    * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends.
+
+    Loop sds stay the log's 0.05 m / 0.01 rad: the closures' own error against the truth is that
+    large here too (office seeds 0-2: mean 42 mm, mean |dtheta| 0.30 deg; docs/slam.md).
+    """
+    from dataclasses import replace
+
+    from pslam.agent.slam.graph_backend import BackendConfig
+
+    return replace(BackendConfig(), query_nodes=40, seq_sd_xy=0.001, seq_sd_xy_per_m=0.012,
+                   seq_sd_theta=5e-4, seq_sd_theta_per_m=0.008, seq_sd_theta_per_rad=0.01)
+
+
 def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
             max_steps: int | None = None, route: str | None = None, sim_config: dict | None = None,
-            texture: bool = True, progress=None, sensor_model: bool = True) -> SimRunResult:
+            texture: bool = True, progress=None, sensor_model: bool = True, backend: str = "rbpf",
+            backend_config=None) -> SimRunResult:
     """Drive the simulator along one of the world's scripted routes (``route``, default as
     :func:`~pslam.eval.routes.choose_route`; the driver steers with the privileged true pose), run
     SLAM on the encoder + gyro odometry and the lidar, and return the estimate with the truth and
@@ -200,7 +225,16 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
 
     ``sensor_model`` (default): replace ``config``'s odometry model and update gating by the
     simulator's own (:func:`sim_sensor_config`); False runs ``config`` as given.
+
+    ``backend``: ``"rbpf"`` or ``"graph"``, as in :func:`run_log` (``poses`` the back end's
+    optimised trajectory, ``online_poses`` its estimate at each scan, ``slam.best_map`` the map
+    re-rendered from it, ``extra["backend"]`` its statistics). The back end's nodes are the scans
+    the filter updated (``StepInfo.updated``: every ~0.1 m with the sensor model), the others ride
+    on the last node. ``backend_config`` default: :func:`sim_backend_config` with the sensor model,
+    else the log defaults. The graph's time counts in ``seconds``.
     """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     from pslam.agent.agent import AgentConfig, PSlamAgent
     from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
     from pslam.sim.slam_env import PSlamEnv
@@ -221,6 +255,13 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
                        info["pose"], config=AgentConfig(particles=config.n_particles, rbpf=config, prediction=False),
                        rng=np.random.default_rng(seed), texture=texture)
     slam = agent.rbpf
+    graph, online_graph = None, []
+    if backend == "graph":
+        from pslam.agent.slam.graph_backend import GraphBackend
+        if backend_config is None and sensor_model:
+            backend_config = sim_backend_config(config)
+        graph = GraphBackend(backend_config, slam.config.grid)
+    angles, range_max = env.lidar.config.angles(), float(env.lidar.config.range_max)
     dead_reckoning = EncoderGyroOdometry(wheel, pose=tuple(info["pose"]))   # plain encoders + gyro
     truth, odom = [], []
     t_slam = 0.0
@@ -228,7 +269,11 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     def record(obs, info, pose_odo):
         nonlocal t_slam
         t0 = time.perf_counter()
-        agent.observe(obs)
+        step = agent.observe(obs)
+        if graph is not None:
+            graph.add_scan(slam, obs["lidar_ranges"], angles, range_max, slam.timestamps[-1],
+                           keyframe=step.updated)
+            online_graph.append(graph.current_pose())
         t_slam += time.perf_counter() - t0
         truth.append(np.asarray(info["pose"], np.float64).copy())
         odom.append(pose_odo.copy())
@@ -241,9 +286,20 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
         pose_odo = dead_reckoning.step(step_obs["encoder_ticks"], step_obs["gyro"], env.control_period)
         record(step_obs, step_info, pose_odo)
     n = len(truth)
-    ts, poses = slam.trajectory()
-    _, online = slam.online_trajectory()
+    extra = {"route": name, "control_period": env.control_period}
+    view = slam
+    if graph is None:
+        ts, poses = slam.trajectory()
+        _, online = slam.online_trajectory()
+    else:
+        t0 = time.perf_counter()
+        graph.finish(slam)
+        t_slam += time.perf_counter() - t0
+        ts, poses = graph.trajectory()
+        online = np.array(online_graph).reshape(-1, 3)
+        view = GraphSlamView(slam, graph)
+        extra["backend"] = graph.stats()
     occ, spec = env.world.occupancy_raster(slam.config.grid.resolution)
     env.close()
-    return SimRunResult(slam, ts, poses, online, np.array(truth), np.array(odom), occ, spec, t_slam, n,
-                        env.world.name, {"route": name, "control_period": env.control_period})
+    return SimRunResult(view, ts, poses, online, np.array(truth), np.array(odom), occ, spec, t_slam, n,
+                        env.world.name, extra)

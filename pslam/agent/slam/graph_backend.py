@@ -4,7 +4,9 @@ The RBPF (:mod:`pslam.agent.slam.rbpf`) is the *local SLAM* (Cartographer's term
 laser against its particles' maps, which is accurate over metres but drifts over a long loop. This
 back end is the *global SLAM*: after each filter step, :meth:`GraphBackend.add_scan`
 
-1. adds a node for the scan, linked to the previous node by a **sequential edge**: the increment
+1. adds a node for the scan if the filter updated on it (a *keyframe*: every scan on the CARMEN
+   logs; every ~0.1 m / 0.05 rad with the simulator's gating; other scans ride on the last node,
+   see :meth:`GraphBackend.add_scan`), linked to the previous node by a **sequential edge**: the increment
    of the best particle's *own lineage* (its pose against its parent in the trajectory tree, so a
    switch of the best particle never enters as a jump), with information from the RBPF's measured
    relative error (sd ``seq_sd_xy + seq_sd_xy_per_m * d`` m, ``seq_sd_theta + seq_sd_theta_per_m
@@ -96,32 +98,55 @@ class GraphBackend:
         self.n_searches = 0
         self.timing = {"search": 0.0, "optimize": 0.0, "other": 0.0}
         self._cached: list = []
+        self._key_step = -1                  # filter step of the last node
+        self._key_scan: list[int] = []       # scan index of each node
+        self._scan_node: list[int] = []      # node of each scan and the scan's offset from it
+        self._scan_offset: list[np.ndarray] = []
 
     # ------------------------------------------------------------------ input
-    def add_scan(self, slam, ranges, angles, max_range: float, timestamp: float | None = None) -> None:
-        """Add the scan the filter just processed (call right after ``slam.process``)."""
+    def add_scan(self, slam, ranges, angles, max_range: float, timestamp: float | None = None,
+                 keyframe: bool = True) -> None:
+        """Add the scan the filter just processed (call right after ``slam.process``).
+
+        ``keyframe``: whether the filter matched and mapped this scan (``StepInfo.updated``). A
+        keyframe becomes a node; any other scan (gated by the filter's ``linear_update`` /
+        ``angular_update``: it only followed the odometry) is kept as an offset from the last
+        node (the best particle's pose against its own ancestor at that node's step), so that
+        :meth:`trajectory` still has a pose for every scan while the graph's node spacing, and
+        with it the submaps, queries and sequential information, stays that of the filter's
+        updates (every scan on the CARMEN logs; every ~0.1 m in the simulator)."""
         t0 = time.perf_counter()
         c = self.config
         b = slam.best_index
         node = int(slam.nodes[b])
-        parent = int(slam.tree.parent[node])
         pose_now = slam.poses[b]
+        g = self.graph
+        self.timestamps.append(float(len(self.timestamps) if timestamp is None else timestamp))
+        if g.n_nodes and not keyframe:
+            anc = self._ancestor(slam, node, self._key_step)
+            self._scan_node.append(g.n_nodes - 1)
+            self._scan_offset.append(relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3))
+            self.timing["other"] += time.perf_counter() - t0
+            return
         r = np.asarray(ranges, np.float64)
         a = np.asarray(angles, np.float64)
         ok = (r > self.grid_config.min_range) & (r < max_range) & (r < c.closure.max_range) & np.isfinite(r)
         pts = np.stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])], 1)
         self.points.append(voxel_filter(pts, c.closure.resolution))
         self.scans.append((np.asarray(ranges, np.float32), a, float(max_range)))
-        self.timestamps.append(float(len(self.timestamps) if timestamp is None else timestamp))
-        g = self.graph
         if g.n_nodes == 0:
             g.add_node(pose_now)
             self.travel.append(0.0)
         else:
-            z = relative_pose(slam.tree.pose[parent], pose_now) if parent >= 0 else np.zeros(3)
+            anc = self._ancestor(slam, node, self._key_step)
+            z = relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3)
             k = g.add_node(compose(g.poses[-1], z))
             g.add_edge(k - 1, k, z, self._seq_information(z), SEQUENTIAL)
             self.travel.append(self.travel[-1] + float(np.hypot(z[0], z[1])))
+        self._key_step = int(slam.tree.step[node])
+        self._key_scan.append(len(self.timestamps) - 1)
+        self._scan_node.append(g.n_nodes - 1)
+        self._scan_offset.append(np.zeros(3))
         k = g.n_nodes - 1
         self._close_submap_if_due(k)
         self.timing["other"] += time.perf_counter() - t0
@@ -132,6 +157,19 @@ class GraphBackend:
         self._since_opt += 1
         if self._pending and self._since_opt >= c.optimize_every:
             self.optimize()
+
+    @staticmethod
+    def _ancestor(slam, node: int, step: int) -> int:
+        """The trajectory-tree ancestor of ``node`` at filter step ``step`` (-1 if none)."""
+        tree = slam.tree
+        i = int(tree.parent[node])
+        while i >= 0 and tree.step[i] > step:
+            i = int(tree.parent[i])
+        return i
+
+    def current_pose(self) -> np.ndarray:
+        """The back end's estimate of the latest scan's pose (map frame, m / rad)."""
+        return compose(self.graph.poses[self._scan_node[-1]], self._scan_offset[-1])
 
     def _seq_information(self, z: np.ndarray) -> np.ndarray:
         c = self.config
@@ -268,26 +306,34 @@ class GraphBackend:
         return out
 
     def finish(self, slam) -> None:
-        """Re-base the sequential edges on the final best particle's path and re-optimise."""
+        """Re-base the sequential edges (and the non-keyframe scans' offsets) on the final best
+        particle's path and re-optimise."""
         _, path = slam.trajectory()
         self.graph.config = replace(self.graph.config, max_iterations=40)
         g = self.graph
-        if len(path) != g.n_nodes:
-            raise ValueError(f"the filter's path has {len(path)} poses, the graph {g.n_nodes} nodes")
-        z = relative_pose(path[:-1], path[1:])
+        if len(path) != len(self.timestamps):
+            raise ValueError(f"the filter's path has {len(path)} poses, the back end {len(self.timestamps)} scans")
+        key = np.asarray(self._key_scan, np.int64)
+        z = relative_pose(path[key[:-1]], path[key[1:]])
         for e in range(g.n_edges):
             if g._kind[e] == SEQUENTIAL and g._j[e] == g._i[e] + 1:
                 g._z[e] = z[g._i[e]]
                 g._info[e] = self._seq_information(z[g._i[e]])
+        node = np.asarray(self._scan_node, np.int64)
+        self._scan_offset = list(relative_pose(path[key[node]], path))
         self.optimize()
 
     # ------------------------------------------------------------------ output
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(timestamps, poses)`` of every node (optimised, map frame)."""
-        return np.asarray(self.timestamps, np.float64), self.graph.poses.copy()
+        """``(timestamps, poses)`` of every scan (map frame): the optimised node, composed with the
+        scan's offset from it for a non-keyframe scan."""
+        node = np.asarray(self._scan_node, np.int64)
+        off = np.asarray(self._scan_offset, np.float64).reshape(-1, 3)
+        return np.asarray(self.timestamps, np.float64), compose(self.graph.poses[node], off)
 
     def render_map(self) -> OccupancyGrid:
-        """An occupancy grid of every scan integrated at its optimised pose."""
+        """An occupancy grid of every keyframe scan (those the filter mapped) integrated at its
+        optimised pose."""
         grid = MapStore(self.grid_config).new_grid()
         for pose, (r, a, mr) in zip(self.graph.poses, self.scans):
             grid.integrate_scan(pose, r.astype(np.float64), a, mr)
