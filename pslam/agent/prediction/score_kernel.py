@@ -59,13 +59,29 @@ def _count_table() -> np.ndarray:
 _COUNT_TABLE = _count_table()
 
 
+@njit(cache=True, inline="always")
+def _count_cells(codes, u, v, tcodes, lut, txk, tyk, m0, m1, a0, a1):
+    """The packed counts ``(a0, a1)`` plus those of rotated cells ``m0 .. m1-1`` (``u``, ``v``)
+    shifted by ``(txk, tyk)``: each cell's code pair looked up in ``lut``."""
+    H, W = codes.shape
+    for m in range(m0, m1):
+        qc = int(math.floor(u[m] + txk + 0.5))
+        qr = int(math.floor(v[m] + tyk + 0.5))
+        r = 0
+        if qr >= 0 and qr < H and qc >= 0 and qc < W:
+            r = codes[qr, qc]
+        i = (tcodes[m] << 3) | r
+        a0 += lut[i, 0]
+        a1 += lut[i, 1]
+    return a0, a1
+
+
 @njit(cache=True)
 def _kernel(codes, xs, ys, tcodes, n_occ, starts, cs, sn, tx, ty, lut, need_js, beat_key, n_pred,
             out, skipped):
     """Adds the counts of every transform to ``out``; transforms ``starts[g] .. starts[g+1]-1``
     share a rotation; the first ``n_occ`` cells are the target's occupied ones; early stop and
     ``skipped`` as in the module docstring."""
-    H, W = codes.shape
     n = xs.shape[0]
     n_occ = min(n_occ, n)
     u = np.empty(n)
@@ -82,15 +98,8 @@ def _kernel(codes, xs, ys, tcodes, n_occ, starts, cs, sn, tx, ty, lut, need_js, 
             tyk = ty[k]
             a0 = np.int64(0)
             a1 = np.int64(0)
-            for m in range(n_occ):           # the occupied cells: I and Σ J(S) are then final
-                qc = int(math.floor(u[m] + txk + 0.5))
-                qr = int(math.floor(v[m] + tyk + 0.5))
-                r = 0
-                if qr >= 0 and qr < H and qc >= 0 and qc < W:
-                    r = codes[qr, qc]
-                i = (tcodes[m] << 3) | r
-                a0 += lut[i, 0]
-                a1 += lut[i, 1]
+            # the occupied cells first: I and Σ J(S) are then final
+            a0, a1 = _count_cells(codes, u, v, tcodes, lut, txk, tyk, 0, n_occ, a0, a1)
             i_ = a0 & 0xFFFF
             js = (a0 >> 16) & 0xFFFF
             ub = 2.0 * i_ / (js + i_) if js + i_ > 0 else 0.0
@@ -99,15 +108,7 @@ def _kernel(codes, xs, ys, tcodes, n_occ, starts, cs, sn, tx, ty, lut, need_js, 
                 n_rest = n_occ
             else:
                 n_rest = n
-            for m in range(n_occ, n_rest):   # the other cells (the same body)
-                qc = int(math.floor(u[m] + txk + 0.5))
-                qr = int(math.floor(v[m] + tyk + 0.5))
-                r = 0
-                if qr >= 0 and qr < H and qc >= 0 and qc < W:
-                    r = codes[qr, qc]
-                i = (tcodes[m] << 3) | r
-                a0 += lut[i, 0]
-                a1 += lut[i, 1]
+            a0, a1 = _count_cells(codes, u, v, tcodes, lut, txk, tyk, n_occ, n_rest, a0, a1)
             for f in range(4):
                 out[k, f] += (a0 >> (16 * f)) & 0xFFFF
                 out[k, 4 + f] += (a1 >> (16 * f)) & 0xFFFF
