@@ -154,11 +154,10 @@ def goal_candidates(tri: np.ndarray, spec: GridSpec, position_xy, trusted: np.nd
     # the explorer's tiers (FrontierExplorer.choose_goal): frontiers behind predictions last, or with the others
     tiers = [None] if free is None else ([None, free] if c.behind_predictions == "last" else [free])
     used: list[np.ndarray] = []
-    passes = [None]                       # the explorer's squeeze fallback: its trail passable
-    if c.squeeze_trail and trail_xy is not None and len(trail_xy):
-        passes.append(lambda: trail_mask(trail_xy, spec))
-    for passable in passes:
-        passable = passable() if passable is not None else None
+    for squeeze in (False, True):         # the explorer's squeeze fallback: its trail passable
+        if squeeze and not (c.squeeze_trail and trail_xy is not None and len(trail_xy)):
+            break
+        passable = trail_mask(trail_xy, spec) if squeeze else None
         for tier in tiers:
             frontiers = aware_frontiers(tri, c.min_frontier, skip, tier)
             out = _candidates(frontiers, tri, spec, position_xy, trusted_mask, layer, raw_unknown, heading,

@@ -133,11 +133,10 @@ class FrontierExplorer:
         tiers = [None]                            # frontiers behind predictions: last, or with the others
         if predicted_free is not None:
             tiers = [None, predicted_free] if c.behind_predictions == "last" else [predicted_free]
-        passes = [None]
-        if c.squeeze_trail and self._trail:
-            passes.append(lambda: trail_mask(self._trail, spec))     # built only when needed
-        for passable in passes:
-            passable = passable() if passable is not None else None
+        for squeeze in (False, True):
+            if squeeze and not (c.squeeze_trail and self._trail):
+                break
+            passable = trail_mask(self._trail, spec) if squeeze else None    # built only when needed
             for free in tiers:
                 frontiers = aware_frontiers(tri, c.min_frontier, predicted, free)
                 goal = self._goal_among(frontiers, tri, spec, position_xy, passable) if frontiers else None
