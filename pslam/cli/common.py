@@ -93,33 +93,46 @@ def write_outputs(out, md_stem: str, table: str, json_stem: str, data) -> None:
 
 
 def predictor_overrides(items: list[str]) -> dict:
-    """``["chain=true", "max_targets=6"]`` → ``{"chain": True, "max_targets": 6}``, checked
-    against :class:`~pslam.agent.prediction.predictor.PredictorConfig`."""
-    from dataclasses import fields
+    """``["chain=true", "max_targets=6", "registration.min_overlap=40"]`` → ``{"chain": True,
+    "max_targets": 6, "registration": {"min_overlap": 40}}``, checked against
+    :class:`~pslam.agent.prediction.predictor.PredictorConfig` (``SECTION.KEY`` sets a scalar of
+    one of its sub-configs: features, registration, verification)."""
+    import dataclasses
 
     from pslam.agent.prediction.predictor import PredictorConfig
+    from pslam.sim.options import dataclass_from
 
-    known = {f.name: f for f in fields(PredictorConfig)}
-    out = {}
+    def scalars(cls) -> dict:
+        return {f.name: f.type for f in dataclasses.fields(cls) if f.type in ("bool", "int", "float", "str")}
+
+    top = scalars(PredictorConfig)
+    sections = {f.name: f.default_factory for f in dataclasses.fields(PredictorConfig)
+                if f.default_factory is not dataclasses.MISSING}
+    out: dict = {}
     for item in items:
         key, sep, text = item.partition("=")
-        if not sep or key not in known:
-            scalar = sorted(k for k, f in known.items() if f.type in ("bool", "int", "float", "str"))
-            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of {', '.join(scalar)}")
-        kind = known[key].type
+        section, dot, name = key.partition(".")
+        known = scalars(sections[section]) if dot and section in sections else (top if not dot else {})
+        field = name if dot else key
+        if not sep or field not in known:
+            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(top))}, "
+                               f"or SECTION.KEY with SECTION one of {', '.join(sorted(sections))}")
+        kind = known[field]
         try:
             if kind == "bool":
                 if text.lower() not in ("true", "false", "on", "off", "1", "0"):
                     raise ValueError(text)
-                out[key] = text.lower() in ("true", "on", "1")
-            elif kind in ("int", "float", "str"):
-                out[key] = {"int": int, "float": float, "str": str}[kind](text)
+                value = text.lower() in ("true", "on", "1")
             else:
-                raise CommandError(f"--predictor {key}: only scalar fields can be set here")
+                value = {"int": int, "float": float, "str": str}[kind](text)
         except ValueError:
             raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
+        if dot:
+            out.setdefault(section, {})[field] = value
+        else:
+            out[key] = value
     try:
-        PredictorConfig(**out)
-    except (TypeError, ValueError) as e:
+        dataclass_from(PredictorConfig, out, "predictor")
+    except ValueError as e:
         raise CommandError(f"--predictor: {e}") from None
     return out

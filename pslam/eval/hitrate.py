@@ -39,7 +39,7 @@ registration vs brute force: :mod:`pslam.eval.exactness`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -48,6 +48,7 @@ from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.core.geometry import GridSpec
 from pslam.eval.metrics import fraction, precision_counts, prf_masks
 from pslam.eval.prediction_runs import RunData
+from pslam.sim.options import dataclass_from
 
 
 @dataclass(frozen=True)
@@ -273,7 +274,7 @@ def hitrate_config(*, every: int = 10, psi: float | None = None, window: float |
     if include_walls:
         over["include_occupied_frontiers"] = True
     over.update(predictor or {})
-    pc = replace(PredictorConfig(), **over)
+    pc = dataclass_from(PredictorConfig, over, "predictor")
     if every < 1:
         raise ValueError(f"--every must be >= 1, got {every}")
     offset = (0, 0) if log else (1, 1)

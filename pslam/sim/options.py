@@ -81,7 +81,8 @@ def merge_config(base: dict, override: Mapping | None, where: str = "config") ->
 
 def dataclass_from(cls, overrides: Mapping | None, where: str):
     """``cls(**overrides)`` with each override checked by :func:`check_option` against the
-    field's default; unknown fields and the dataclass's own checks give a ``ValueError`` naming
+    field's default (a mapping for a dataclass-valued field: that sub-config's overrides, checked
+    the same way); unknown fields and the dataclass's own checks give a ``ValueError`` naming
     ``config.<where>.<field>``."""
     if overrides is None:
         overrides = {}
@@ -99,7 +100,10 @@ def dataclass_from(cls, overrides: Mapping | None, where: str):
             default = f.default_factory()
         else:
             default = None
-        checked[key] = check_option(default, value, f"config.{where}.{key}", optional="None" in str(f.type))
+        if dataclasses.is_dataclass(default) and isinstance(value, Mapping):   # a sub-config section
+            checked[key] = dataclass_from(type(default), value, f"{where}.{key}")
+        else:
+            checked[key] = check_option(default, value, f"config.{where}.{key}", optional="None" in str(f.type))
     try:
         return cls(**checked)
     except (TypeError, ValueError) as e:

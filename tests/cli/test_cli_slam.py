@@ -141,9 +141,25 @@ def test_predictor_overrides_parse_and_reject():
     assert predictor_overrides(["chain=true", "max_targets=6", "psi_threshold=0.7", "target_strategy=nearest"]) == {
         "chain": True, "max_targets": 6, "psi_threshold": 0.7, "target_strategy": "nearest"}
     for bad, words in ((["chain=maybe"], "not a valid bool"), (["nope=1"], "KEY one of"), (["chain"], "KEY=VALUE"),
-                       (["features=1"], "only scalar"), (["window_m=-1"], "window_m"), (["max_targets=2.5"], "int")):
+                       (["features=1"], "SECTION.KEY"), (["window_m=-1"], "window_m"), (["max_targets=2.5"], "int"),
+                       (["registration.nope=1"], "SECTION.KEY"), (["nope.min_overlap=1"], "SECTION one of"),
+                       (["verification.min_cells=0"], "min_cells")):
         with pytest.raises(CommandError, match=words):
             predictor_overrides(bad)
+
+
+def test_predictor_overrides_reach_the_sub_configs():
+    from pslam.cli.common import predictor_overrides
+    from pslam.eval.hitrate import hitrate_config
+
+    over = predictor_overrides(["registration.min_overlap=40", "features.hough_threshold=12", "chain=true",
+                                "registration.min_occupied=9"])
+    assert over == {"registration": {"min_overlap": 40, "min_occupied": 9}, "features": {"hough_threshold": 12},
+                    "chain": True}
+    pc = hitrate_config(predictor=over).predictor
+    assert (pc.registration.min_overlap, pc.registration.min_occupied, pc.features.hough_threshold, pc.chain) == \
+        (40, 9, 12, True)
+    assert pc.verification.min_cells == 20          # untouched sections keep their defaults
 
 
 def test_slam_cli_matches_a_constant_time_stamp_log_by_order_and_says_so(tmp_path, capsys, carmen_dir):

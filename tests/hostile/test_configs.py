@@ -115,3 +115,11 @@ def test_the_helper_rules():
     assert dataclass_from(LidarConfig, {"num_beams": 90}, "lidar").num_beams == 90
     with pytest.raises(ValueError, match=r"config.lidar.beams: unknown option"):
         dataclass_from(LidarConfig, {"beams": 90}, "lidar")
+    from pslam.agent.prediction.predictor import PredictorConfig  # a sub-config section, checked the same way
+    pc = dataclass_from(PredictorConfig, {"registration": {"min_overlap": 40}}, "predictor")
+    assert pc.registration.min_overlap == 40
+    assert pc.registration.min_occupied == PredictorConfig().registration.min_occupied
+    with pytest.raises(ValueError, match=r"config.predictor.registration.min_overlap: expected an integer"):
+        dataclass_from(PredictorConfig, {"registration": {"min_overlap": "many"}}, "predictor")
+    with pytest.raises(ValueError, match=r"config.predictor.features.nope: unknown option"):
+        dataclass_from(PredictorConfig, {"features": {"nope": 1}}, "predictor")
