@@ -111,16 +111,26 @@ def test_teacher_actions_follow_the_frontier_rules():
         TrainConfig(warm_start="oracle")
 
 
+def test_parallel_evaluation_hands_out_the_largest_worlds_first():
+    from pslam.learning.evaluation import _longest_first
+
+    cells = [{"world": w} for w in ("gen:0", "gen:7", "office", "gen:0", "gen:1")]
+    # bounding boxes: gen:0 290 m², gen:7 1068 m², gen:1 871 m²; a non-generated world first
+    assert _longest_first(cells) == [2, 1, 4, 0, 3]
+
+
 @pytest.mark.slow
 def test_evaluation_in_worker_processes_equals_the_serial_run():
     settings = EvalSettings(particles=1, max_sim_steps=20)
-    serial = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False)
+    worlds = ["gen:6", "l_corridor"]                 # handed out in the other order (largest first)
+    serial = evaluate(None, worlds, [0, 1], settings, explorers=("frontier", "goal-0"), progress=False)
     from pslam.experiments.engine import ProcessExecutor
     with ProcessExecutor(workers=2) as executor:
-        pooled = evaluate(None, ["l_corridor"], [0, 1], settings, explorers=("frontier", "goal-0"), progress=False,
+        pooled = evaluate(None, worlds, [0, 1], settings, explorers=("frontier", "goal-0"), progress=False,
                           executor=executor)
 
     def strip(r):
         return [{k: v for k, v in m.items() if k != "seconds"}
-                for n in ("frontier", "goal-0") for m in r["l_corridor"][n]]
+                for w in worlds for n in ("frontier", "goal-0") for m in r[w][n]]
+    assert [m["seed"] for m in strip(pooled)] == [0, 1] * 4
     assert strip(serial) == strip(pooled)
