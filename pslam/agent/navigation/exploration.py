@@ -30,7 +30,11 @@ no other frontier is left, so that the explorer first does exactly what it did w
 cells are unknown again and their frontiers come back. When even those give no goal (every frontier
 cell left lies in the band along a wall, e.g. where a predicted room meets the unknown rest of it
 along the corridor wall), the **last resort** looks at them from viewpoints, which may stand on
-trusted predicted-free cells: the robot drives into the predicted room until it sees past it.
+trusted predicted-free cells: the robot drives into the predicted room until it sees past it —
+for frontier cells next to an unknown region not covered by trusted predictions of at least
+``last_resort_m2`` (1 m²; generated office 65 left 17 m² there): the slivers of unknown wall at
+the door of a predicted room (0.1-0.2 m² each in the office) are not worth entering the room for
+(the office tour drove 26 m more, 46 %, into predicted rooms for 0.1 % of coverage).
 
 **Squeezing out** (``squeeze_trail``): a doorway the robot drove through can close on the map (a
 noisy wall cell in a 0.1 m raster) to less than the planner's ``robot_radius + margin``, leaving
@@ -73,7 +77,8 @@ class ExplorerConfig:
     count (module docstring; only with a ``predicted_free`` mask). ``retry_given_up``: retry the
     given-up goals once before finishing (module docstring). ``squeeze_trail``: when no goal is
     reachable, plan once more with the robot's own trail passable before finishing (module
-    docstring)."""
+    docstring). ``last_resort_m2``: the last resort looks only at frontier cells next to an
+    unknown, untrusted region of at least this area (m²; module docstring)."""
 
     replan_every: int = 10
     min_frontier: int = 6
@@ -84,6 +89,7 @@ class ExplorerConfig:
     behind_predictions: str = "last"
     retry_given_up: bool = False
     squeeze_trail: bool = True
+    last_resort_m2: float = 1.0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     def __post_init__(self):
@@ -144,8 +150,10 @@ class FrontierExplorer:
                     return goal
             if predicted_free is not None and frontiers:
                 # last resort (module docstring): look at frontier cells in the wall band too, from
-                # trusted predicted-free cells as well
-                goal = self._goal_among(frontiers, tri, spec, position_xy, passable, look_from=predicted_free)
+                # trusted predicted-free cells as well — those that open onto a region worth seeing
+                frontiers = next_to_unknown(frontiers, tri, predicted, c.last_resort_m2 / spec.resolution ** 2)
+                goal = self._goal_among(frontiers, tri, spec, position_xy, passable,
+                                        look_from=predicted_free) if frontiers else None
                 if goal is not None:
                     return goal
         return None
@@ -257,6 +265,31 @@ def aware_frontiers(tri, min_size: int, predicted=None, predicted_free=None) -> 
             view = tri.astype(np.int8, copy=True)
             view[free] = 0
     return find_frontiers(view, min_size=min_size, predictable=unknown)
+
+
+def next_to_unknown(frontiers: list[Frontier], tri, predicted, min_cells: float) -> list[Frontier]:
+    """The parts of ``frontiers`` whose cells have a 4-neighbour in an unknown region of at least
+    ``min_cells`` cells (4-connected unknown cells of ``tri`` that the ``predicted`` mask does not
+    cover; None: all unknown cells)."""
+    import cv2
+
+    unk = np.asarray(tri) < 0
+    if predicted is not None:
+        unk &= ~np.asarray(predicted, bool)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(unk.astype(np.uint8), connectivity=4)
+    big = stats[:, cv2.CC_STAT_AREA] >= min_cells
+    big[0] = False                                # label 0: the known / trusted cells
+    H, W = unk.shape
+    out = []
+    for f in frontiers:                           # loop over clusters (a few), not cells
+        r, c = f.cells[:, 0], f.cells[:, 1]
+        keep = np.zeros(len(r), bool)
+        for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            rr, cc = np.clip(r + dr, 0, H - 1), np.clip(c + dc, 0, W - 1)
+            keep |= big[lab[rr, cc]]
+        if keep.any():
+            out.append(Frontier(f.cells[keep], f.centroid, f.target))
+    return out
 
 
 def viewpoints(tri, spec: GridSpec, dist, targets, here, view_range: float, min_goal_distance: float = 0.4,

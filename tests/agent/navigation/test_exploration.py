@@ -140,3 +140,20 @@ def test_trusted_prediction_mask_rules():
     assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=0.9)) == [0]
     assert cols(trusted_prediction_mask(layer, tri, 0.8, psi_trust_chained=float("inf"))) == [0]
     assert cols(trusted_prediction_mask(layer, tri, 0.6)) == [0, 1, 2]
+
+
+def test_last_resort_skips_frontiers_onto_slivers_of_unknown():
+    from pslam.agent.navigation.exploration import next_to_unknown
+    from pslam.agent.prediction.frontier import Frontier
+
+    tri = np.zeros((40, 40), np.int8)
+    tri[5, 10:13] = -1                       # a 3-cell sliver of unknown wall (a door jamb)
+    tri[20:30, 20:30] = -1                   # a 100-cell unknown room
+    sliver = Frontier(np.array([[4, 10], [4, 11], [4, 12]]), np.array([4.0, 11.0]), (4, 11))
+    room = Frontier(np.array([[19, 20], [19, 21], [4, 30]]), np.array([19.0, 20.5]), (19, 20))
+    kept = next_to_unknown([sliver, room], tri, None, 50)
+    assert len(kept) == 1 and kept[0].cells.tolist() == [[19, 20], [19, 21]]   # only cells next to the room
+    predicted = np.zeros_like(tri, bool)
+    predicted[20:30, 20:26] = True           # trusted predictions leave 40 cells of the room unknown
+    assert next_to_unknown([sliver, room], tri, predicted, 50) == []
+    assert len(next_to_unknown([sliver, room], tri, None, 3)) == 2
