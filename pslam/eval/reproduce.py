@@ -116,6 +116,9 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     m["unreachable_floor_predicted_m2"] = round(float(wing_pred.sum() * spec.cell_area), 2)
     m["unreachable_prediction_accuracy"] = (
         round(float((predicted[wing_pred] == base.truth[wing_pred]).mean()), 4) if wing_pred.any() else None)
+    # cells outside the building (connected to the raster's border without crossing a wall)
+    outside_pred = (base.truth < 0) & (observed < 0) & (predicted >= 0)
+    m["predicted_outside_m2"] = round(float(outside_pred.sum() * spec.cell_area), 2)
     rows = [
         ("steps", m["steps"]), ("travel (m)", m["travel_m"]),
         ("coverage of reachable floor, combined / observed",
@@ -131,6 +134,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
         ("unreachable floor predicted (m² of m²), share right", f"{m['unreachable_floor_predicted_m2']} of "
          f"{m['unreachable_floor_m2']}, " + ("n/a" if m["unreachable_prediction_accuracy"] is None
                                              else f"{m['unreachable_prediction_accuracy']:.3f}")),
+        ("predicted beyond the building's outer walls (m²)", m["predicted_outside_m2"]),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
     md = [f"# pslam reproduce {experiment}", "",
