@@ -107,7 +107,8 @@ def test_reproduce_office_writes_its_outputs(tmp_path):
         assert (out / f).is_file(), f
     m = json.loads((out / "metrics.json").read_text())
     assert m["steps"] == 40 and m["world"] == "office" and m["particles"] == 3
-    assert 0.0 <= m["predicted_outside_m2"] <= m["predicted_area_m2"] and "outer walls" in (out / "metrics.md").read_text()
+    assert 0.0 <= m["predicted_outside_m2"] <= m["predicted_area_m2"]
+    assert "outer walls" in (out / "metrics.md").read_text()
     import cv2
 
     from pslam.io.rosmap import read_ros_map

@@ -283,6 +283,22 @@ class HypothesisLayer:
         self.owner.flat[drop] = -1
         return len(drop)
 
+    def prune_beyond(self, tri, barrier, wall_cells: int = 2) -> int:
+        """:meth:`prune_disconnected` with the ``barrier`` cells (bool raster: the building outline's
+        gaps, :func:`~pslam.agent.prediction.outline.gap_barriers`) as walls: predictions reached
+        from the observed free space only through a barrier leave the layer, and so does predicted
+        floor on the barrier itself (a predicted wall there is kept: it is the gap's wall). Returns
+        the cells dropped."""
+        tri = check_tristate(tri, "map", self.shape)
+        barrier = np.asarray(barrier, bool)
+        barrier = barrier & (self.state != 1)          # a predicted wall in the gap is the wall itself: kept
+        walled = np.ascontiguousarray(np.where(barrier, 1, tri), np.int8)
+        drop = np.concatenate([prune_cells(walled, self.state, int(wall_cells)),
+                               np.flatnonzero(barrier & (tri < 0) & (self.state == 0))])
+        self.state.flat[drop] = -1
+        self.owner.flat[drop] = -1
+        return len(np.unique(drop))
+
     def retire(self, h: Hypothesis, step: int = 0) -> None:
         """Mark ``h`` retired and remove its cells from the layer."""
         mine = self.owner[h.rows, h.cols] == h.id

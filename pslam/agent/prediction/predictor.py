@@ -44,6 +44,7 @@ import numpy as np
 from pslam.agent.prediction.features import FeatureParams, FitMemo, MapFeatures, extract_features
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
+from pslam.agent.prediction.outline import gap_barriers
 from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
 from pslam.agent.prediction.similarity import cell_codes, crop_window, sample_transformed
 from pslam.core.geometry import GridSpec
@@ -120,7 +121,10 @@ class PredictorConfig:
     U-Net completes the map at the same targets: :mod:`pslam.agent.prediction.learned`, needs torch)
     or ``both`` (registration first, then the network); ``learned_threshold``: confidence τ for the
     network's cells (0: the validated thresholds stored with the weights); ``learned_weights``: a
-    weights file ("" = the shipped ones).
+    weights file ("" = the shipped ones). ``outline_gap_m`` / ``outline_wall_m``: the building
+    outline — an unobserved gap of up to ``outline_gap_m`` between two collinear wall pieces at least
+    ``outline_wall_m`` long is a wall to the confinement (:mod:`pslam.agent.prediction.outline`;
+    0 = off).
     """
 
     window_m: float = 6.0
@@ -144,6 +148,8 @@ class PredictorConfig:
     method: str = "registration"
     learned_threshold: float = 0.0
     learned_weights: str = ""
+    outline_gap_m: float = 3.0
+    outline_wall_m: float = 1.0
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
@@ -161,6 +167,8 @@ class PredictorConfig:
             raise ValueError(f"PredictorConfig.min_shift_frac must be in [0, 2], got {self.min_shift_frac!r}")
         if self.method not in PREDICTION_METHODS:
             raise ValueError(f"PredictorConfig.method must be one of {PREDICTION_METHODS}, got {self.method!r}")
+        if not (math.isfinite(self.outline_gap_m) and self.outline_gap_m >= 0 and self.outline_wall_m > 0):
+            raise ValueError("PredictorConfig.outline_gap_m must be >= 0 and outline_wall_m > 0")
         if not 0.0 <= self.learned_threshold < 1.0:
             raise ValueError(f"PredictorConfig.learned_threshold must be in [0, 1), got {self.learned_threshold!r}")
 
@@ -216,6 +224,7 @@ class StructurePredictor:
         self.features: MapFeatures | None = None
         self._fit_memo = FitMemo()               # wall fits of the previous extraction (exact reuse)
         self._walls = self._codes = None        # per call: the wall mask, cell_codes of the map
+        self._barrier = None                    # per call: the outline's gap barriers
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -242,6 +251,21 @@ class StructurePredictor:
             self._walls = (img.astype(bool) & (tri == 1)).astype(np.int8)
         return self._walls
 
+    def barrier(self, tri) -> np.ndarray:
+        """Bool raster: the unobserved gaps between collinear wall pieces of ``tri`` (the building
+        outline, :mod:`pslam.agent.prediction.outline`), once per call; all False when
+        ``outline_gap_m`` is 0."""
+        if self._barrier is None:
+            c = self.config
+            if c.outline_gap_m <= 0:
+                self._barrier = np.zeros(tri.shape, bool)
+            else:
+                if self.features is None:
+                    self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
+                res = self.spec.resolution
+                self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
+        return self._barrier
+
     def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
         """The target window: centred on the frontier's target cell, then moved towards the
         centroid ``u`` of the predictable unknown cells in it by ``min(|u − target|,
@@ -262,7 +286,7 @@ class StructurePredictor:
         return self.window_at(np.round(np.asarray(fr.target, float) + step).astype(int))
 
     @staticmethod
-    def _confine(fill, ref, known_free, seeds, wall_cells: int, door_cells: int) -> np.ndarray:
+    def _confine(fill, ref, known_free, seeds, wall_cells: int, door_cells: int, barrier=None) -> np.ndarray:
         """The part of ``fill`` that belongs to the space the frontier opens into.
 
         Passable cells = predicted free (``fill & ref == 0``) or known free. Eroding them with a
@@ -274,10 +298,15 @@ class StructurePredictor:
         with no core of its own — cut by the window's edge — is not absorbed through the door).
         The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the
         space's predicted-free cells plus the predicted-occupied cells within ``wall_cells``
-        (geodesic 8-neighbour steps) of them (its walls).
+        (geodesic 8-neighbour steps) of them (its walls). ``barrier``: cells that count as walls here
+        (:func:`~pslam.agent.prediction.outline.gap_barriers`), so nothing is kept beyond them.
         """
         pfree = fill & (ref == 0)
-        passable = (pfree | known_free).astype(np.uint8)
+        passable = pfree | known_free
+        if barrier is not None:
+            passable = passable & ~barrier
+            pfree = pfree & ~barrier
+        passable = passable.astype(np.uint8)
         if door_cells > 1:
             disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (door_cells, door_cells))
             core = cv2.erode(passable, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -364,9 +393,14 @@ class StructurePredictor:
             new += hl
             attempts += al
             self.timing["learned"] = self.timing.get("learned", 0.0) + time.perf_counter() - tl
+        if self.features is not None and config.outline_gap_m > 0 and config.prune_disconnected:
+            # the outline as seen now (its lines were extracted for this call's targets): what
+            # earlier calls predicted beyond it goes
+            self.pruned_cells += self.layer.prune_beyond(obs, self.barrier(tri), config.wall_cells)
         self.features = None
         self._walls = None
         self._codes = None
+        self._barrier = None
         self.attempts.extend(attempts)
         dt = time.perf_counter() - t0
         self.timing["calls"] += 1
@@ -412,7 +446,8 @@ class StructurePredictor:
             ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
-            fill = self._confine(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells)
+            fill = self._confine(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells,
+                                 crop_window(self.barrier(tri), win, 0).astype(bool))
         if config.walls_only:
             # occupied reference cells off the extracted wall lines (clutter) are not predicted
             wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
