@@ -68,18 +68,31 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
         else:
             ea = p0[a]
             eb = p1[b] if ((p1[b] - p0[a]) @ d[a]) > ((p0[b] - p0[a]) @ d[a]) else p0[b]
-        m = np.zeros(tri.shape, np.uint8)
-        cv2.line(m, tuple(int(v) for v in np.round(ea * 16)), tuple(int(v) for v in np.round(eb * 16)), 1, 1,
-                 cv2.LINE_4, shift=4)                # 4-connected: no 8-neighbour step crosses it
-        if not _seen_through(tri, m.astype(bool), n[a]):    # nobody saw through it: the wall goes on
-            out |= m
+        r, c = _line_cells(ea, eb, tri.shape)
+        if len(r) and not _seen_through(tri, r, c, n[a]):    # nobody saw through it: the wall goes on
+            out[r, c] = 1
     return out.astype(bool) & (tri != 1)
 
 
-def _seen_through(tri, cells, normal, reach: int = 2) -> bool:
-    """Whether some free cell of the gap ``cells`` (bool mask) has free cells ``reach`` cells away on
-    both sides along ``normal`` (x, y): floor observed across the line, a seen opening."""
-    r, c = np.nonzero(cells & (tri == 0))
+def _line_cells(ea, eb, shape) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the 4-connected raster line from ``ea`` to ``eb`` ((x, y) cells; no
+    8-neighbour step crosses it), drawn on a canvas of the line's bounding box, clipped to ``shape``."""
+    lo = np.floor(np.minimum(ea, eb)).astype(int) - 1
+    hi = np.ceil(np.maximum(ea, eb)).astype(int) + 2
+    m = np.zeros((hi[1] - lo[1], hi[0] - lo[0]), np.uint8)
+    cv2.line(m, tuple(int(v) for v in np.round((ea - lo) * 16)), tuple(int(v) for v in np.round((eb - lo) * 16)),
+             1, 1, cv2.LINE_4, shift=4)
+    r, c = np.nonzero(m)
+    r, c = r + lo[1], c + lo[0]
+    ok = (r >= 0) & (r < shape[0]) & (c >= 0) & (c < shape[1])
+    return r[ok], c[ok]
+
+
+def _seen_through(tri, r, c, normal, reach: int = 2) -> bool:
+    """Whether some free cell of the gap cells ``(r, c)`` has free cells ``reach`` cells away on both
+    sides along ``normal`` (x, y): floor observed across the line, a seen opening."""
+    free = tri[r, c] == 0
+    r, c = r[free], c[free]
     if not len(r):
         return False
     H, W = tri.shape
