@@ -42,11 +42,10 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
     out = np.zeros(tri.shape, np.uint8)
     if len(lines) < 2 or not (lines.length >= min_wall).any():
         return out.astype(bool)
-    long_ = np.arange(len(lines))
-    p0, p1 = lines.p0[long_], lines.p1[long_]
-    d = (p1 - p0) / lines.length[long_, None]
+    p0, p1 = lines.p0, lines.p1
+    d = (p1 - p0) / lines.length[:, None]
     n = np.stack([-d[:, 1], d[:, 0]], -1)
-    i, j = np.triu_indices(len(long_), 1)
+    i, j = np.triu_indices(len(lines), 1)
     cos_ij = np.abs((d[i] * d[j]).sum(1))
     ok = (cos_ij >= math.cos(math.radians(angle_deg))) & (np.maximum(lines.length[i], lines.length[j]) >= min_wall)
     i, j = i[ok], j[ok]
@@ -55,7 +54,7 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
     s1 = ((p1[j] - p0[i]) * d[i]).sum(1)
     o0 = np.abs(((p0[j] - p0[i]) * n[i]).sum(1))
     o1 = np.abs(((p1[j] - p0[i]) * n[i]).sum(1))
-    L = lines.length[long_][i]
+    L = lines.length[i]
     lo, hi = np.minimum(s0, s1), np.maximum(s0, s1)
     after = lo - L                                  # j beyond i's p1 end
     before = -hi                                    # j before i's p0 end
