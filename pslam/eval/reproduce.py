@@ -25,9 +25,11 @@ OUTPUTS = ("map.png", "trajectory.png", "trajectory_est.tum", "trajectory_true.t
 
 EXPERIMENTS = {
     # explored until no frontier is left (an unpredicted wing frontier makes the explorer look
-    # through the posts), with chained prediction so that the wing is filled beyond the part glimpsed
+    # through the posts), with chained prediction so that the wing is filled beyond the part glimpsed,
+    # and the building outline (seeds 0-5: 6.5 -> 3.5 m2 predicted outside the building on average,
+    # travel to 85 % combined coverage 25.2 -> 24.0 m)
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
-               "config": {"coverage_goal": 1.0, "predictor": {"chain": True}}},
+               "config": {"coverage_goal": 1.0, "predictor": {"chain": True, "outline_gap_m": 3.0}}},
     # the whole route is driven: no termination at the coverage goal
     # the predictor's own defaults: with the exploration envs' wall-end fallback it continues the
     # corridor through the unseen wall behind the start and beyond the outer wall (first-prediction hit rate

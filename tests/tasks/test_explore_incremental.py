@@ -87,8 +87,7 @@ def full_s2(agent, observed):
 
 
 def test_rbpf_rewards_and_info_as_before():
-    # the recorded episode predates the building-outline rule (predictor outline_gap_m), so it is off here
-    env = gym.make("PSlam/Office-Explore-v0", config={"particles": 4, "predictor": {"outline_gap_m": 0.0}})
+    env = gym.make("PSlam/Office-Explore-v0", config={"particles": 4})
     env.reset(seed=3)
     agent = env.unwrapped.agent
     assert all(np.array_equal(a, b) for a, b in zip(agent.combined_live(), full_views(agent)))

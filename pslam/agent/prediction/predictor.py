@@ -124,7 +124,11 @@ class PredictorConfig:
     weights file ("" = the shipped ones). ``outline_gap_m`` / ``outline_wall_m``: the building
     outline — an unobserved gap of up to ``outline_gap_m`` between two collinear wall pieces at least
     ``outline_wall_m`` long is a wall to the confinement (:mod:`pslam.agent.prediction.outline`;
-    0 = off).
+    0 = off, the default; ``pslam reproduce office`` uses 3 m). Off by default because, with the RBPF
+    in the exploration envs, it delays predictions: ``pslam evaluate --worlds gen:0-19`` with 3 m
+    gave travel to 85 % correct coverage 36.7 / 43.3 / 36.8 m (policy / nearest frontier /
+    prediction-aware) against 32.8 / 42.2 / 35.2 m without, although with known poses it raises the
+    generated offices' occupied precision 87.6 → 88.0 % (``pslam eval hitrate``).
     """
 
     window_m: float = 6.0
@@ -148,7 +152,7 @@ class PredictorConfig:
     method: str = "registration"
     learned_threshold: float = 0.0
     learned_weights: str = ""
-    outline_gap_m: float = 3.0
+    outline_gap_m: float = 0.0
     outline_wall_m: float = 1.0
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
