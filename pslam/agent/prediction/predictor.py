@@ -125,7 +125,7 @@ class PredictorConfig:
     outline — an unobserved gap of up to ``outline_gap_m`` between two collinear wall pieces at least
     ``outline_wall_m`` long is a wall to the confinement (:mod:`pslam.agent.prediction.outline`;
     0 = off, the default; ``pslam reproduce office`` uses 3 m). Off by default because, with the RBPF
-    in the exploration envs, it delays predictions: ``pslam evaluate --worlds gen:0-19`` with 3 m
+    in the exploration envs, it made exploring longer: ``pslam evaluate --worlds gen:0-19`` with 3 m
     gave travel to 85 % correct coverage 36.7 / 43.3 / 36.8 m (policy / nearest frontier /
     prediction-aware) against 32.8 / 42.2 / 35.2 m without, although with known poses it raises the
     generated offices' occupied precision 87.6 → 88.0 % (``pslam eval hitrate``).
