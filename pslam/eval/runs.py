@@ -186,9 +186,9 @@ def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
                    heading_bias_tau_s=10.0 if drifts else 0.0)
 
 
-def sim_backend_config(config: RBPFConfig | None = None):
+def sim_backend_config():
     """The back end (:class:`~pslam.agent.slam.graph_backend.BackendConfig`) for a filter run with
-    :func:`sim_sensor_config` (``config`` is not used yet). The log defaults assume the CARMEN
+    :func:`sim_sensor_config`. The log defaults assume the CARMEN
     logs' relative error (RPE ~24 mm and 0.45 deg per metre, a node per scan every ~0.7 m); with
     the simulator's sensors the filter is ~8x tighter (RPE ~3 mm / 0.09 deg per metre) and a node
     is a filter update, every ~0.08 m. Per node:
@@ -259,7 +259,7 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
     if backend == "graph":
         from pslam.agent.slam.graph_backend import GraphBackend
         if backend_config is None and sensor_model:
-            backend_config = sim_backend_config(config)
+            backend_config = sim_backend_config()
         graph = GraphBackend(backend_config, slam.config.grid)
     angles, range_max = env.lidar.config.angles(), float(env.lidar.config.range_max)
     dead_reckoning = EncoderGyroOdometry(wheel, pose=tuple(info["pose"]))   # plain encoders + gyro

@@ -56,6 +56,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 
 from pslam.agent.navigation.planning import GridPlanner, PathFollower, PlannerConfig, simplify_path, trail_mask
@@ -271,8 +272,6 @@ def next_to_unknown(frontiers: list[Frontier], tri, predicted, min_cells: float)
     """The parts of ``frontiers`` whose cells have a 4-neighbour in an unknown region of at least
     ``min_cells`` cells (4-connected unknown cells of ``tri`` that the ``predicted`` mask does not
     cover; None: all unknown cells)."""
-    import cv2
-
     unk = np.asarray(tri) < 0
     if predicted is not None:
         unk &= ~np.asarray(predicted, bool)

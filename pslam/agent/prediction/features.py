@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pslam.agent.prediction.fit_memo import FitMemo, cached  # noqa: F401  (FitMemo: for the predictor)
+from pslam.agent.prediction.fit_memo import cached
 from pslam.core.geometry import GridSpec, wrap_angle
 from pslam.core.tristate import OCCUPIED, check_tristate
 

@@ -290,14 +290,14 @@ class HypothesisLayer:
         floor on the barrier itself (a predicted wall there is kept: it is the gap's wall). Returns
         the cells dropped."""
         tri = check_tristate(tri, "map", self.shape)
-        barrier = np.asarray(barrier, bool)
-        barrier = barrier & (self.state != 1)          # a predicted wall in the gap is the wall itself: kept
+        barrier = np.asarray(barrier, bool) & (self.state != 1)   # a predicted wall in the gap is the wall: kept
         walled = np.ascontiguousarray(np.where(barrier, 1, tri), np.int8)
+        # prune_cells sees the barrier cells as observed, so the two index sets are disjoint
         drop = np.concatenate([prune_cells(walled, self.state, int(wall_cells)),
                                np.flatnonzero(barrier & (tri < 0) & (self.state == 0))])
         self.state.flat[drop] = -1
         self.owner.flat[drop] = -1
-        return len(np.unique(drop))
+        return len(drop)
 
     def retire(self, h: Hypothesis, step: int = 0) -> None:
         """Mark ``h`` retired and remove its cells from the layer."""

@@ -41,7 +41,8 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from pslam.agent.prediction.features import FeatureParams, FitMemo, MapFeatures, extract_features
+from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
+from pslam.agent.prediction.fit_memo import FitMemo
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.outline import gap_barriers
@@ -257,18 +258,21 @@ class StructurePredictor:
 
     def barrier(self, tri) -> np.ndarray:
         """Bool raster: the unobserved gaps between collinear wall pieces of ``tri`` (the building
-        outline, :mod:`pslam.agent.prediction.outline`), once per call; all False when
-        ``outline_gap_m`` is 0."""
+        outline, :mod:`pslam.agent.prediction.outline`; with ``outline_gap_m`` > 0), once per call."""
         if self._barrier is None:
             c = self.config
-            if c.outline_gap_m <= 0:
-                self._barrier = np.zeros(tri.shape, bool)
-            else:
-                if self.features is None:
-                    self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
-                res = self.spec.resolution
-                self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
+            if self.features is None:
+                self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
+            res = self.spec.resolution
+            self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
         return self._barrier
+
+    def barrier_window(self, tri, win) -> np.ndarray | None:
+        """The :meth:`barrier` cells in window ``win`` (bool ``(h, w)``) for the confinement, or None
+        when the outline rule is off (``outline_gap_m`` 0: nothing is computed)."""
+        if self.config.outline_gap_m <= 0:
+            return None
+        return crop_window(self.barrier(tri), win, 0).astype(bool)
 
     def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
         """The target window: centred on the frontier's target cell, then moved towards the
@@ -451,7 +455,7 @@ class StructurePredictor:
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
             fill = self._confine(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells,
-                                 crop_window(self.barrier(tri), win, 0).astype(bool))
+                                 self.barrier_window(tri, win))
         if config.walls_only:
             # occupied reference cells off the extracted wall lines (clutter) are not predicted
             wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
