@@ -41,14 +41,11 @@ def register(sub) -> None:
                    help="process only the first K scans (log) or control steps (simulator)")
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution in m (default: 0.05)")
     p.add_argument("--route", default=None, help="simulator: route to drive (default: tour, or the first)")
-    p.add_argument("--backend", choices=("rbpf", "graph"), default="rbpf",
-                   help="'rbpf' = the filter's final best particle (default); 'graph' = plus a "
-                        "loop-closing pose-graph back end (docs/slam.md, seed 0: infinite corridor aligned "
-                        "ATE 0.49 m instead of 6.0 m; intel 0.057 instead of 0.051 m, belgioioso 0.20 "
-                        "instead of 0.17 m; 1.1-1.4x the CPU time). Simulator (office seeds 0/1/2, "
-                        "30 particles): ATE 0.040 / 0.043 / "
-                        "0.060 m instead of 0.060 / 0.034 / 0.051 m, RPE 3.5 mm / 0.10 deg instead of 2.9 mm / "
-                        "0.09 deg, ~2x the time: no gain, the closures are ~4 cm / 0.25 deg off)")
+    p.add_argument("--backend", choices=("auto", "rbpf", "graph"), default="auto",
+                   help="'rbpf' = the filter's final best particle; 'graph' = plus a loop-closing "
+                        "pose-graph back end (docs/slam.md); 'auto' (default) = graph for a simulated "
+                        "world, rbpf for a log, the better of the two on the data measured: "
+                        "BACKEND_NUMBERS")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
@@ -74,6 +71,8 @@ def run_slam(args) -> int:
     config = replace(config, grid=replace(config.grid, resolution=float(args.resolution)))
     if args.ref and not is_log(args.source):
         raise CommandError("--ref is for logs; a simulated run is scored against the true pose")
+    if args.backend == "auto":
+        args.backend = "rbpf" if is_log(args.source) else "graph"
     with output_folder(args, "slam") as run:          # --out checked before the run
         result = (_run_log if is_log(args.source) else _run_world)(args, config, tqdm)
         write_slam_outputs(run.staging, result)

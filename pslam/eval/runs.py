@@ -199,8 +199,8 @@ def sim_backend_config():
       the path between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
     * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends.
 
-    Loop sds stay the log's 0.05 m / 0.01 rad: the closures' own error against the truth is that
-    large here too (office seeds 0-2: mean 42 mm, mean |dtheta| 0.30 deg; docs/slam.md).
+    Loop edges as on the logs: refined closures with the fit's information over the isotropic
+    0.05 m / 0.01 rad (docs/slam.md).
     """
     from dataclasses import replace
 

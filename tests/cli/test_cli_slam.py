@@ -93,6 +93,7 @@ def test_slam_cli_sim_writes_texture(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert {"ate_m", "dead_reckoning_ate_m", "occupied_iou"} <= set(m["summary"])
     assert m["run"]["steps"] == 150 and 0 < m["summary"]["ate_m"] < m["summary"]["dead_reckoning_ate_m"] + 0.05
+    assert m["backend"]["nodes"] > 0                  # --backend auto: the graph back end on a world
     from pslam.io.tum import read_tum
     assert len(read_tum(out / "trajectory.tum")) == 150
 

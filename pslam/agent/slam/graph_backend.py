@@ -37,9 +37,17 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pslam.agent.slam.loop_closure import LoopClosureConfig, build_submap, match, transform, voxel_filter
+from pslam.agent.slam.loop_closure import (
+    LoopClosureConfig,
+    build_submap,
+    gather_surfels,
+    match,
+    transform,
+    voxel_filter,
+)
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
 from pslam.agent.slam.pose_graph import LOOP, SEQUENTIAL, GraphConfig, PoseGraph
+from pslam.agent.slam.scan_refinement import RefineConfig, beam_surfels, refine
 from pslam.core.geometry import compose, relative_pose
 
 
@@ -47,14 +55,23 @@ from pslam.core.geometry import compose, relative_pose
 class BackendConfig:
     """Back-end parameters (m, rad). The sequential sds follow the RBPF's relative error on the
     CARMEN logs (RPE about 0.024 m and 0.45 deg per metre, inflated 2x so that a true closure is
-    never an outlier to the robust kernel); the loop sds are one grid cell and ~two angular steps of
-    the matcher."""
+    never an outlier to the robust kernel), with a floor per node of 5 mm / 1 mrad: the filter's
+    error does not grow while the robot stands still, and with a 2 cm / 5 mrad floor the hundreds
+    of nodes of a slow start made the graph's beginning so loose that the first closures bent it
+    (intel seed 0: ATE 0.222 m, aligned 0.062, against 0.104 / 0.047 with the floor). Loop edges:
+    the matcher's pose refined off its lattice with the fit's own information
+    (``refine``, :mod:`pslam.agent.slam.scan_refinement`), on top of the isotropic ``loop_sd_xy`` /
+    ``loop_sd_theta`` (one grid cell and ~two angular steps of the matcher), anchored at the
+    submap node nearest to the query (``nearest_anchor``, :meth:`GraphBackend._add_loop`)."""
 
     closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
-    seq_sd_xy: float = 0.02
+    refine: bool = True
+    refinement: RefineConfig = field(default_factory=RefineConfig)
+    nearest_anchor: bool = True
+    seq_sd_xy: float = 0.005
     seq_sd_xy_per_m: float = 0.03
-    seq_sd_theta: float = 0.005
+    seq_sd_theta: float = 0.001
     seq_sd_theta_per_m: float = 0.015
     seq_sd_theta_per_rad: float = 0.03
     loop_sd_xy: float = 0.05
@@ -83,6 +100,7 @@ class GraphBackend:
         self.grid_config = grid or GridConfig()
         self.graph = PoseGraph(self.config.graph)
         self.points: list[np.ndarray] = []
+        self.surfels: list[tuple[np.ndarray, np.ndarray]] = []   # per node, sensor frame
         self.scans: list[tuple] = []
         self.timestamps: list[float] = []
         self.travel: list[float] = []
@@ -91,11 +109,12 @@ class GraphBackend:
         self._since_opt = 0
         self._pending = 0
         self._last_closure = None            # travel at the node of the last accepted closure
-        self._tentative: list = []           # (node, submap, pose, correction) awaiting a second
+        self._tentative: list = []           # (node, submap, pose, correction, information) awaiting a second
         self.n_closures = 0
         self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0,
-                           "unverified": 0}
+                           "unverified": 0, "refinement": 0}
         self.n_searches = 0
+        self.n_refined = 0
         self.timing = {"search": 0.0, "optimize": 0.0, "other": 0.0}
         self._cached: list = []
         self._key_step = -1                  # filter step of the last node
@@ -133,6 +152,9 @@ class GraphBackend:
         ok = (r > self.grid_config.min_range) & (r < max_range) & (r < c.closure.max_range) & np.isfinite(r)
         pts = np.stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])], 1)
         self.points.append(voxel_filter(pts, c.closure.resolution))
+        if c.refine:
+            sp, sn = beam_surfels(r, a, ok, c.refinement)
+            self.surfels.append(gather_surfels(np.zeros((1, 3)), [(sp, sn)], c.closure.resolution))
         self.scans.append((np.asarray(ranges, np.float32), a, float(max_range)))
         if g.n_nodes == 0:
             g.add_node(pose_now)
@@ -181,7 +203,7 @@ class GraphBackend:
     def _close_submap_if_due(self, k: int) -> None:
         cc = self.config.closure
         if self.travel[k] - self.travel[self._open] >= cc.submap_travel or k - self._open + 1 >= cc.submap_nodes:
-            self.submaps.append(build_submap(self._open, k, self.graph.poses, self.points, cc))
+            self.submaps.append(build_submap(self._open, k, self.graph.poses, self.points, cc, self._surfels()))
             self._open = k + 1
 
     # ------------------------------------------------------------------ closures
@@ -198,8 +220,12 @@ class GraphBackend:
         wth = min(cc.window_theta_max, cc.window_theta_min + cc.drift_theta * d)
         return wxy, wth
 
-    def _query(self, k: int) -> np.ndarray:
-        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame."""
+    def _surfels(self) -> list | None:
+        return self.surfels if self.config.refine else None
+
+    def _query(self, k: int) -> tuple[np.ndarray, np.ndarray, tuple | None]:
+        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame, and (with
+        ``refine``) the same nodes' surfels ``(points, normals)``."""
         c = self.config
         first = k
         while first > 0 and k - first < c.query_nodes and self.travel[k] - self.travel[first - 1] <= c.query_travel:
@@ -207,7 +233,10 @@ class GraphBackend:
         P = self.graph.poses
         rel = relative_pose(P[k], P[first:k + 1])
         pts = np.concatenate([transform(rel[i - first], self.points[i]) for i in range(first, k + 1)])
-        return voxel_filter(pts, c.query_voxel)
+        surf = None
+        if c.refine:
+            surf = gather_surfels(rel, self.surfels[first:k + 1], c.closure.resolution)
+        return voxel_filter(pts, c.query_voxel), surf
 
     def _search(self, k: int) -> None:
         c, cc = self.config, self.config.closure
@@ -223,7 +252,7 @@ class GraphBackend:
         if not cands:
             return
         cands.sort(key=lambda t: t[0])
-        q = self._query(k)
+        q, surf = self._query(k)
         for _, sm, wxy, wth in cands[:c.max_candidates]:
             self.n_searches += 1
             guess = relative_pose(P[sm.first], P[k])
@@ -232,22 +261,47 @@ class GraphBackend:
             if not r.accepted:
                 self.n_rejected[r.reason] += 1
                 continue
-            shift = relative_pose(guess, r.pose)
+            pose, info = self._refined(sm, surf, r.pose)
+            if pose is None:
+                self.n_rejected["refinement"] += 1
+                continue
+            shift = relative_pose(guess, pose)
             if np.hypot(shift[0], shift[1]) <= c.verify_xy and abs(shift[2]) <= c.verify_theta:
-                self._add_loop(k, sm, r.pose)
+                self._add_loop(k, sm, pose, info)
             else:
-                self._verify(k, sm, r.pose)
+                self._verify(k, sm, pose, info)
             break
 
-    def _add_loop(self, k: int, sm, pose_in_submap) -> None:
+    def _refined(self, sm, surf, pose) -> tuple[np.ndarray, np.ndarray]:
+        """The matcher's ``pose`` refined off its lattice (:mod:`pslam.agent.slam.scan_refinement`)
+        with the information of the fit (``(None, None)``: the refinement failed, the closure is
+        rejected), or without ``refine`` as it is with the isotropic loop information."""
         c = self.config
-        info = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
-        self.graph.add_edge(sm.first, k, pose_in_submap, info, LOOP)
+        iso = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
+        if not c.refine or sm.surfels is None:
+            return pose, iso
+        rf = refine(sm.surfels, surf[0], surf[1], pose, c.refinement)
+        if rf.pose is None:
+            return None, None
+        self.n_refined += 1
+        return rf.pose, rf.information(c.refinement, iso)
+
+    def _add_loop(self, k: int, sm, pose_in_submap, info) -> None:
+        """A loop edge to node ``k`` from the submap node nearest to it (``nearest_anchor``) or from
+        the submap's anchor: ``pose_in_submap`` re-expressed against that node's pose in the
+        submap as it was built, so that an error of the submap's own shape (a heading error
+        between its first and last nodes) does not reach the edge through a lever arm of metres.
+        The information is for the error in node ``k``'s frame and does not change."""
+        a, z = sm.first, pose_in_submap
+        if self.config.nearest_anchor:
+            n = int(np.argmin(np.hypot(sm.rel[:, 0] - z[0], sm.rel[:, 1] - z[1])))
+            a, z = sm.first + n, relative_pose(sm.rel[n], z)
+        self.graph.add_edge(a, k, z, info, LOOP)
         self.n_closures += 1
         self._pending += 1
         self._last_closure = self.travel[k]
 
-    def _verify(self, k: int, sm, pose_in_submap) -> None:
+    def _verify(self, k: int, sm, pose_in_submap, info) -> None:
         """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
         until a second one, to another submap within ``verify_nodes`` nodes, implies the same
         correction of the map frame (``agree_xy`` m / ``agree_theta`` rad at the current pose);
@@ -265,11 +319,11 @@ class GraphBackend:
             b = compose(corr, P[k])
             d = relative_pose(a, b)
             if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
-                self._add_loop(t[0], t[1], t[2])
-                self._add_loop(k, sm, pose_in_submap)
+                self._add_loop(t[0], t[1], t[2], t[4])
+                self._add_loop(k, sm, pose_in_submap, info)
                 self._tentative = []
                 return
-        self._tentative.append((k, sm, pose_in_submap, corr))
+        self._tentative.append((k, sm, pose_in_submap, corr, info))
         self.n_rejected["unverified"] += 1
 
     def _touch(self, sm) -> None:
@@ -296,7 +350,8 @@ class GraphBackend:
             rel = relative_pose(P[sm.first], P[sm.first:sm.last + 1])
             if np.max(np.abs(rel[:, :2] - sm.rel[:, :2])) > self.config.closure.resolution:
                 sm.drop_tables()
-                self.submaps[i] = build_submap(sm.first, sm.last, P, self.points, self.config.closure)
+                self.submaps[i] = build_submap(sm.first, sm.last, P, self.points, self.config.closure,
+                                               self._surfels())
             else:
                 sm.centre = _moved_centre(sm, P)
         self._cached = [s for s in self._cached if s in self.submaps]
@@ -341,7 +396,7 @@ class GraphBackend:
 
     def stats(self) -> dict:
         return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
-                "closures": self.n_closures, "loop_edges": int(len(self.graph.loop_edges())),
+                "closures": self.n_closures, "refined": self.n_refined, "loop_edges": int(len(self.graph.loop_edges())),
                 "rejected": dict(self.n_rejected),
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
 

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 from numba import njit
 
+from pslam.agent.slam.scan_refinement import SurfelCloud
 from pslam.core.geometry import Pose2D, compose, relative_pose
 
 
@@ -80,6 +81,7 @@ class Submap:
     rel: np.ndarray
     centre: np.ndarray
     radius: float
+    surfels: SurfelCloud | None = None
     _tables: tuple | None = None
 
     def tables(self, config: LoopClosureConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -101,11 +103,15 @@ class Submap:
 
     def drop_tables(self) -> None:
         self._tables = None
+        if self.surfels is not None:
+            self.surfels.drop_tree()
 
 
-def build_submap(first: int, last: int, poses: np.ndarray, points: list, config: LoopClosureConfig) -> Submap:
+def build_submap(first: int, last: int, poses: np.ndarray, points: list, config: LoopClosureConfig,
+                 surfels: list | None = None) -> Submap:
     """Nodes ``first..last`` (``poses`` map frame, ``points[k]`` sensor-frame endpoints of node k)
-    as a :class:`Submap` in node ``first``'s frame."""
+    as a :class:`Submap` in node ``first``'s frame; ``surfels[k]``: node k's ``(points, normals)``
+    (:func:`~pslam.agent.slam.scan_refinement.beam_surfels`) for the refinement, or None."""
     rel = relative_pose(poses[first], poses[first:last + 1])
     pts = np.concatenate([transform(rel[k - first], points[k]) for k in range(first, last + 1)]
                          + [np.zeros((0, 2))])
@@ -113,7 +119,29 @@ def build_submap(first: int, last: int, poses: np.ndarray, points: list, config:
     mid = 0.5 * (pts.min(0) + pts.max(0))
     radius = float(np.max(np.hypot(*(pts - mid).T)))
     centre = compose(poses[first], np.array([mid[0], mid[1], 0.0]))[:2]
-    return Submap(first, last, pts, rel, centre, radius)
+    cloud = None
+    if surfels is not None:
+        cloud = SurfelCloud(*gather_surfels(rel, surfels[first:last + 1], config.resolution))
+    return Submap(first, last, pts, rel, centre, radius, cloud)
+
+
+def gather_surfels(rel: np.ndarray, surfels: list, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(points, normals)`` of several nodes' surfels carried by their poses ``rel`` into one
+    frame, one surfel per ``voxel`` m cell and normal quadrant (so both faces of a thin wall stay)."""
+    P, N = [np.zeros((0, 2))], [np.zeros((0, 2))]
+    for pose, (p, n) in zip(rel, surfels):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        R = np.array([[c, -s], [s, c]])
+        P.append(p @ R.T + pose[:2])
+        N.append(n @ R.T)
+    P, N = np.concatenate(P), np.concatenate(N)
+    if not len(P):
+        return P, N
+    key = np.floor(P / voxel).astype(np.int64)
+    quad = (np.floor(np.arctan2(N[:, 1], N[:, 0]) / (0.5 * math.pi)).astype(np.int64) + 2) % 4
+    _, idx = np.unique((key[:, 0] * 1000003 + key[:, 1]) * 4 + quad, return_index=True)
+    idx = np.sort(idx)
+    return P[idx], N[idx]
 
 
 def _pyramid(grid: np.ndarray, levels: int) -> np.ndarray:
