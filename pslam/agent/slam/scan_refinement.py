@@ -5,9 +5,9 @@ grid cell (0.05 m) and one angular step, and along a wall the score is flat over
 wall's endpoints fall in, so its best leaf can be a cell off the truth: in the simulated office,
 with submaps and queries built from the *true* poses, 8 of the first 20 closures came out 50 mm
 off in one axis (mean error 33 mm; refined: 3-4 mm). Cartographer follows its branch and bound
-with a continuous (Ceres) scan-to-submap refinement; this module is that step, as a point-to-line ICP (Censi, "An ICP variant using a
-point-to-line metric", ICRA 2008) on *surfels*: beam endpoints with the wall normal estimated from
-their neighbouring beams in the same scan (so the two faces of a thin wall, a few centimetres
+with a continuous (Ceres) scan-to-submap refinement; this module is that step, as a point-to-line
+ICP (Censi, "An ICP variant using a point-to-line metric", ICRA 2008) on *surfels*: beam endpoints
+with the wall normal estimated from their neighbouring beams in the same scan (so the two faces of a thin wall, a few centimetres
 apart, keep apart: each surfel's normal points towards the sensor that saw it, and a query surfel
 only pairs with a submap surfel whose normal agrees).
 
