@@ -7,9 +7,9 @@ with submaps and queries built from the *true* poses, 8 of the first 20 closures
 off in one axis (mean error 33 mm; refined: 3-4 mm). Cartographer follows its branch and bound
 with a continuous (Ceres) scan-to-submap refinement; this module is that step, as a point-to-line
 ICP (Censi, "An ICP variant using a point-to-line metric", ICRA 2008) on *surfels*: beam endpoints
-with the wall normal estimated from their neighbouring beams in the same scan (so the two faces of a thin wall, a few centimetres
-apart, keep apart: each surfel's normal points towards the sensor that saw it, and a query surfel
-only pairs with a submap surfel whose normal agrees).
+with the wall normal estimated from their neighbouring beams in the same scan (so the two faces of
+a thin wall, a few centimetres apart, keep apart: each surfel's normal points towards the sensor
+that saw it, and a query surfel only pairs with a submap surfel whose normal agrees).
 
 Information. The Gauss–Newton matrix ``H = sum_i w_i J_i^T J_i`` of the converged fit knows which
 directions the structure constrains: along a featureless corridor ``H`` is nearly singular in the
