@@ -44,8 +44,12 @@ def register(sub) -> None:
     p.add_argument("--backend", choices=("auto", "rbpf", "graph"), default="auto",
                    help="'rbpf' = the filter's final best particle; 'graph' = plus a loop-closing "
                         "pose-graph back end (docs/slam.md); 'auto' (default) = graph for a simulated "
-                        "world, rbpf for a log, the better of the two on the data measured: "
-                        "BACKEND_NUMBERS")
+                        "world, rbpf for a log, the better of the two on the data measured (30 particles, "
+                        "seed 0): simulated office ATE 0.012 m with graph against 0.060 m, generated offices "
+                        "5-7 0.011-0.024 against 0.035-0.063; on the logs the two are level on average "
+                        "(aligned ATE intel 0.047 against 0.051 m, freiburg-079 0.076 against 0.066) except "
+                        "the infinite corridor, which only graph closes (0.38 against 6.0 m); graph takes "
+                        "1.2-2x the time)")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
