@@ -30,6 +30,14 @@ def _submap_and_query(world, poses, query, seed=0):
     return sm, q_pts, gather_surfels(np.zeros((1, 3)), [q_surf], config.resolution), config
 
 
+def _box_rooms_case():
+    """A submap of 11 scans along a turn in the box-rooms world and a query from another pose."""
+    world = SegmentWorld.box_rooms()
+    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
+    query = np.array([3.5, 3.0, 0.4])
+    return _submap_and_query(world, poses, query), relative_pose(poses[0], query)
+
+
 def test_surfel_normals_face_the_sensor_and_the_wall():
     world = SegmentWorld([(3.0, -5.0, 3.0, 5.0)])              # a wall 3 m ahead, across the view
     r = world.raycast((0.0, 0.0, 0.0), ANGLES, 30.0)
@@ -42,11 +50,7 @@ def test_surfel_normals_face_the_sensor_and_the_wall():
 
 
 def test_refinement_recovers_a_known_pose_below_the_lattice():
-    world = SegmentWorld.box_rooms()
-    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
-    query = np.array([3.5, 3.0, 0.4])
-    sm, q_pts, (qp, qn), config = _submap_and_query(world, poses, query)
-    truth = relative_pose(poses[0], query)
+    (sm, q_pts, (qp, qn), config), truth = _box_rooms_case()
     r = match(sm, q_pts, truth + np.array([0.4, -0.3, 0.04]), 1.0, 0.1, config)
     assert r.accepted
     lattice = np.hypot(*(r.pose[:2] - truth[:2]))
@@ -74,10 +78,6 @@ def test_information_is_loose_along_a_corridor_in_the_query_frame():
 
 
 def test_a_start_far_off_is_refused():
-    world = SegmentWorld.box_rooms()
-    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
-    query = np.array([3.5, 3.0, 0.4])
-    sm, _, (qp, qn), _ = _submap_and_query(world, poses, query)
-    truth = relative_pose(poses[0], query)
+    (sm, _, (qp, qn), _), truth = _box_rooms_case()
     out = refine(sm.surfels, qp, qn, truth + np.array([0.5, 0.0, 0.0]), RefineConfig(max_pair_m=0.6))
     assert out.pose is None and out.reason == "left the cell"
