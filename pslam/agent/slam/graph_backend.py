@@ -15,7 +15,9 @@ back end is the *global SLAM*: after each filter step, :meth:`GraphBackend.add_s
 3. every ``search_every`` nodes, matches a **query** (the endpoints of the last ``query_travel`` m
    of scans, in the current node's frame) against older submaps that are spatially plausible
    (their extent within the search window of the current graph estimate), by branch and bound with
-   the strict acceptance test; an accepted match is a **loop edge** (anchor node -> current node,
+   the strict acceptance test; an accepted match is refined off the matcher's lattice
+   (:mod:`pslam.agent.slam.scan_refinement`; rejected if that fails) and becomes a **loop edge**
+   (the submap node nearest to the query -> current node, information from the fit on top of
    sd ``loop_sd_xy`` m / ``loop_sd_theta`` rad);
 4. optimises the graph (:mod:`pslam.agent.slam.pose_graph`, Cauchy kernel on loop edges) when new
    loop edges came in, at most every ``optimize_every`` nodes, and drops loop edges left as
@@ -223,7 +225,7 @@ class GraphBackend:
     def _surfels(self) -> list | None:
         return self.surfels if self.config.refine else None
 
-    def _query(self, k: int) -> tuple[np.ndarray, np.ndarray, tuple | None]:
+    def _query(self, k: int) -> tuple[np.ndarray, tuple | None]:
         """Endpoints of the last ``query_travel`` m of nodes, in node k's frame, and (with
         ``refine``) the same nodes' surfels ``(points, normals)``."""
         c = self.config
@@ -272,7 +274,7 @@ class GraphBackend:
                 self._verify(k, sm, pose, info)
             break
 
-    def _refined(self, sm, surf, pose) -> tuple[np.ndarray, np.ndarray]:
+    def _refined(self, sm, surf, pose) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The matcher's ``pose`` refined off its lattice (:mod:`pslam.agent.slam.scan_refinement`)
         with the information of the fit (``(None, None)``: the refinement failed, the closure is
         rejected), or without ``refine`` as it is with the isotropic loop information."""

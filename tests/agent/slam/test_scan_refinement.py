@@ -1,6 +1,7 @@
 """Loop-closure refinement: surfel normals face the sensor, the ICP recovers a known relative pose
 well below the matcher's 0.05 m lattice, its information is loose along a corridor (in the pose
-graph's error frame), and a start far from the answer is refused."""
+graph's error frame), a start far from the answer is refused, and a loop edge leaves from the
+submap node nearest to the query."""
 import math
 
 import numpy as np
@@ -81,3 +82,23 @@ def test_a_start_far_off_is_refused():
     (sm, _, (qp, qn), _), truth = _box_rooms_case()
     out = refine(sm.surfels, qp, qn, truth + np.array([0.5, 0.0, 0.0]), RefineConfig(max_pair_m=0.6))
     assert out.pose is None and out.reason == "left the cell"
+
+
+def test_loop_edge_is_anchored_at_the_nearest_submap_node():
+    from pslam.agent.slam.graph_backend import GraphBackend
+    from pslam.agent.slam.loop_closure import Submap
+    from pslam.agent.slam.pose_graph import LOOP
+
+    gb = GraphBackend()
+    for k in range(30):
+        gb.graph.add_node([0.1 * k, 0.0, 0.0])
+    gb.travel = [0.1 * k for k in range(30)]
+    rel = np.array([[0.5 * k, 0.0, 0.02 * k] for k in range(8)])          # nodes 10..17 in node 10's frame
+    sm = Submap(10, 17, np.zeros((1, 2)), rel, np.zeros(2), 1.0)
+    z = np.array([2.1, 0.3, 0.5])                                          # the query in node 10's frame
+    info = np.diag([1.0, 2.0, 3.0])
+    gb._add_loop(29, sm, z, info)
+    i, j, Z, Om, kind = gb.graph._arrays()
+    assert kind[-1] == LOOP and (i[-1], j[-1]) == (14, 29)                # node 14 sits at x = 2.0
+    np.testing.assert_allclose(Z[-1], relative_pose(rel[4], z))
+    np.testing.assert_array_equal(Om[-1], info)
