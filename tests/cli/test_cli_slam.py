@@ -22,6 +22,8 @@ def test_slam_cli_on_log(tmp_path, carmen_dir):
     m = json.loads((out / "metrics.json").read_text())
     assert m["run"]["scans"] == 40 and m["slam"]["pairs"] == 40
     assert m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]
+    # --backend auto is the filter alone on a log, and the manifest says which ran
+    assert json.loads((out / "manifest.json").read_text())["arguments"]["backend"] == "rbpf"
     from pslam.io.rosmap import read_ros_map
     from pslam.io.tum import read_tum
     rm = read_ros_map(out / "map.yaml")
