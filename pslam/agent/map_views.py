@@ -6,7 +6,7 @@ A scan changes only the fine cells inside the bounding box of the sensor and the
 in the tiles their tables do not share (:func:`tile_diff_box`: a tile index held by both grids
 cannot have been written in place, copy-on-write copies it first). :func:`coarse_window_kernel`
 rebuilds a window of the coarse observed map (the fine tri-state coarsened as
-:func:`~pslam.agent.prediction.predictor.downsample_tristate`) and of the predicted states of its
+:func:`~pslam.core.tristate.downsample_tristate`) and of the predicted states of its
 unknown cells straight from the tiles, so the arrays equal the full recomputation's. Boxes are
 ``(rows, cols)`` slices of the coarse raster, or fine ``(r0, r1, c0, c1)`` half-open bounds.
 """

@@ -6,7 +6,7 @@ pose), or a CARMEN log with its corrected poses (:mod:`pslam.eval.prediction_run
 built with the SLAM engineer's log-odds :class:`~pslam.agent.slam.occupancy_grid.OccupancyGrid` at
 ``map_resolution`` (known poses: this evaluates the predictor, not the pose estimate), turned into a
 tri-state raster and coarsened to the prediction raster
-(:func:`~pslam.agent.prediction.predictor.downsample_tristate`, ``factor`` and phase ``offset``).
+(:func:`~pslam.core.tristate.downsample_tristate`, ``factor`` and phase ``offset``).
 Every ``predict_every`` scans the predictor verifies and predicts.
 
 Metrics (:func:`score`), all on the prediction raster:
@@ -44,8 +44,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.core.geometry import GridSpec
+from pslam.core.tristate import downsample_tristate
 from pslam.eval.metrics import fraction, precision_counts, prf_masks
 from pslam.eval.prediction_runs import RunData
 from pslam.sim.options import dataclass_from

@@ -43,8 +43,8 @@ from pslam.agent.prediction.learned import (
     predict_proba,
     require_torch,
 )
-from pslam.agent.prediction.predictor import downsample_tristate
 from pslam.agent.prediction.similarity import crop_window
+from pslam.core.tristate import downsample_tristate
 from pslam.io.atomic import atomic_path, write_text_atomic
 from pslam.io.json_out import to_json
 

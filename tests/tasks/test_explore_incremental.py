@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import pslam  # noqa: F401  (registers the environments)
-from pslam.agent.prediction.predictor import downsample_tristate
+from pslam.core.tristate import downsample_tristate
 from synthetic import hall_world
 
 #: Recorded with the full recomputation every step (before the incremental bookkeeping): the office,

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import pslam  # noqa: F401  (registers the environments)
-from pslam.agent.prediction.predictor import downsample_tristate
 from pslam.agent.slam.occupancy_grid import MapStore
 from pslam.agent.slam.rbpf import RBPFConfig
+from pslam.core.tristate import downsample_tristate
 
 CORRIDOR = "PSlam/LCorridor-Explore-v0"
 

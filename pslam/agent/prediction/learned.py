@@ -16,8 +16,9 @@ same targets). Per predictor call:
    ends: outside the building, behind closed walls), softmax over the channel axis;
 4. **hypothesis**: the predictable unknown cells of the crop where ``p_occ ≥ τ_occ`` (predicted
    occupied) or ``p_free ≥ τ_free`` (predicted free), confined to the space the frontier opens into
-   as for registration (:meth:`StructurePredictor._confine`), become one hypothesis ``h_k`` in the
-   shared :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer` (its ``psi`` holds the mean
+   as for registration (:func:`~pslam.agent.prediction.confinement.confine_to_space`), become one
+   hypothesis ``h_k`` in the shared :class:`~pslam.agent.prediction.hypothesis.HypothesisLayer`
+   (its ``psi`` holds the mean
    confidence of its cells, its ``transform`` is the identity) — so verification, S2, the explorers
    and the hit-rate evaluation treat it like any other.
 
@@ -38,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pslam.agent.prediction.confinement import confine_to_space
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer
 from pslam.agent.prediction.predictor import StructurePredictor, TargetAttempt
 from pslam.agent.prediction.registration import RigidTransform
@@ -221,7 +223,7 @@ class LearnedCompleter:
             fc = fr.cells - np.array([r0, c0])
             ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
             seeds[fc[ok, 0], fc[ok, 1]] = True
-            fill = StructurePredictor._confine(fill, ref, crop_window(tri, win) == 0, seeds, cfg.wall_cells,
+            fill = confine_to_space(fill, ref, crop_window(tri, win) == 0, seeds, cfg.wall_cells,
                                                self.owner.door_cells, self.owner.barrier_window(tri, win))
         ii, jj = np.nonzero(fill)
         if len(ii) < self.owner.reg_config.min_gain:

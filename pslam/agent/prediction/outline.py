@@ -8,7 +8,7 @@ outside after 40 steps, 15 m² by the end). The prior every floor plan obeys: tw
 of wall with unknown space between them are one wall. This is the building-outline constraint of
 the P-SLAM predictor's confinement (Chang et al., IEEE T-RO 2007, predict the structure *of the
 building*): :func:`gap_barriers` returns those gaps as barrier cells, which
-:meth:`~pslam.agent.prediction.predictor.StructurePredictor._confine` treats as walls — a
+:func:`~pslam.agent.prediction.confinement.confine_to_space` treats as walls — a
 prediction stays on the side of the gap its frontier is on.
 
 Rule (cells of the prediction raster, coordinates ``x = col``, ``y = row`` as in

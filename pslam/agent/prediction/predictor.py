@@ -4,7 +4,7 @@ The prediction of P-SLAM (Chang, Lee, Lu, Hu, IEEE T-RO 2007), on a tri-state ma
 
 Input: a **tri-state int8 raster** ``[row, col]`` (``1`` occupied, ``0`` free, ``-1`` unknown; row
 0 = lowest y) and its :class:`~pslam.core.geometry.GridSpec` — independent of how a SLAM grid stores
-cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction resolution). Each
+cells (:func:`~pslam.core.tristate.downsample_tristate` brings a fine SLAM grid to the prediction resolution). Each
 :meth:`StructurePredictor.step` call
 
 0. **verifies** the live hypotheses against the map (:meth:`HypothesisLayer.verify`) and drops
@@ -22,9 +22,10 @@ cells (:func:`downsample_tristate` brings a fine SLAM grid to the prediction res
    ``C̃ = map ∘ Γ``, fills the predictable unknown cells of the window where it is known, giving
    ``h_k``; ``H_k = {H_{k-1}, h_k}``. With ``confine`` the prediction is limited to the space the
    frontier opens into: the free space (known or predicted) is cut at openings narrower than
-   ``door_m`` (erosion into space cores, :meth:`StructurePredictor._confine`), the space holding the
-   frontier is kept, with the predicted-occupied cells up to ``wall_cells`` cells from it (the walls
-   that bound it) — so a match of one room does not also paint the corridor or rooms behind the
+   ``door_m`` (erosion into space cores,
+   :func:`~pslam.agent.prediction.confinement.confine_to_space`), the space holding the frontier
+   is kept, with the predicted-occupied cells up to ``wall_cells`` cells from it (the walls that
+   bound it) — so a match of one room does not also paint the corridor or rooms behind the
    reference's doors.
    Otherwise the target gets no prediction and is retried only after ``retry_known_frac`` of its
    window has changed.
@@ -41,6 +42,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
+from pslam.agent.prediction.confinement import confine_to_space
 from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
 from pslam.agent.prediction.fit_memo import FitMemo
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
@@ -50,38 +52,6 @@ from pslam.agent.prediction.registration import RegistrationConfig, register, wi
 from pslam.agent.prediction.similarity import cell_codes, crop_window, sample_transformed
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
-
-
-def downsample_tristate(tri, factor: int, spec: GridSpec | None = None, offset: tuple[int, int] = (0, 0)):
-    """Coarsen a tri-state raster by an integer ``factor``: a coarse cell is occupied if any of its
-    fine cells is occupied, else free if any is free, else unknown.
-
-    ``offset`` = ``(row, col)`` fine cells dropped at the low edge before blocking (to choose the
-    phase of the coarse grid). Returns ``(coarse, coarse_spec)`` (``coarse_spec`` None if ``spec``
-    is None). Trailing fine cells that do not fill a block are dropped.
-    """
-    tri = check_tristate(tri, "tri")
-    f = int(factor)
-    if f < 1:
-        raise ValueError(f"factor must be an integer >= 1, got {factor!r}")
-    r0, c0 = (int(v) for v in offset)
-    if not (0 <= r0 < max(f, 1) and 0 <= c0 < max(f, 1)):
-        raise ValueError(f"offset must be in [0, factor), got {offset}")
-    a = tri[r0:, c0:]
-    H, W = a.shape[0] // f, a.shape[1] // f
-    a = a[:H * f, :W * f]
-    # per block, the max over its cells in the order unknown (-1) < free (0) < occupied (1) is
-    # exactly the rule above; f*f strided slices instead of a 4-D reduction (10x faster)
-    out = np.full((H, W), -1, np.int8)
-    for i in range(f):
-        for j in range(f):
-            np.maximum(out, a[i::f, j::f], out=out)
-    cs = None
-    if spec is not None:
-        cs = GridSpec(spec.resolution * f, spec.origin_x + c0 * spec.resolution,
-                      spec.origin_y + r0 * spec.resolution, W, H)
-    return out, cs
-
 
 PREDICTION_METHODS = ("registration", "learned", "both")
 
@@ -293,55 +263,6 @@ class StructurePredictor:
         step = d / n * min(n, f * self.window_cells)
         return self.window_at(np.round(np.asarray(fr.target, float) + step).astype(int))
 
-    @staticmethod
-    def _confine(fill, ref, known_free, seeds, wall_cells: int, door_cells: int, barrier=None) -> np.ndarray:
-        """The part of ``fill`` that belongs to the space the frontier opens into.
-
-        Passable cells = predicted free (``fill & ref == 0``) or known free. Eroding them with a
-        disk of ``door_cells`` diameter D leaves the *cores* of spaces wider than D, separated at
-        openings narrower than D (doors); every passable cell then joins the core it is reached from
-        first when all cores grow together one 8-neighbour step at a time, for ``D/2 + 1`` steps (a
-        geodesic Voronoi split: a room's corners are ``D/2`` Chebyshev steps from its core and are
-        kept, while cells beyond a door are more than ``D/2`` steps away, so a stretch of corridor
-        with no core of its own — cut by the window's edge — is not absorbed through the door).
-        The space is the core region(s) containing the frontier ``seeds``. The prediction keeps the
-        space's predicted-free cells plus the predicted-occupied cells within ``wall_cells``
-        (geodesic 8-neighbour steps) of them (its walls). ``barrier``: cells that count as walls here
-        (:func:`~pslam.agent.prediction.outline.gap_barriers`), so nothing is kept beyond them.
-        """
-        pfree = fill & (ref == 0)
-        passable = pfree | known_free
-        if barrier is not None:
-            passable = passable & ~barrier
-            pfree = pfree & ~barrier
-        passable = passable.astype(np.uint8)
-        if door_cells > 1:
-            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (door_cells, door_cells))
-            core = cv2.erode(passable, disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-            n, lab = cv2.connectedComponents(core, connectivity=4)
-            lab = lab.astype(np.uint16)
-            pb = passable.astype(bool)
-            k3 = np.ones((3, 3), np.uint8)
-            for _ in range(door_cells // 2 + 1):   # grow every core over the passable cells, D/2 + 1 steps
-                grown = cv2.dilate(lab, k3)
-                new = (lab == 0) & pb & (grown > 0)
-                if not new.any():
-                    break
-                lab[new] = grown[new]
-            hit = np.unique(lab[seeds & pb])
-            space = np.isin(lab, hit[hit > 0])
-        else:
-            n, lab = cv2.connectedComponents(passable, connectivity=4)
-            hit = np.unique(lab[seeds & passable.astype(bool)])
-            space = np.isin(lab, hit[hit > 0])
-        region = space & pfree
-        occ = fill & (ref == 1)
-        k3 = np.ones((3, 3), np.uint8)
-        grown = region
-        for _ in range(int(wall_cells)):      # geodesic dilation into the walls (a few steps)
-            grown = grown | (cv2.dilate(grown.astype(np.uint8), k3).astype(bool) & occ)
-        return grown
-
     # ------------------------------------------------------------------ main entry
     def step(self, tri, robot_xy=None, step: int = 0) -> StepResult:
         """Verify the live hypotheses, then try to predict at new targets (module docstring).
@@ -454,7 +375,7 @@ class StructurePredictor:
             ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
-            fill = self._confine(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells,
+            fill = confine_to_space(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells,
                                  self.barrier_window(tri, win))
         if config.walls_only:
             # occupied reference cells off the extracted wall lines (clutter) are not predicted

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from pslam.agent.prediction.frontier import find_frontiers, frontier_mask, predictable_unknown, select_targets
-from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor, downsample_tristate
+from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.core.geometry import GridSpec
+from pslam.core.tristate import downsample_tristate
 from synthetic import room_row, visible_cells, wall_raster
 
 RES = 0.1
