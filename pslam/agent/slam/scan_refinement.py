@@ -17,10 +17,13 @@ corridor's direction. The loop edge's information is ``H`` scaled to ``n_eff`` i
 points of ``point_sd`` m (``H / (n · point_sd^2) · n_eff``: neighbouring points on one wall are
 not independent errors, and the submap's own shape carries the filter's error) plus the isotropic
 information the edge had without refinement, so a direction the scan does not constrain keeps the
-old, loose information. ``n_eff`` = 7 is calibrated on the simulated office (seeds 0 and 1 of
-``pslam slam office --backend graph``): the loop edges' ``e^T Ω e`` against the true relative
-poses then has a median of 1.8 / 2.6, that of a χ² with 3 degrees of freedom (2.37); it was
-checked, not tuned, on generated offices 5-7 and the CARMEN logs (docs/slam.md).
+old, loose information. ``n_eff`` = 7 was calibrated on the simulated office (seeds 0 and 1 of
+``pslam slam office --backend graph``) with the loop edges anchored at their submap's first node:
+their ``e^T Ω e`` against the true relative poses then had a median of 1.8 / 2.6, that of a χ²
+with 3 degrees of freedom (2.37). With the edges anchored at the nearest submap node (the default,
+:meth:`~pslam.agent.slam.graph_backend.GraphBackend._add_loop`) the same runs give 0.83 / 0.64
+(``python benchmarks/closure_accuracy.py``): the information is about 3x conservative there; it
+was not re-tuned. Checked, not tuned, on generated offices 5-7 and the CARMEN logs (docs/slam.md).
 
 Frames: points and poses as in :mod:`pslam.agent.slam.loop_closure` (query points in the query
 node's sensor frame, submap points in the anchor's frame, the pose the query's in the anchor's
