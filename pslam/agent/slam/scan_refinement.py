@@ -120,7 +120,7 @@ class Refined:
 
     def information(self, config: RefineConfig, floor: np.ndarray) -> np.ndarray:
         """Loop-edge information: ``H`` scaled as the module docstring says, plus ``floor``, for the
-        error the pose graph uses (:meth:`~pslam.agent.slam.pose_graph.PoseGraph` edges: the
+        error the pose graph uses (:class:`~pslam.agent.slam.pose_graph.PoseGraph` edges: the
         translation error in the frame of the edge's measurement, i.e. of the query node, which
         does not change when the edge is re-anchored): ``H`` is for additive perturbations in the
         anchor's frame, so its translation block is rotated by ``-theta`` of the refined pose."""
