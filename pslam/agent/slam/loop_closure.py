@@ -137,10 +137,8 @@ def gather_surfels(rel: np.ndarray, surfels: list, voxel: float) -> tuple[np.nda
     P, N = np.concatenate(P), np.concatenate(N)
     if not len(P):
         return P, N
-    key = np.floor(P / voxel).astype(np.int64)
     quad = (np.floor(np.arctan2(N[:, 1], N[:, 0]) / (0.5 * math.pi)).astype(np.int64) + 2) % 4
-    _, idx = np.unique((key[:, 0] * 1000003 + key[:, 1]) * 4 + quad, return_index=True)
-    idx = np.sort(idx)
+    idx = voxel_first(P, voxel, quad)
     return P[idx], N[idx]
 
 
@@ -171,9 +169,18 @@ def voxel_filter(points: np.ndarray, size: float) -> np.ndarray:
     """One point per ``size`` m cell (the first), order kept."""
     if len(points) == 0:
         return points
+    return points[voxel_first(points, size)]
+
+
+def voxel_first(points: np.ndarray, size: float, sub=None) -> np.ndarray:
+    """Indices (ascending) of the first point of every ``size`` m cell, or of every (cell, ``sub``)
+    pair when ``sub`` gives each point a small non-negative class (< 4)."""
     key = np.floor(points / size).astype(np.int64)
-    _, idx = np.unique(key[:, 0] * 1000003 + key[:, 1], return_index=True)
-    return points[np.sort(idx)]
+    code = key[:, 0] * 1000003 + key[:, 1]
+    if sub is not None:
+        code = code * 4 + np.asarray(sub, np.int64)
+    _, idx = np.unique(code, return_index=True)
+    return np.sort(idx)
 
 
 @dataclass
