@@ -41,15 +41,15 @@ def register(sub) -> None:
                    help="process only the first K scans (log) or control steps (simulator)")
     p.add_argument("--resolution", type=float, default=0.05, help="map resolution in m (default: 0.05)")
     p.add_argument("--route", default=None, help="simulator: route to drive (default: tour, or the first)")
-    p.add_argument("--backend", choices=("auto", "rbpf", "graph"), default="auto",
-                   help="'rbpf' = the filter's final best particle; 'graph' = plus a loop-closing "
-                        "pose-graph back end (docs/slam.md); 'auto' (default) = graph for a simulated "
-                        "world, rbpf for a log, the better of the two on the data measured (30 particles, "
-                        "seed 0): simulated office ATE 0.012 m with graph against 0.060 m, generated offices "
-                        "5-7 0.011-0.024 against 0.035-0.063; on the logs the two are level on average "
-                        "(aligned ATE intel 0.047 against 0.051 m, freiburg-079 0.076 against 0.066) except "
-                        "the infinite corridor, which only graph closes (0.38 against 6.0 m); graph takes "
-                        "1.2-2x the time)")
+    p.add_argument("--backend", choices=("rbpf", "graph"), default="graph",
+                   help="'graph' (default) = the filter plus a loop-closing pose-graph back end "
+                        "(docs/slam.md); 'rbpf' = the filter's final best particle alone, about half "
+                        "the time. Measured (30 particles): simulated office ATE 0.012 / 0.021 / 0.050 m "
+                        "with graph against 0.060 / 0.034 / 0.051 (seeds 0-2), generated offices 5-7 "
+                        "0.011-0.024 against 0.035-0.063; on the logs over seeds 0-2 aligned ATE intel "
+                        "0.050 against 0.056 m, freiburg-079 0.071 against 0.070, edmonton 0.32 against "
+                        "0.31, belgioioso 0.15 against 0.17, and the infinite corridor, which only graph "
+                        "closes, 0.38 against 6.0 m (seed 0)")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
@@ -75,8 +75,6 @@ def run_slam(args) -> int:
     config = replace(config, grid=replace(config.grid, resolution=float(args.resolution)))
     if args.ref and not is_log(args.source):
         raise CommandError("--ref is for logs; a simulated run is scored against the true pose")
-    if args.backend == "auto":
-        args.backend = "rbpf" if is_log(args.source) else "graph"
     with output_folder(args, "slam") as run:          # --out checked before the run
         result = (_run_log if is_log(args.source) else _run_world)(args, config, tqdm)
         write_slam_outputs(run.staging, result)

@@ -22,8 +22,8 @@ def test_slam_cli_on_log(tmp_path, carmen_dir):
     m = json.loads((out / "metrics.json").read_text())
     assert m["run"]["scans"] == 40 and m["slam"]["pairs"] == 40
     assert m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]
-    # --backend auto is the filter alone on a log, and the manifest says which ran
-    assert json.loads((out / "manifest.json").read_text())["arguments"]["backend"] == "rbpf"
+    # the default back end is the pose graph, and the manifest says which ran
+    assert json.loads((out / "manifest.json").read_text())["arguments"]["backend"] == "graph"
     from pslam.io.rosmap import read_ros_map
     from pslam.io.tum import read_tum
     rm = read_ros_map(out / "map.yaml")
@@ -95,7 +95,7 @@ def test_slam_cli_sim_writes_texture(tmp_path):
     m = json.loads((out / "metrics.json").read_text())
     assert {"ate_m", "dead_reckoning_ate_m", "occupied_iou"} <= set(m["summary"])
     assert m["run"]["steps"] == 150 and 0 < m["summary"]["ate_m"] < m["summary"]["dead_reckoning_ate_m"] + 0.05
-    assert m["backend"]["nodes"] > 0                  # --backend auto: the graph back end on a world
+    assert m["backend"]["nodes"] > 0                  # the default: the graph back end
     from pslam.io.tum import read_tum
     assert len(read_tum(out / "trajectory.tum")) == 150
 
