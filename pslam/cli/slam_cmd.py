@@ -1,4 +1,4 @@
-"""``pslam slam``: RBPF SLAM on a CARMEN log or on a simulated run.
+"""``pslam slam``: RBPF SLAM (with the loop-closing back end by default) on a CARMEN log or on a simulated run.
 
     pslam slam LOG_OR_WORLD --particles N --out DIR [--ref REF.tum] [--seed S] [--max-scans K]
 
@@ -7,8 +7,9 @@ world YAML/JSON, or ``gen:N``, the generated office of generator seed N), in whi
 drives one of the world's scripted routes in the simulator and SLAM is scored against the true
 pose and the world's occupancy raster.
 
-Writes to ``DIR``: ``trajectory.tum`` (the final best particle's whole path, the SLAM estimate),
-``trajectory_online.tum`` (the best particle's pose as it was at each scan), ``odometry.tum`` (dead
+Writes to ``DIR``: ``trajectory.tum`` (the SLAM estimate: the optimised pose graph with the default
+back end, the final best particle's whole path with ``--backend rbpf``), ``trajectory_online.tum``
+(the estimate as it was at each scan), ``odometry.tum`` (dead
 reckoning), ``map.png`` (occupancy probability, white = free, black = occupied, grey = unknown),
 ``trajectory.png`` (map with the estimate in red, the reference in green), ``map.yaml`` + ``map.pgm``
 (ROS ``map_server`` trinary map), ``texture.png`` where the lidar gives colour (simulator), and
@@ -27,7 +28,8 @@ from pslam.io.json_out import to_json
 
 def register(sub) -> None:
     p = sub.add_parser("slam", help="RBPF SLAM on a CARMEN log or a simulated run",
-                       description="RBPF occupancy-grid SLAM (GMapping-style improved proposal) on a "
+                       description="RBPF occupancy-grid SLAM (GMapping-style improved proposal) with a "
+                                   "loop-closing pose-graph back end (--backend graph, the default) on a "
                                    "CARMEN laser log or on a simulated drive through a world.")
     p.add_argument("source", metavar="LOG_OR_WORLD",
                    help="CARMEN log (.log / .log.gz) or a world (built-in name, YAML/JSON file, "
