@@ -26,24 +26,18 @@ import numpy as np
 
 
 def edge_errors(r):
-    """Per loop edge: ``(|dxy| m, |dtheta| rad, chi2)`` against the truth."""
-    from pslam.agent.slam.pose_graph import LOOP
-    from pslam.core.geometry import relative_pose, wrap_angle
+    """Per loop edge: ``(|dxy| m, |dtheta| rad, chi2)`` of its measurement against the true poses,
+    the error as the pose graph measures it (:meth:`PoseGraph._errors`)."""
+    from pslam.agent.slam.pose_graph import LOOP, PoseGraph
 
     gb = r.slam.backend
     ii, jj, Z, Om, kind = gb.graph._arrays()
-    ks = np.asarray(gb._key_scan)
+    loop = kind == LOOP
     c = gb.config
     floor = np.diag([c.loop_sd_xy ** -2, c.loop_sd_xy ** -2, c.loop_sd_theta ** -2])
-    out = []
-    for e in np.nonzero(kind == LOOP)[0]:
-        zt = relative_pose(r.truth[ks[ii[e]]], r.truth[ks[jj[e]]])
-        d = Z[e] - zt
-        d[2] = wrap_angle(d[2])
-        cz, sz = math.cos(Z[e][2]), math.sin(Z[e][2])
-        dq = np.array([cz * d[0] + sz * d[1], -sz * d[0] + cz * d[1], d[2]])     # the graph's error frame
-        out.append((math.hypot(d[0], d[1]), abs(d[2]), float(dq @ (Om[e] - floor) @ dq)))
-    return np.array(out).reshape(-1, 3)
+    e, _, _ = PoseGraph._errors(r.truth[np.asarray(gb._key_scan)], ii[loop], jj[loop], Z[loop], False)
+    chi2 = np.einsum("ei,eij,ej->e", e, Om[loop] - floor, e)
+    return np.stack([np.hypot(e[:, 0], e[:, 1]), np.abs(e[:, 2]), chi2], 1)
 
 
 def true_pose_errors(r):
@@ -63,9 +57,7 @@ def true_pose_errors(r):
         i, j = int(ii[e]), int(jj[e])
         sm0 = next(s for s in gb.submaps if s.first <= i <= s.last)
         sm = build_submap(sm0.first, sm0.last, T, gb.points, cc, gb.surfels)
-        first = j
-        while first > 0 and j - first < c.query_nodes and gb.travel[j] - gb.travel[first - 1] <= c.query_travel:
-            first -= 1
+        first = gb.query_first(j)
         rel = relative_pose(T[j], T[first:j + 1])
         q = voxel_filter(np.concatenate([transform(rel[k - first], gb.points[k]) for k in range(first, j + 1)]),
                          c.query_voxel)

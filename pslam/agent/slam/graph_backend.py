@@ -225,13 +225,19 @@ class GraphBackend:
     def _surfels(self) -> list | None:
         return self.surfels if self.config.refine else None
 
-    def _query(self, k: int) -> tuple[np.ndarray, tuple | None]:
-        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame, and (with
-        ``refine``) the same nodes' surfels ``(points, normals)``."""
+    def query_first(self, k: int) -> int:
+        """The first node of node ``k``'s query: the last ``query_travel`` m, at most ``query_nodes``."""
         c = self.config
         first = k
         while first > 0 and k - first < c.query_nodes and self.travel[k] - self.travel[first - 1] <= c.query_travel:
             first -= 1
+        return first
+
+    def _query(self, k: int) -> tuple[np.ndarray, tuple | None]:
+        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame, and (with
+        ``refine``) the same nodes' surfels ``(points, normals)``."""
+        c = self.config
+        first = self.query_first(k)
         P = self.graph.poses
         rel = relative_pose(P[k], P[first:k + 1])
         pts = np.concatenate([transform(rel[i - first], self.points[i]) for i in range(first, k + 1)])
