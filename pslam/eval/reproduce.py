@@ -31,11 +31,14 @@ EXPERIMENTS = {
     "office": {"env": "PSlam/Office-Explore-v0", "explorer": "prediction-aware", "route": None,
                "config": {"coverage_goal": 1.0, "predictor": {"chain": True, "outline_gap_m": 3.0}}},
     # the whole route is driven: no termination at the coverage goal
-    # the predictor's own defaults: with the exploration envs' wall-end fallback it continues the
-    # corridor through the unseen wall behind the start and beyond the outer wall (first-prediction hit rate
-    # 0.81, the one resolved hypothesis retired), without it it predicts nothing on this route
+    # without the exploration envs' wall-end fallback (with it, registration continues the corridor
+    # through the unseen wall behind the start and beyond the outer wall: first-prediction hit rate
+    # 0.81, the one resolved hypothesis retired); with corridor continuation, 6 m beyond the mouth
+    # (registration alone predicts nothing on this route: leg 2 has no second copy in the map;
+    # continued, leg 2 is predicted before the corner, python benchmarks/l_corridor_leg2.py)
     "l-corridor": {"env": "PSlam/LCorridor-Explore-v0", "explorer": "route", "route": "A_to_C",
-                   "config": {"coverage_goal": 1.0, "predictor": {"ends_fallback": False}}},
+                   "config": {"coverage_goal": 1.0,
+                              "predictor": {"ends_fallback": False, "corridor": {"length_m": 6.0}}}},
 }
 
 

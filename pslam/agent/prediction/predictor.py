@@ -43,12 +43,13 @@ import cv2
 import numpy as np
 
 from pslam.agent.prediction.confinement import confine_to_space
+from pslam.agent.prediction.corridor import CorridorConfig, continue_corridor
 from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
 from pslam.agent.prediction.fit_memo import FitMemo
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.outline import gap_barriers
-from pslam.agent.prediction.registration import RegistrationConfig, register, window_centre
+from pslam.agent.prediction.registration import RegistrationConfig, RigidTransform, register, window_centre
 from pslam.agent.prediction.similarity import cell_codes, crop_window, sample_transformed
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
@@ -128,6 +129,7 @@ class PredictorConfig:
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
+    corridor: CorridorConfig = field(default_factory=CorridorConfig)
 
     def __post_init__(self):
         for name in ("window_m", "min_frontier_m", "min_unknown_m2", "min_gain_m2"):
@@ -308,6 +310,8 @@ class StructurePredictor:
                 self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
+            if h is None and config.corridor.length_m > 0:
+                h = self._continue_corridor(obs, fr, win, pred_unknown, step, att)
             att.step = int(step)
             attempts.append(att)
             if h is None:
@@ -398,6 +402,22 @@ class StructurePredictor:
         reason = "accepted" if hyp is not None else "too few cells after confinement"
         return TargetAttempt(fr.target, win, res.psi, hyp is not None, None if hyp is None else hyp.id,
                              reason, t2 - t0, res.n_candidates, predictable=pw), hyp
+
+    def _continue_corridor(self, obs, fr: Frontier, win, pred_unknown, step, att: TargetAttempt):
+        """A target registration left without a prediction: continue the corridor whose mouth it
+        is (:mod:`pslam.agent.prediction.corridor`; Ψ 0: nothing was registered). Updates ``att``."""
+        t0 = time.perf_counter()
+        got = continue_corridor(obs, fr.cells, self.features.lines, pred_unknown, self.config.corridor,
+                                self.spec.resolution)
+        h = None
+        if got is not None and len(got[0]) >= self.reg_config.min_gain:
+            r0, c0, hh, ww = win
+            h = self.layer.add(obs, got[0], got[1], got[2], 0.0, RigidTransform(0.0, 0.0, 0.0), win,
+                               (c0 + ww / 2.0, r0 + hh / 2.0), step, target=fr.target, frontier_cells=fr.size)
+        if h is not None:
+            att.accepted, att.hypothesis, att.reason = True, h.id, "corridor continued"
+        self.timing["corridor"] = self.timing.get("corridor", 0.0) + time.perf_counter() - t0
+        return h
 
     # ------------------------------------------------------------------ views
     def view(self, tri) -> np.ndarray:
