@@ -21,8 +21,8 @@ recesses is one chain) at least ``min_wall_m`` long:
 3. **corridor**: the cells whose centres lie at ``E + t d + o n`` with ``t`` from the frontier's
    nearest point (``min (F - E)·d``) to ``length_m`` beyond its farthest (the mouth): free where
    ``0.5 < o < w - 0.5``, and, with ``walls``, occupied where ``o`` is within half a cell of 0 or
-   ``w``; only predictable unknown cells, and cut at the first ``t > 0`` where the interior holds an observed occupied cell (a wall
-   across ends the corridor). The longest guide wall wins.
+   ``w``; only predictable unknown cells, and cut at the first ``t > 0`` where the interior holds
+   an observed occupied cell (a wall across ends the corridor). The longest guide wall wins.
 
 Hypotheses from here carry Ψ = 0 (nothing was registered; explorers that trust hypotheses by Ψ do
 not trust these). Measured (``python benchmarks/l_corridor_leg2.py``; ``pslam eval hitrate``) in
