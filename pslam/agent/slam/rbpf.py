@@ -61,6 +61,7 @@ from pslam.agent.slam.motion_model import (
     sample_motion,
 )
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
+from pslam.agent.slam.proposal import draw_around, perturb
 from pslam.agent.slam.resampling import RESAMPLERS, effective_sample_size, normalize_log_weights
 from pslam.agent.slam.scan_matching import MatcherConfig, ScanMatcher
 from pslam.agent.slam.texture import TextureMap
@@ -364,7 +365,7 @@ class RBPF:
         if self.heading_bias != 0.0 and self._update_ts is not None:
             rel = (rel[0], rel[1], float(wrap_angle(rel[2] - self.heading_bias * (ts - self._update_ts))))
         noisy = sample_motion(np.zeros((n, 3)), (0.0, 0.0, 0.0), rel, self.config.motion, self.rng)
-        sampled = _perturb(pred, noisy, np.array(rel))
+        sampled = perturb(pred, noisy, np.array(rel))
         if extra_xy_sd > 0:
             sampled[:, :2] += extra_xy_sd * self.rng.standard_normal((n, 2))
         return pred, rel, sampled
@@ -400,7 +401,7 @@ class RBPF:
                 mposes[i] = m.pose
                 hess[i] = m.hessian
         if matched.any():
-            new[matched] = self._draw_around(mposes[matched], hess[matched], z[matched])
+            new[matched] = draw_around(mposes[matched], hess[matched], z[matched], config.proposal_noise_scale)
         self.poses = new
         return fractions
 
@@ -451,29 +452,6 @@ class RBPF:
             return neff, True
         return neff, False
 
-    def _draw_around(self, poses: np.ndarray, hessians: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """Draws from N(match, scale^2 H^-1), the Gaussian approximation of the improved proposal
-        (batched over particles; a draw never moves further than a few cells from its match)."""
-        k = self.config.proposal_noise_scale
-        if k <= 0:
-            return poses.copy()
-        H = hessians + 1e-9 * np.eye(3)
-        try:
-            L = np.linalg.cholesky(np.linalg.inv(H))
-        except np.linalg.LinAlgError:
-            L = np.zeros_like(H)
-            for i in range(len(H)):
-                try:
-                    L[i] = np.linalg.cholesky(np.linalg.inv(H[i]))
-                except np.linalg.LinAlgError:
-                    pass
-        d = k * np.einsum("nij,nj->ni", L, z)
-        d[:, :2] = np.clip(d[:, :2], -0.1, 0.1)
-        d[:, 2] = np.clip(d[:, 2], -0.03, 0.03)
-        out = poses + d
-        out[:, 2] = wrap_angle(out[:, 2])
-        return out
-
     def _resample(self, w: np.ndarray) -> None:
         idx = RESAMPLERS[self.config.resampler](w, self.rng, self.n)
         old = self.grids
@@ -485,18 +463,3 @@ class RBPF:
         self.log_w = np.zeros(self.n)
         self.parents = np.asarray(idx)
         self.n_resamples += 1
-
-
-def _perturb(pred: np.ndarray, noisy: np.ndarray, clean: np.ndarray) -> np.ndarray:
-    """Apply to ``pred`` the difference between noisy and clean relative increments."""
-    # error of each noisy increment relative to the clean one, in the clean end frame
-    c, s = math.cos(clean[2]), math.sin(clean[2])
-    ex, ey = noisy[:, 0] - clean[0], noisy[:, 1] - clean[1]
-    lx, ly = c * ex + s * ey, -s * ex + c * ey
-    eth = wrap_angle(noisy[:, 2] - clean[2])
-    out = pred.copy()
-    cp, sp = np.cos(pred[:, 2]), np.sin(pred[:, 2])
-    out[:, 0] += cp * lx - sp * ly
-    out[:, 1] += sp * lx + cp * ly
-    out[:, 2] = wrap_angle(pred[:, 2] + eth)
-    return out
