@@ -36,6 +36,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+from scipy.spatial import cKDTree
 
 from pslam.agent.prediction.features import Lines
 
@@ -64,79 +66,124 @@ class CorridorConfig:
             raise ValueError("CorridorConfig.min_wall_m and near_m must be > 0")
 
 
-def _state(tri, x, y) -> int:
-    """Tri-state at cell coordinates ``(x, y)`` (unknown outside the raster)."""
-    i, j = int(math.floor(y + 0.5)), int(math.floor(x + 0.5))
-    H, W = tri.shape
-    return int(tri[i, j]) if 0 <= i < H and 0 <= j < W else -1
+@njit(cache=True)
+def _chain_ids(ang, p0, p1, angle_tol, offset_tol):
+    """Chain index of each segment (segments sorted longest first): greedy, each chain seeded by the
+    longest segment left and taking every segment left within ``angle_tol`` of its direction with
+    both end points within ``offset_tol`` of its line."""
+    L = ang.shape[0]
+    ids = np.full(L, -1, np.int64)
+    n_chains = 0
+    for k in range(L):
+        if ids[k] >= 0:
+            continue
+        ids[k] = n_chains
+        c, s = math.cos(ang[k]), math.sin(ang[k])
+        mx, my = 0.5 * (p0[k, 0] + p1[k, 0]), 0.5 * (p0[k, 1] + p1[k, 1])
+        for j in range(k + 1, L):
+            if ids[j] >= 0:
+                continue
+            da = abs((ang[j] - ang[k] + np.pi / 2) % np.pi - np.pi / 2)
+            if (da <= angle_tol and abs(-(p0[j, 0] - mx) * s + (p0[j, 1] - my) * c) <= offset_tol
+                    and abs(-(p1[j, 0] - mx) * s + (p1[j, 1] - my) * c) <= offset_tol):
+                ids[j] = n_chains
+        n_chains += 1
+    return ids
 
 
 def wall_chains(lines: Lines, angle_tol: float = math.radians(3.0), offset_tol: float = 1.5):
     """Collinear wall segments joined into chains (a wall broken by doors or recesses):
     ``[(point, direction, s_min, s_max, length)]``, ``point + s·direction`` spanning the chain
-    (cell coordinates), ``length`` the summed segment lengths. Greedy, longest segment first."""
+    (cell coordinates, ``point`` the midpoint of its longest segment), ``length`` the summed
+    segment lengths. Greedy, longest segment first (:func:`_chain_ids`)."""
+    if len(lines) == 0:
+        return []
     order = np.argsort(-lines.length, kind="stable")
-    used = np.zeros(len(lines), bool)
-    out = []
-    for k in order:                               # loop over segments (tens), not cells
-        if used[k]:
-            continue
-        d = np.array([math.cos(lines.angle[k]), math.sin(lines.angle[k])])
-        n = np.array([-d[1], d[0]])
-        m = 0.5 * (lines.p0[k] + lines.p1[k])
-        dang = np.abs((lines.angle - lines.angle[k] + np.pi / 2) % np.pi - np.pi / 2)
-        off0 = np.abs((lines.p0 - m) @ n)
-        off1 = np.abs((lines.p1 - m) @ n)
-        grp = ~used & (dang <= angle_tol) & (off0 <= offset_tol) & (off1 <= offset_tol)
-        used |= grp
-        s = np.concatenate([(lines.p0[grp] - m) @ d, (lines.p1[grp] - m) @ d])
-        out.append((m, d, float(s.min()), float(s.max()), float(lines.length[grp].sum())))
-    return out
+    ang = np.ascontiguousarray(lines.angle[order], np.float64)
+    p0 = np.ascontiguousarray(lines.p0[order], np.float64)
+    p1 = np.ascontiguousarray(lines.p1[order], np.float64)
+    ln = lines.length[order]
+    ids = _chain_ids(ang, p0, p1, float(angle_tol), float(offset_tol))
+    seed = np.unique(ids, return_index=True)[1]             # each chain's longest segment
+    d = np.stack([np.cos(ang[seed]), np.sin(ang[seed])], 1)
+    m = 0.5 * (p0[seed] + p1[seed])
+    s0 = ((p0 - m[ids]) * d[ids]).sum(1)
+    s1 = ((p1 - m[ids]) * d[ids]).sum(1)
+    lo, hi = np.minimum(s0, s1), np.maximum(s0, s1)
+    n = len(seed)
+    s_min = np.full(n, np.inf)
+    s_max = np.full(n, -np.inf)
+    np.minimum.at(s_min, ids, lo)
+    np.maximum.at(s_max, ids, hi)
+    total = np.bincount(ids, weights=ln, minlength=n)
+    return [(m[c], d[c], float(s_min[c]), float(s_max[c]), float(total[c])) for c in range(n)]
 
 
-def continue_corridor(tri: np.ndarray, frontier_cells: np.ndarray, lines: Lines, predictable: np.ndarray,
+def _any_unknown(tri, E, d, t) -> bool:
+    """Whether a cell at ``E + t d`` (cell coordinates, ``t`` an array) is unknown or off the raster."""
+    H, W = tri.shape
+    i = np.floor(E[1] + t * d[1] + 0.5).astype(np.int64)
+    j = np.floor(E[0] + t * d[0] + 0.5).astype(np.int64)
+    inside = (i >= 0) & (i < H) & (j >= 0) & (j < W)
+    return bool((~inside).any() or (tri[i[inside], j[inside]] < 0).any())
+
+
+def continue_corridor(tri: np.ndarray, frontier_cells: np.ndarray, chains: list, predictable: np.ndarray,
                       config: CorridorConfig, resolution: float):
     """``(rows, cols, states)`` of the continued corridor at a frontier (module docstring), or None.
 
-    ``tri``: the tri-state map (int8); ``frontier_cells``: ``(n, 2)`` row/col; ``predictable``:
-    bool raster of the unknown cells a hypothesis may fill; ``resolution``: m per cell."""
-    if config.length_m <= 0 or len(lines) == 0 or len(frontier_cells) == 0:
+    ``tri``: the tri-state map (int8); ``frontier_cells``: ``(n, 2)`` row/col; ``chains``: the map's
+    :func:`wall_chains`; ``predictable``: bool raster of the unknown cells a hypothesis may fill;
+    ``resolution``: m per cell."""
+    if config.length_m <= 0 or not chains or len(frontier_cells) == 0:
         return None
     cell = 1.0 / resolution
     near = max(1.0, config.near_m * cell)
     F = np.asarray(frontier_cells, np.float64)[:, ::-1]          # (x, y) = (col, row)
-    chains = [c for c in wall_chains(lines) if c[4] >= config.min_wall_m * cell]
-    ends = np.array([c[0] + s * c[1] for c in chains for s in (c[2], c[3])]).reshape(-1, 2)
-    # wall ends at the frontier: the candidate jambs across the mouth
-    jambs = ends[[np.min(np.hypot(*(F - e).T)) <= near for e in ends]] if len(ends) else ends
+    chains = [c for c in chains if c[4] >= config.min_wall_m * cell]
+    if not chains:
+        return None
+    # every chain end (both ends of each chain): E, the direction d out of it, the chain's extent
+    m = np.array([c[0] for c in chains])
+    d0 = np.array([c[1] for c in chains])
+    s_lo = np.array([c[2] for c in chains])
+    s_hi = np.array([c[3] for c in chains])
+    E = np.concatenate([m + s_hi[:, None] * d0, m + s_lo[:, None] * d0])
+    D = np.concatenate([d0, -d0])
+    extent = np.tile(s_hi - s_lo, 2)
+    length = np.tile([c[4] for c in chains], 2)
     reach = 2.0 * config.max_width_m * cell
+    tree = cKDTree(F)
+    # wall ends at the frontier: the candidate jambs across the mouth
+    jambs = E[np.isfinite(tree.query(E, distance_upper_bound=near)[0])]
+    if not len(jambs):
+        return None
+    # cheap prefilter: the frontier's box within ``near`` of the box of the wall and its continuation
+    a_pt, b_pt = E - (extent[:, None] + near) * D, E + reach * D
+    lo, hi = np.minimum(a_pt, b_pt) - near, np.maximum(a_pt, b_pt) + near
+    fl, fh = F.min(0), F.max(0)
+    cand = np.nonzero((lo <= fh).all(1) & (hi >= fl).all(1))[0]
     best = None
-    for m, d0, s_min, s_max, length in chains:                  # loop over walls
-        for sign, s_end in ((1.0, s_max), (-1.0, s_min)):
-            d = sign * d0
-            n = np.array([-d[1], d[0]])
-            E = m + s_end * d0
-            along = (F - E) @ d
-            across = (F - E) @ n
-            # the frontier touches the wall's line, along it or up to ``reach`` beyond its end
-            on_wall = (np.abs(across) <= near) & (along <= reach) & (along >= (s_min - s_end) * sign - near)
-            if not on_wall.any():
-                continue
-            # the wall runs into unknown space: its line meets an unknown cell within ``reach``
-            # beyond its end (doors, recesses and wall pieces too short for a line on the way)
-            if all(_state(tri, *(E + t * d)) >= 0 for t in np.arange(1.0, reach, 1.0)):
-                continue
-            side = 1.0 if (across > near).sum() >= (across < -near).sum() else -1.0
-            # the opposite jamb: the nearest wall end at the frontier across the mouth
-            if not len(jambs):
-                continue
-            off = (jambs - E) @ n * side
-            ok = (off >= config.min_width_m * cell) & (off <= config.max_width_m * cell)
-            if not ok.any():
-                continue
-            width = float(off[ok].min())
-            if best is None or length > best[0]:
-                best = (length, E, d, side * n, width, float(along.min()), float(along.max()))
+    for k in cand[np.argsort(-length[cand], kind="stable")]:   # longest wall first
+        Ek, dk = E[k], D[k]
+        nk = np.array([-dk[1], dk[0]])
+        along = (F - Ek) @ dk
+        across = (F - Ek) @ nk
+        # the frontier touches the wall's line, along it or up to ``reach`` beyond its end
+        if not ((np.abs(across) <= near) & (along <= reach) & (along >= -extent[k] - near)).any():
+            continue
+        # the wall runs into unknown space: its line meets an unknown cell within ``reach``
+        # beyond its end (doors, recesses and wall pieces too short for a line on the way)
+        if not _any_unknown(tri, Ek, dk, np.arange(1.0, reach, 1.0)):
+            continue
+        side = 1.0 if (across > near).sum() >= (across < -near).sum() else -1.0
+        # the opposite jamb: the nearest wall end at the frontier across the mouth
+        off = (jambs - Ek) @ nk * side
+        ok = (off >= config.min_width_m * cell) & (off <= config.max_width_m * cell)
+        if not ok.any():
+            continue
+        best = (length[k], Ek, dk, side * nk, float(off[ok].min()), float(along.min()), float(along.max()))
+        break
     if best is None:
         return None
     _, E, d, n, width, t0, t1 = best
@@ -149,8 +196,8 @@ def continue_corridor(tri: np.ndarray, frontier_cells: np.ndarray, lines: Lines,
     rc = np.stack([np.floor(E[1] + tt * d[1] + oo * n[1] + 0.5), np.floor(E[0] + tt * d[0] + oo * n[0] + 0.5)],
                   -1).reshape(-1, 2).astype(np.int64)
     rc = rc[(rc[:, 0] >= 0) & (rc[:, 0] < H) & (rc[:, 1] >= 0) & (rc[:, 1] < W)]
-    rc = np.unique(rc, axis=0)
-    rows, cols = rc[:, 0], rc[:, 1]
+    flat = np.unique(rc[:, 0] * W + rc[:, 1])
+    rows, cols = flat // W, flat % W
     rel = np.stack([cols, rows], 1) - E
     ct, co = rel @ d, rel @ n
     wall = (np.abs(co) <= 0.5) | (np.abs(co - width) <= 0.5)

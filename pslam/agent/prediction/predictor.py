@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 
 from pslam.agent.prediction.confinement import confine_to_space
-from pslam.agent.prediction.corridor import CorridorConfig, continue_corridor
+from pslam.agent.prediction.corridor import CorridorConfig, continue_corridor, wall_chains
 from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
 from pslam.agent.prediction.fit_memo import FitMemo
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
@@ -202,6 +202,7 @@ class StructurePredictor:
         self._fit_memo = FitMemo()               # wall fits of the previous extraction (exact reuse)
         self._walls = self._codes = None        # per call: the wall mask, cell_codes of the map
         self._barrier = None                    # per call: the outline's gap barriers
+        self._chains = None                     # per call: the wall chains of corridor continuation
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -331,6 +332,7 @@ class StructurePredictor:
             # earlier calls predicted beyond it goes
             self.pruned_cells += self.layer.prune_beyond(obs, self.barrier(tri), config.wall_cells)
         self.features = None
+        self._chains = None
         self._walls = None
         self._codes = None
         self._barrier = None
@@ -407,7 +409,9 @@ class StructurePredictor:
         """A target registration left without a prediction: continue the corridor whose mouth it
         is (:mod:`pslam.agent.prediction.corridor`; Ψ 0: nothing was registered). Updates ``att``."""
         t0 = time.perf_counter()
-        got = continue_corridor(obs, fr.cells, self.features.lines, pred_unknown, self.config.corridor,
+        if self._chains is None:
+            self._chains = wall_chains(self.features.lines)
+        got = continue_corridor(obs, fr.cells, self._chains, pred_unknown, self.config.corridor,
                                 self.spec.resolution)
         h = None
         if got is not None and len(got[0]) >= self.reg_config.min_gain:

@@ -29,18 +29,20 @@ def mouth(tri):
     return fr[0], pu
 
 
+def cont(tri, fr, pu, **config):
+    return continue_corridor(tri, fr.cells, wall_chains(extract_lines(tri == 1)), pu, CorridorConfig(**config), RES)
+
+
 def test_the_corridor_goes_on_between_its_walls_for_the_configured_length():
     tri = corridor_seen_to()
     fr, pu = mouth(tri)
-    rows, cols, states = continue_corridor(tri, fr.cells, extract_lines(tri == 1), pu,
-                                           CorridorConfig(length_m=4.0), RES)
+    rows, cols, states = cont(tri, fr, pu, length_m=4.0)
     assert (states == 0).all()                                # floor only by default
     assert rows.min() >= 11 and rows.max() <= 29              # between the walls, nothing across them
     assert cols.min() == 61 and 99 <= cols.max() <= 101       # 4 m beyond the mouth
     assert (tri[rows, cols] == -1).all()
     # with walls: the two walls go on too, on the walls' rows
-    rows, cols, states = continue_corridor(tri, fr.cells, extract_lines(tri == 1), pu,
-                                           CorridorConfig(length_m=4.0, walls=True), RES)
+    rows, cols, states = cont(tri, fr, pu, length_m=4.0, walls=True)
     assert set(rows[states == 1].tolist()) == {10, 30}
 
 
@@ -48,7 +50,7 @@ def test_an_observed_wall_across_ends_the_corridor_and_open_space_is_not_a_corri
     tri = corridor_seen_to()
     tri[11:30, 80] = 1                                        # an end wall seen 2 m ahead
     fr, pu = mouth(tri)
-    _, cols, _ = continue_corridor(tri, fr.cells, extract_lines(tri == 1), pu, CorridorConfig(length_m=4.0), RES)
+    _, cols, _ = cont(tri, fr, pu, length_m=4.0)
     assert cols.max() < 80
     # a frontier too wide for a corridor (a hall 5 m across): nothing
     hall = np.full((90, 130), -1, np.int8)
@@ -56,10 +58,11 @@ def test_an_observed_wall_across_ends_the_corridor_and_open_space_is_not_a_corri
     hall[10, 5:61] = 1
     hall[61, 5:61] = 1
     fr, pu = mouth(hall)
-    assert continue_corridor(hall, fr.cells, extract_lines(hall == 1), pu, CorridorConfig(length_m=4.0), RES) is None
+    assert cont(hall, fr, pu, length_m=4.0) is None
     # off by default
-    fr, pu = mouth(corridor_seen_to())
-    assert continue_corridor(tri, fr.cells, extract_lines(tri == 1), pu, CorridorConfig(), RES) is None
+    tri = corridor_seen_to()
+    fr, pu = mouth(tri)
+    assert cont(tri, fr, pu) is None
 
 
 def test_collinear_pieces_of_a_wall_make_one_chain():
