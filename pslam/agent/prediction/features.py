@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+from numba import njit
 
 from pslam.agent.prediction.fit_memo import cached
 from pslam.core.geometry import GridSpec, wrap_angle
@@ -194,8 +195,10 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
 
     ys, xs = np.nonzero(occ)
     pts = np.stack([xs, ys], -1).astype(np.float64)
+    px, py = xs.astype(np.float64), ys.astype(np.float64)
     tol_a = math.radians(p.merge_angle_deg)
     assigned = np.zeros(len(ang), bool)
+    left = np.arange(len(ang))           # the pieces not in a group yet
     out_p0, out_p1, out_sup = [], [], []
     covered = np.zeros(len(pts), bool)   # cells already explained by an accepted segment
     for i in range(len(ang)):            # loop over Hough pieces (tens to hundreds), not cells
@@ -204,21 +207,23 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
         di = np.array([math.cos(ang[i]), math.sin(ang[i])])
         ni = np.array([-di[1], di[0]])
         rho = ni @ mid[i]
-        dang = np.abs(((ang - ang[i]) + np.pi / 2) % np.pi - np.pi / 2)
-        off0 = np.abs(a0 @ ni - rho)
-        off1 = np.abs(a1 @ ni - rho)
-        grp = (~assigned) & (dang <= tol_a) & (off0 <= p.merge_offset + 1.0) & (off1 <= p.merge_offset + 1.0)
-        assigned |= grp
-        # cells of this wall band
-        band = np.abs(pts @ ni - rho) <= p.merge_offset
-        q = pts[band]
+        # the group: unassigned pieces of the same direction and offset (tested on those only)
+        dang = np.abs(((ang[left] - ang[i]) + np.pi / 2) % np.pi - np.pi / 2)
+        off0 = np.abs(a0[left] @ ni - rho)
+        off1 = np.abs(a1[left] @ ni - rho)
+        grp = (dang <= tol_a) & (off0 <= p.merge_offset + 1.0) & (off1 <= p.merge_offset + 1.0)
+        assigned[left[grp]] = True
+        left = left[~grp]
+        # cells of this wall band (candidates from the kernel, the band test itself in numpy)
+        qc = pts[_near_line(px, py, ni[0], ni[1], rho, p.merge_offset)]
+        q = qc[np.abs(qc @ ni - rho) <= p.merge_offset]
         if len(q) < p.min_length:
             continue
         m, dd = cached(memo, "band", (q,), _pca_line, q)
         nn = np.array([-dd[1], dd[0]])
         # re-select the band around the refitted line, then split at gaps
-        off = (pts - m) @ nn
-        idx = np.nonzero(np.abs(off) <= p.merge_offset)[0]
+        idx = _near_line(px, py, nn[0], nn[1], float(m @ nn), p.merge_offset)
+        idx = idx[np.abs((pts[idx] - m) @ nn) <= p.merge_offset]
         q = pts[idx]
         o, runs = cached(memo, "runs", (m, dd, q), _split_runs, q, m, dd, p)
         idx = idx[o]
@@ -243,6 +248,21 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
     d = p1 - p0
     ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
     return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
+
+
+@njit(cache=True)
+def _near_line(px, py, n0, n1, c, tol):
+    """Indices (ascending) of the points ``(px, py)`` within ``tol`` of the line ``x n0 + y n1 = c``,
+    plus a margin far above rounding: a superset of the cells numpy's band test keeps, which then
+    runs on these only (row by row the same floating-point result as on all cells)."""
+    out = np.empty(px.shape[0], np.int64)
+    k = 0
+    t = tol + 1e-6
+    for i in range(px.shape[0]):
+        if abs(px[i] * n0 + py[i] * n1 - c) <= t:
+            out[k] = i
+            k += 1
+    return out[:k]
 
 
 def _split_runs(q: np.ndarray, m: np.ndarray, d: np.ndarray, p: FeatureParams):
