@@ -96,7 +96,7 @@ def predictor_overrides(items: list[str]) -> dict:
     """``["chain=true", "max_targets=6", "registration.min_overlap=40"]`` → ``{"chain": True,
     "max_targets": 6, "registration": {"min_overlap": 40}}``, checked against
     :class:`~pslam.agent.prediction.predictor.PredictorConfig` (``SECTION.KEY`` sets a scalar of
-    one of its sub-configs: features, registration, verification)."""
+    one of its sub-configs: features, registration, verification, corridor)."""
     import dataclasses
 
     from pslam.agent.prediction.predictor import PredictorConfig

@@ -100,7 +100,11 @@ class PredictorConfig:
     in the exploration envs, it made exploring longer: ``pslam evaluate --worlds gen:0-19`` with 3 m
     gave travel to 85 % correct coverage 36.7 / 43.3 / 36.8 m (policy / nearest frontier /
     prediction-aware) against 32.8 / 42.2 / 35.2 m without, although with known poses it raises the
-    generated offices' occupied precision 87.6 → 88.0 % (``pslam eval hitrate``).
+    generated offices' occupied precision 87.6 → 88.0 % (``pslam eval hitrate``). ``corridor``:
+    corridor continuation where registration left a target without a prediction
+    (:mod:`pslam.agent.prediction.corridor`; ``length_m`` 0 = off, the default; 6 m in ``pslam
+    reproduce l-corridor``): off because it lowers the generated offices' occupied precision to
+    86.8 % (docs/learned_predictor.md).
     """
 
     window_m: float = 6.0
