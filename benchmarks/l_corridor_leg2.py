@@ -11,9 +11,10 @@ registration alone). It stops at the first scan the robot is past x = 18 m (leg 
 corner square) and reports, for leg 2's floor (the true free cells of x in [18, 20] m, y in [2, 15] m):
 the share predicted by then (cells that held a prediction before they were observed, or still do),
 the share of those predictions that is right, the predicted cells outside leg 2 (anywhere else in
-the map) and the hypotheses made / retired. The issue's target: >= 50 % of leg 2's floor predicted,
->= 90 % of it right. ``--png``: the map at the corner for the last length (observed black / white,
-predicted floor light blue, predicted wall dark blue).
+the map) and the hypotheses made / retired (:func:`pslam.eval.second_leg.second_leg_at_corner`).
+The issue's target: >= 50 % of leg 2's floor predicted, >= 90 % of it right. ``--png``: the map
+at the corner for the last length (observed black / white, predicted floor light blue, predicted
+wall dark blue).
 """
 from __future__ import annotations
 
