@@ -7,9 +7,13 @@ a frontier explorer on the agent's map (its planning time is reported apart: it 
 the env) or are uniformly random.
 
     taskset -c 1 python benchmarks/bench_oracle.py [--steps 1500] [--rbpf-steps 200] [--particles 30]
-        [--policy frontier|random] [--seed 0] [--predict-every 10]
+        [--policy frontier|random] [--seed 0] [--predict-every 10] [--warmup 300]
 
 Rows: oracle, oracle without the predictor, rbpf. One core (pslam's numba kernels use no threads).
+Each row first runs an untimed ``--warmup`` episode (seed + 1): on a cold numba cache (the first
+run after an install or a code change) the first predictor calls' compilation otherwise counted
+~1.7 ms a call over a 1,500-step run (frontiers 2.58 instead of 0.9 ms a call), which a training
+run of hours does not see.
 """
 from __future__ import annotations
 
@@ -71,6 +75,9 @@ def main():
     ap.add_argument("--policy", choices=("frontier", "random"), default="frontier")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--predict-every", type=int, default=10, help="steps between predictor calls (all rows)")
+    ap.add_argument("--warmup", type=int, default=300,
+                    help="steps of an untimed episode per row first (another seed), so that numba's first-call "
+                         "compilation and cache loading are not timed (0: time them too)")
     args = ap.parse_args()
     k = {"predict_every": args.predict_every}
     rows = [("oracle", {"slam": "oracle", **k}, args.steps),
@@ -81,6 +88,9 @@ def main():
           f"coverage goal off")
     print(f"{'mode':>24s} {'steps':>6s} {'steps/s':>8s} {'ms/step':>8s}   ms/step: sim / mapping / predictor / "
           f"reward+obs / rest   (policy ms/step, observed coverage at the end)")
+    if args.warmup > 0:     # numba's first calls (compilation or cache loading) are not a training run's steady state
+        for _, config, _ in rows:
+            run(args.env, config, args.warmup, args.policy, args.seed + 1)
     for label, config, steps in rows:
         res = run(args.env, config, steps, args.policy, args.seed)
         n, et = res["steps"], res["env_time"]
