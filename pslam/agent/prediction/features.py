@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-from numba import njit
 
+from pslam.agent.prediction.feature_kernels import box_pairs, near_line
 from pslam.agent.prediction.fit_memo import cached
 from pslam.core.geometry import GridSpec, wrap_angle
 from pslam.core.tristate import OCCUPIED, check_tristate
@@ -215,14 +215,14 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
         assigned[left[grp]] = True
         left = left[~grp]
         # cells of this wall band (candidates from the kernel, the band test itself in numpy)
-        qc = pts[_near_line(px, py, ni[0], ni[1], rho, p.merge_offset)]
+        qc = pts[near_line(px, py, ni[0], ni[1], rho, p.merge_offset)]
         q = qc[np.abs(qc @ ni - rho) <= p.merge_offset]
         if len(q) < p.min_length:
             continue
         m, dd = cached(memo, "band", (q,), _pca_line, q)
         nn = np.array([-dd[1], dd[0]])
         # re-select the band around the refitted line, then split at gaps
-        idx = _near_line(px, py, nn[0], nn[1], float(m @ nn), p.merge_offset)
+        idx = near_line(px, py, nn[0], nn[1], float(m @ nn), p.merge_offset)
         idx = idx[np.abs((pts[idx] - m) @ nn) <= p.merge_offset]
         q = pts[idx]
         o, runs = cached(memo, "runs", (m, dd, q), _split_runs, q, m, dd, p)
@@ -248,21 +248,6 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
     d = p1 - p0
     ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
     return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
-
-
-@njit(cache=True)
-def _near_line(px, py, n0, n1, c, tol):
-    """Indices (ascending) of the points ``(px, py)`` within ``tol`` of the line ``x n0 + y n1 = c``,
-    plus a margin far above rounding: a superset of the cells numpy's band test keeps, which then
-    runs on these only (row by row the same floating-point result as on all cells)."""
-    out = np.empty(px.shape[0], np.int64)
-    k = 0
-    t = tol + 1e-6
-    for i in range(px.shape[0]):
-        if abs(px[i] * n0 + py[i] * n1 - c) <= t:
-            out[k] = i
-            k += 1
-    return out[:k]
 
 
 def _split_runs(q: np.ndarray, m: np.ndarray, d: np.ndarray, p: FeatureParams):
@@ -335,7 +320,7 @@ def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corner
     n = len(lines)
     if n < 2:
         return Corners.empty()
-    i, j = np.triu_indices(n, 1)
+    i, j = box_pairs(lines, p.corner_tol + 1.0)
     d = lines.direction
     di, dj = d[i], d[j]
     cross = di[:, 0] * dj[:, 1] - di[:, 1] * dj[:, 0]          # sin of the angle between them

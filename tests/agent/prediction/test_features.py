@@ -5,8 +5,10 @@ import cv2
 import numpy as np
 import pytest
 
+from pslam.agent.prediction.feature_kernels import box_pairs
 from pslam.agent.prediction.features import (
     FeatureParams,
+    Lines,
     cells_to_world,
     extract_corners,
     extract_features,
@@ -100,3 +102,20 @@ def test_bad_input():
 def test_cells_to_world():
     spec = GridSpec(0.1, -1.0, 2.0, 10, 10)
     np.testing.assert_allclose(cells_to_world([[0, 0], [3, 1]], spec), [[-0.95, 2.05], [-0.65, 2.15]])
+
+
+def test_box_pairs_are_the_overlapping_pairs_in_triu_order():
+    """The corner search's candidate pairs: exactly the pairs whose grown boxes overlap, ordered as
+    ``np.triu_indices`` (so the corners come out as from all pairs)."""
+    rng = np.random.default_rng(3)
+    p0 = rng.uniform(0, 200, (150, 2))
+    p1 = p0 + rng.normal(0, 15, (150, 2))
+    d = p1 - p0
+    lines = Lines(p0, p1, np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi), np.hypot(d[:, 0], d[:, 1]),
+                  np.ones(150, np.int64))
+    i, j = box_pairs(lines, 3.5)
+    ti, tj = np.triu_indices(150, 1)
+    lo, hi = np.minimum(p0, p1) - 3.5, np.maximum(p0, p1) + 3.5
+    keep = (lo[ti] <= hi[tj]).all(1) & (lo[tj] <= hi[ti]).all(1)
+    assert np.array_equal(i, ti[keep]) and np.array_equal(j, tj[keep])
+    assert 0 < len(i) < len(ti)
