@@ -5,7 +5,8 @@
   posts can only be glimpsed (the explorer looks through from viewpoints) and predicted, with
   chained prediction (``PredictorConfig.chain``: hypotheses extend hypotheses).
 * ``l-corridor``: the Pioneer 3-DX experiment: the robot is driven along the corridor from A via
-  B to C (the world's ``A_to_C`` route) while P-SLAM maps and predicts ahead.
+  B to C (the world's ``A_to_C`` route) while P-SLAM maps and predicts ahead, with corridor
+  continuation (``PredictorConfig.corridor``, 6 m), which predicts the second leg before the corner.
 
 Reference: Chang, Lee, Lu, Hu, "P-SLAM: Simultaneous Localization and Mapping With
 Environmental-Structure Prediction", IEEE T-RO 23(2), 2007 (the office simulation and the
