@@ -40,13 +40,10 @@ def second_leg_at_corner(run, length_m: float, png: str | None = None) -> dict:
         grid.integrate_scan(run.poses[k], run.ranges[k], run.angles, run.max_range)
         if k % cfg.predict_every == 0:
             tri, _ = downsample_tristate(grid.tri_state(), cfg.factor, None, cfg.offset)
-            st = pred.layer.state
-            new = (ever < 0) & (st >= 0) & (tri < 0)
-            ever[new] = st[new]
             r = pred.step(tri, run.poses[k, :2], k)
             made += len(r.new)
             retired += len(r.retired)
-            st = pred.layer.state
+            st = pred.layer.state         # the layer only changes in step(): once after each is enough
             new = (ever < 0) & (st >= 0) & (tri < 0)
             ever[new] = st[new]
         if run.poses[k, 0] >= 18.0:

@@ -224,7 +224,7 @@ class LearnedCompleter:
             ok = (fc[:, 0] >= 0) & (fc[:, 0] < h) & (fc[:, 1] >= 0) & (fc[:, 1] < w)
             seeds[fc[ok, 0], fc[ok, 1]] = True
             fill = confine_to_space(fill, ref, crop_window(tri, win) == 0, seeds, cfg.wall_cells,
-                                               self.owner.door_cells, self.owner.barrier_window(tri, win))
+                                    self.owner.door_cells, self.owner.barrier_window(tri, win))
         ii, jj = np.nonzero(fill)
         if len(ii) < self.owner.reg_config.min_gain:
             return None

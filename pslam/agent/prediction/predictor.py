@@ -386,7 +386,7 @@ class StructurePredictor:
             seeds[fc[ok, 0], fc[ok, 1]] = True
             S = crop_window(tri, win)
             fill = confine_to_space(fill, ref, S == 0, seeds, config.wall_cells, self.door_cells,
-                                 self.barrier_window(tri, win))
+                                    self.barrier_window(tri, win))
         if config.walls_only:
             # occupied reference cells off the extracted wall lines (clutter) are not predicted
             wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
