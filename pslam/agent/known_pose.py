@@ -17,9 +17,11 @@ It exposes the P-SLAM agent's interface used by the exploration env and the eval
 :attr:`~KnownPoseAgent.predictor`, ``steps``, ``timing``, ``last_prediction``; plus
 :meth:`~KnownPoseAgent.changed_region`, what the last step may have changed on the prediction raster.
 
-Incremental views: a scan changes only cells inside the bounding box of the robot and the beams'
-endpoints, so the coarse observed map and the predicted states of its unknown cells are rebuilt in
-that box only, straight from the grid's tiles (:mod:`pslam.agent.map_views`); after a predictor
+Incremental views: the grid logs the cells whose tri-state a scan changed
+(:class:`~pslam.agent.slam.occupancy_grid.ChangeLog`), so the coarse observed map and the predicted
+states of its unknown cells are rebuilt at those cells only, straight from the grid's tiles
+(:mod:`pslam.agent.map_views`; when more cells changed than the log holds, in the bounding box of
+the robot and the beams' endpoints, which holds every cell a scan can change); after a predictor
 call the predicted states are recomputed in full and the box grows to hold every cell whose
 prediction changed; the first scan (or a grown grid) recomputes everything. The arrays are the ones
 the full recomputation of :class:`~pslam.agent.agent.PSlamAgent` gives (``tests/tasks/test_oracle.py``
@@ -38,6 +40,7 @@ from pslam.agent.map_views import (
     bbox_union,
     changed_box,
     coarse_full,
+    coarse_cells_kernel,
     coarse_slices,
     coarse_window_kernel,
     predictions_in_unknown,
@@ -46,7 +49,7 @@ from pslam.agent.map_views import (
 )
 from pslam.agent.prediction.predictor import StructurePredictor
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
-from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, MapStore, OccupancyGrid
+from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, ChangeLog, MapStore, OccupancyGrid
 from pslam.core.geometry import GridSpec
 
 
@@ -77,6 +80,8 @@ class KnownPoseAgent:
         self._factor = int(c.prediction_factor)
         self._lut = tristate_lut(int(round(self.grid_config.occupied_logodds * LOGODDS_SCALE)),
                                  int(round(self.grid_config.free_logodds * LOGODDS_SCALE)))
+        self._changes = ChangeLog(self._lut)
+        self._box = np.zeros(4, np.int64)
         self._version = None             # (store.version, spec) the coarse map was built on
         self._observed: np.ndarray | None = None    # coarse observed map (int8), kept up to date
         self._predicted: np.ndarray | None = None   # predicted states of its unknown cells
@@ -96,7 +101,7 @@ class KnownPoseAgent:
             self.odometry.step(ticks, obs["gyro"], self.dt)
         self._pose = np.asarray(pose, np.float64).reshape(3).copy()
         ranges = np.asarray(obs["lidar_ranges"], np.float64)
-        self.grid.integrate_scan(self._pose, ranges, self.angles, self.max_range)
+        self.grid.integrate_scan(self._pose, ranges, self.angles, self.max_range, self._changes)
         self._tri_cache = None
         self._combined_cache = None
         self._update_views(ranges)
@@ -123,13 +128,19 @@ class KnownPoseAgent:
             self._version = key
             self._region = None
             return
-        box = scan_box(self._pose, ranges, self._cos, self._sin, spec, self.grid_config, self.max_range)
-        rows, cols = coarse_slices(box, f, self._observed.shape)
-        r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop
         live = self.predictor is not None and self._pred_spec == self._spec
         state = self.predictor.layer.state if live else self._predicted
-        coarse_window_kernel(self.grid.table, self.store.pool_lo, self.store.shift, f, self._lut,
-                             r0, r1, c0, c1, self._observed, state, self._predicted, live)
+        table, pool, shift = self.grid.table, self.store.pool_lo, self.store.shift
+        if not self._changes.overflowed:         # the cells whose tri-state changed
+            coarse_cells_kernel(table, pool, shift, f, self._lut, self._changes.indices(), spec.width,
+                                self._observed, state, self._predicted, live, self._box)
+            r0, r1, c0, c1 = (int(v) for v in self._box)
+        else:                                    # every cell the scan may have changed
+            box = scan_box(self._pose, ranges, self._cos, self._sin, spec, self.grid_config, self.max_range)
+            rows, cols = coarse_slices(box, f, self._observed.shape)
+            r0, r1, c0, c1 = rows.start, rows.stop, cols.start, cols.stop
+            coarse_window_kernel(table, pool, shift, f, self._lut, r0, r1, c0, c1, self._observed, state,
+                                 self._predicted, live)
         self._region = (slice(r0, r1), slice(c0, c1))
 
     def _full_predicted(self, observed: np.ndarray, spec: GridSpec) -> np.ndarray:

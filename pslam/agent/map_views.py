@@ -112,6 +112,40 @@ def coarse_window_kernel(table, pool_lo, shift, f, lut, r0, r1, c0, c1, observed
     return changed
 
 
+@njit(cache=True)
+def coarse_cells_kernel(table, pool_lo, shift, f, lut, cells, width, observed, state, predicted, use_state, box):
+    """:func:`coarse_window_kernel` on the coarse cells holding the fine ``cells`` (indices ``row *
+    width + col``, e.g. an :class:`~pslam.agent.slam.occupancy_grid.ChangeLog`'s) instead of a
+    window; ``box`` (int64[4]) receives the coarse ``r0, r1, c0, c1`` bounding them (empty: r1 = r0)."""
+    mask = (1 << shift) - 1
+    H, W = observed.shape
+    R0, R1, C0, C1 = H, 0, W, 0
+    for k in range(cells.shape[0]):
+        R = (cells[k] // width) // f
+        C = (cells[k] % width) // f
+        if R >= H or C >= W:
+            continue
+        v = -1
+        for i in range(f):
+            rr = R * f + i
+            trow = table[rr >> shift]
+            pr = rr & mask
+            for j in range(f):
+                cc = C * f + j
+                t = trow[cc >> shift]
+                u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
+                if u > v:
+                    v = u
+        observed[R, C] = v
+        if use_state:
+            p = state[R, C]
+            predicted[R, C] = p if (v < 0 and p >= 0) else -1
+        R0, R1, C0, C1 = min(R0, R), max(R1, R + 1), min(C0, C), max(C1, C + 1)
+    if R1 <= R0:
+        R0, R1, C0, C1 = 0, 0, 0, 0
+    box[0], box[1], box[2], box[3] = R0, R1, C0, C1
+
+
 def coarse_full(grid, f: int, lut: np.ndarray):
     """``(observed, spec)``: the whole coarse observed map of ``grid``, as
     ``downsample_tristate(grid.tri_state(), f, grid.spec)``, without the dense fine raster: unknown

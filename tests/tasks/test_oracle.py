@@ -71,17 +71,24 @@ def test_oracle_map_equals_a_known_pose_map_built_from_the_same_run():
     np.testing.assert_array_equal(observed, expected)
 
 
-def test_known_pose_views_match_their_full_recomputation_and_the_changed_region():
+@pytest.mark.parametrize("capacity", [4096, 1])
+def test_known_pose_views_match_their_full_recomputation_and_the_changed_region(capacity):
     """The incrementally kept coarse maps equal the full recomputation at every step, and nothing
-    changed outside the region the agent reports (predictor steps included)."""
+    changed outside the region the agent reports (predictor steps included); with a change log
+    too small for a scan, through the scan's bounding box."""
+    from pslam.agent.slam.occupancy_grid import ChangeLog
+
     env = make()
     e = env.unwrapped
     env.reset(seed=0)
+    e.agent._changes = ChangeLog(e.agent._lut, capacity)
+    overflows = 0
     before = e.agent.combined()
     windows = 0
     for k in range(60):
         env.step(action(k))
         agent = e.agent
+        overflows += agent._changes.overflowed
         observed, predicted, spec = agent.combined()
         full_obs, full_pred, full_spec = full_views(agent)
         assert spec == full_spec
@@ -96,6 +103,7 @@ def test_known_pose_views_match_their_full_recomputation_and_the_changed_region(
         np.testing.assert_array_equal(predicted[outside], before[1][outside])
         before = (observed, predicted)
     assert windows == 60
+    assert overflows == (60 if capacity == 1 else 0)
     assert agent.predictor is not None and agent.predictor.layer.counts()["active"] > 0
 
 

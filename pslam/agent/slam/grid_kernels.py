@@ -93,8 +93,12 @@ def _stamp(table, row, col, sign, qx, qy, ktab, shift, height, width, pool_lo, p
 def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, free_top, ktab,
                           shift, origin_x, origin_y, res, px, py, pth, ranges, angles,
                           max_range, min_range, usable_range, lo_free, lo_occ, lo_min, lo_max,
-                          lo_field, hit_margin, max_hits):
-    """Integrate one scan taken from sensor pose (px, py, pth). Returns False if the tile pool ran out."""
+                          lo_field, hit_margin, max_hits, lut, changed, n_changed):
+    """Integrate one scan taken from sensor pose (px, py, pth). Returns False if the tile pool ran out.
+
+    Change log: each cell whose class ``lut[log-odds + 128]`` (e.g. the tri-state) the scan changes
+    is counted in ``n_changed[0]`` and, while there is room, its index ``row * width + col`` stored
+    in ``changed``; a ``changed`` of length 0 logs nothing (``lut`` is then not read)."""
     height = table.shape[0] << shift
     width = table.shape[1] << shift
     mask = (1 << shift) - 1
@@ -179,6 +183,11 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
                             nmy = my + int(round((qy - my) / (nh + 1.0)))
                             pool_h[t, rr, cc] = (nh + 1) | ((nmx + 32) << 4) | ((nmy + 32) << 10)
                         pool_lo[t, rr, cc] = nv
+                        if changed.shape[0] > 0 and lut[v + 128] != lut[nv + 128]:
+                            k_ch = n_changed[0]
+                            if k_ch < changed.shape[0]:
+                                changed[k_ch] = r * width + c
+                            n_changed[0] = k_ch + 1
                         # keep the field = kernels at the (1/16-cell) mean hit of occupied cells
                         ox = (mx + 2) >> 2
                         oy = (my + 2) >> 2

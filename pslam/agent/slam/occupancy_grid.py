@@ -119,6 +119,34 @@ class GridConfig:
                 raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax), got {self.bounds}")
 
 
+class ChangeLog:
+    """The cells whose class (``lut[log-odds + 128]``, e.g. the tri-state of
+    :func:`~pslam.agent.map_views.tristate_lut`) one :meth:`OccupancyGrid.integrate_scan` changed:
+    fine indices ``row * width + col`` of the grid as it was when the scan was integrated, up to
+    ``capacity`` of them (:attr:`overflowed` says when more changed). A cell may appear twice."""
+
+    def __init__(self, lut: np.ndarray, capacity: int = 4096):
+        lut = np.ascontiguousarray(lut, np.int8)
+        if lut.shape != (256,):
+            raise ValueError(f"lut: expected 256 entries (log-odds -128..127), got shape {lut.shape}")
+        if capacity < 1:
+            raise ValueError(f"capacity: expected >= 1, got {capacity}")
+        self.lut = lut
+        self.cells = np.empty(int(capacity), np.int64)
+        self.count = np.zeros(1, np.int64)
+
+    @property
+    def overflowed(self) -> bool:
+        return int(self.count[0]) > len(self.cells)
+
+    def indices(self) -> np.ndarray:
+        """The logged fine cell indices (all of them unless :attr:`overflowed`)."""
+        return self.cells[:min(int(self.count[0]), len(self.cells))]
+
+
+_NO_LOG = (np.full(256, -1, np.int8), np.empty(0, np.int64), np.zeros(1, np.int64))
+
+
 def _q(v: float) -> int:
     return int(round(v * LOGODDS_SCALE))
 
@@ -347,11 +375,13 @@ class OccupancyGrid:
         return int(np.count_nonzero(self.store.refcount[ids] == 1))
 
     # ---------------------------------------------------------------- update
-    def integrate_scan(self, pose, ranges, angles, max_range: float) -> None:
+    def integrate_scan(self, pose, ranges, angles, max_range: float, changes: ChangeLog | None = None) -> None:
         """Integrate one range scan taken from sensor ``pose`` ``(x, y, theta)`` (world frame).
 
         ``ranges`` (metres; ``>= max_range`` = no return, ``< min_range`` / 0 = invalid) and
-        ``angles`` (radians, CCW from the sensor heading) have one entry per beam.
+        ``angles`` (radians, CCW from the sensor heading) have one entry per beam. ``changes``:
+        cleared, then logs the cells whose class the scan changed (indices in the grid as grown
+        for this scan).
         """
         config = self.config
         s = self.store
@@ -365,12 +395,17 @@ class OccupancyGrid:
         kr = (s.ktab.shape[1] // 2) * s.resolution
         nt = int(math.pi * ((reach + kr) / s.tile_m + 2) ** 2) + 16
         s.reserve(min(nt, table.size + 16))
+        if changes is None:
+            log = _NO_LOG
+        else:
+            changes.count[0] = 0
+            log = (changes.lut, changes.cells, changes.count)
         ok = integrate_scan_kernel(table, s.pool_lo, s.pool_f, s.pool_h, s.refcount, s.free_stack,
                                    s.free_top, s.ktab, s.shift, s.origin_x, s.origin_y, s.resolution,
                                    px, py, pth, ranges, angles, float(max_range),
                                    float(config.min_range), float(config.usable_range), s.lo_free,
                                    s.lo_occ, s.lo_min, s.lo_max, s.lo_field,
-                                   int(config.hit_margin_cells), s.max_hits)
+                                   int(config.hit_margin_cells), s.max_hits, *log)
         if not ok:  # cannot happen with the reserve above; kept as a guard
             raise MemoryError("map tile pool exhausted")
 

@@ -134,3 +134,32 @@ def test_config_validation():
         GridConfig(tile_size=12)
     with pytest.raises(ValueError):
         GridConfig(l_min=-10)
+
+
+def test_change_log_holds_exactly_the_cells_whose_tri_state_a_scan_changed():
+    """Scan after scan, the logged cells are the ones whose tri-state differs from before the scan
+    (the same fixed-bounds grid, so indices are stable); a too-small log says it overflowed."""
+    from pslam.agent.map_views import tristate_lut
+    from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE, ChangeLog
+
+    g = _grid(bounds=(-4.0, -4.0, 4.0, 4.0))
+    c = g.config
+    log = ChangeLog(tristate_lut(int(round(c.occupied_logodds * LOGODDS_SCALE)),
+                                 int(round(c.free_logodds * LOGODDS_SCALE))))
+    angles = np.linspace(-1.2, 1.2, 121)
+    ranges = 2.0 / np.cos(angles)
+    changed_total = 0
+    for k in range(4):               # the first scans change cells; once saturated, none
+        before = g.tri_state()
+        g.integrate_scan((0.1 * k, 0.0, 0.05 * k), ranges, angles, 30.0, changes=log)
+        after = g.tri_state()
+        expected = np.flatnonzero((before != after).ravel())
+        assert not log.overflowed
+        np.testing.assert_array_equal(np.unique(log.indices()), expected)
+        changed_total += len(expected)
+    assert changed_total > 100
+    small = ChangeLog(log.lut, capacity=3)
+    g.integrate_scan((-1.0, 0.5, 2.0), ranges, angles, 30.0, changes=small)
+    assert small.overflowed and len(small.indices()) == 3
+    with pytest.raises(ValueError, match="lut"):
+        ChangeLog(np.zeros(10, np.int8))
