@@ -39,8 +39,8 @@ from pslam.agent.agent import AgentConfig, odometry_ticks, predict_if_due
 from pslam.agent.map_views import (
     bbox_union,
     changed_box,
-    coarse_full,
     coarse_cells_kernel,
+    coarse_full,
     coarse_slices,
     coarse_window_kernel,
     predictions_in_unknown,

@@ -39,10 +39,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pslam.agent.prediction.feature_kernels import box_pairs, near_line
-from pslam.agent.prediction.fit_memo import cached
+from pslam.agent.prediction.feature_kernels import box_pairs, wall_segments
 from pslam.core.geometry import GridSpec, wrap_angle
 from pslam.core.tristate import OCCUPIED, check_tristate
+
+#: The robust refit of a wall's segment: cells within this many cells of the previous fit, redone this often.
+_FIT_TOL, _FIT_ITERS = 0.8, 2
 
 
 @dataclass(frozen=True)
@@ -162,19 +164,19 @@ def _as_occupied(occ) -> np.ndarray:
     return check_tristate(a, "occupied") == OCCUPIED
 
 
-def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> Lines:
-    """Wall segments of an occupied mask (bool, or tri-state int8 where ``1`` = occupied); ``memo``:
-    a :class:`~pslam.agent.prediction.fit_memo.FitMemo` kept over similar maps (the same result).
+def extract_lines(occupied, params: FeatureParams | None = None) -> Lines:
+    """Wall segments of an occupied mask (bool, or tri-state int8 where ``1`` = occupied).
 
-    Hough pieces are merged and refitted as described in the module docstring. The total-least-
+    Hough pieces are merged and refitted as described in the module docstring (the loop over the
+    pieces is :func:`~pslam.agent.prediction.feature_kernels.wall_segments`). The total-least-
     squares fit of the cells ``q_k`` of one wall: centroid ``m = mean(q_k)``, direction ``d`` = unit
     eigenvector of the largest eigenvalue of ``sum (q_k - m)(q_k - m)^T``; the segment spans the
-    cells' projections ``s_k = d·(q_k - m)`` from ``min s_k`` to ``max s_k``.
+    cells' projections ``s_k = d·(q_k - m)`` from ``min s_k`` to ``max s_k``, after the fit is
+    redone twice on the cells within 0.8 cells of the previous one (so that the first cells of a
+    perpendicular wall, which fall inside the merge band at a corner, do not tilt a short segment).
     """
     p = params or FeatureParams()
     occ = _as_occupied(occupied)
-    if memo is not None:
-        memo.new_generation(p)
     if not occ.any():
         return Lines.empty()
     img = occ.astype(np.uint8) * 255
@@ -190,122 +192,20 @@ def extract_lines(occupied, params: FeatureParams | None = None, memo=None) -> L
     a0, a1, d, ln = a0[keep], a1[keep], d[keep], ln[keep]
     ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
     order = np.argsort(-ln, kind="stable")
-    a0, a1, ang, ln = a0[order], a1[order], ang[order], ln[order]
-    mid = 0.5 * (a0 + a1)
-
+    a0, a1, ang = a0[order], a1[order], ang[order]
     ys, xs = np.nonzero(occ)
-    pts = np.stack([xs, ys], -1).astype(np.float64)
-    px, py = xs.astype(np.float64), ys.astype(np.float64)
-    tol_a = math.radians(p.merge_angle_deg)
-    assigned = np.zeros(len(ang), bool)
-    left = np.arange(len(ang))           # the pieces not in a group yet
-    out_p0, out_p1, out_sup = [], [], []
-    covered = np.zeros(len(pts), bool)   # cells already explained by an accepted segment
-    for i in range(len(ang)):            # loop over Hough pieces (tens to hundreds), not cells
-        if assigned[i]:
-            continue
-        di = np.array([math.cos(ang[i]), math.sin(ang[i])])
-        ni = np.array([-di[1], di[0]])
-        rho = ni @ mid[i]
-        # the group: unassigned pieces of the same direction and offset (tested on those only)
-        dang = np.abs(((ang[left] - ang[i]) + np.pi / 2) % np.pi - np.pi / 2)
-        off0 = np.abs(a0[left] @ ni - rho)
-        off1 = np.abs(a1[left] @ ni - rho)
-        grp = (dang <= tol_a) & (off0 <= p.merge_offset + 1.0) & (off1 <= p.merge_offset + 1.0)
-        assigned[left[grp]] = True
-        left = left[~grp]
-        # cells of this wall band (candidates from the kernel, the band test itself in numpy)
-        qc = pts[near_line(px, py, ni[0], ni[1], rho, p.merge_offset)]
-        q = qc[np.abs(qc @ ni - rho) <= p.merge_offset]
-        if len(q) < p.min_length:
-            continue
-        m, dd = cached(memo, "band", (q,), _pca_line, q)
-        nn = np.array([-dd[1], dd[0]])
-        # re-select the band around the refitted line, then split at gaps
-        idx = near_line(px, py, nn[0], nn[1], float(m @ nn), p.merge_offset)
-        idx = idx[np.abs((pts[idx] - m) @ nn) <= p.merge_offset]
-        q = pts[idx]
-        o, runs = cached(memo, "runs", (m, dd, q), _split_runs, q, m, dd, p)
-        idx = idx[o]
-        for r in runs:                           # [first, last, segment or None] in idx order
-            run = idx[r[0]:r[1] + 1]
-            if np.count_nonzero(covered[run]) * 5 > 4 * len(run):   # > 80 % explained: a wall seen again
-                continue
-            if r[2] is None:                     # a pure function of the run's cells, m and dd
-                r[2] = _segment(pts[run], m, dd, memo)
-            out_p0.append(r[2][0])
-            out_p1.append(r[2][1])
-            out_sup.append(len(run))
-            covered[run] = True
-    if not out_p0:
+    p0, p1, support = wall_segments(xs.astype(np.float64), ys.astype(np.float64), a0, a1, ang, 0.5 * (a0 + a1),
+                                    math.radians(p.merge_angle_deg), float(p.merge_offset), float(p.min_length),
+                                    float(p.max_gap), _FIT_TOL, _FIT_ITERS)
+    if not len(p0):
         return Lines.empty()
-    p0 = np.array(out_p0)
-    p1 = np.array(out_p1)
     d = p1 - p0
     ang = np.arctan2(d[:, 1], d[:, 0])
     flip = (ang < 0) | (ang >= np.pi)
     p0[flip], p1[flip] = p1[flip].copy(), p0[flip].copy()
     d = p1 - p0
     ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
-    return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), np.array(out_sup, np.int64))
-
-
-def _split_runs(q: np.ndarray, m: np.ndarray, d: np.ndarray, p: FeatureParams):
-    """``(o, runs)``: ``o`` orders the band cells ``q`` along the line ``(m, d)``; ``runs``: ``[first, last,
-    None]`` (positions in that order) of the runs split at gaps > ``max_gap`` of ``min_length`` or more."""
-    s = (q - m) @ d
-    o = np.argsort(s)
-    s = s[o]
-    brk = np.nonzero(np.diff(s) > p.max_gap)[0]
-    starts = np.concatenate([[0], brk + 1])
-    ends = np.concatenate([brk, [len(s) - 1]])
-    return o, [[a, b, None] for a, b in zip(starts, ends) if not s[b] - s[a] + 1.0 < p.min_length]
-
-
-def _segment(q: np.ndarray, m: np.ndarray, d: np.ndarray, memo=None):
-    """End points ``(p0, p1)``: the extreme projections of cells ``q`` on their robust fit seeded by ``(m, d)``."""
-    mm, dr = _robust_line_fit(q, m, d, memo=memo)
-    ss = (q - mm) @ dr
-    return mm + ss.min() * dr, mm + ss.max() * dr
-
-
-def _pca_line(q: np.ndarray):
-    """Centroid and unit principal direction of points ``q`` ``(k, 2)``: with the scatter
-    ``sxx, syy, sxy`` about the centroid, the direction angle is ``½ atan2(2 sxy, sxx − syy)``
-    (closed form of the 2×2 eigenproblem)."""
-    m = q.sum(0) / len(q)                  # = q.mean(0) bit for bit (the same sum, one division)
-    d = q - m
-    sxx = float((d[:, 0] ** 2).sum())
-    syy = float((d[:, 1] ** 2).sum())
-    sxy = float((d[:, 0] * d[:, 1]).sum())
-    a = 0.5 * math.atan2(2.0 * sxy, sxx - syy)
-    return m, np.array([math.cos(a), math.sin(a)])
-
-
-def _robust_line_fit(q: np.ndarray, m: np.ndarray, d: np.ndarray, tol: float = 0.8, iters: int = 2, memo=None):
-    """Total-least-squares line through cells ``q`` ``(k, 2)``, refitted ``iters`` times on the cells
-    within ``tol`` cells of the previous fit (so that the first cells of a perpendicular wall, which
-    fall inside the merge band at a corner, do not tilt a short segment). Returns (point, direction).
-    After the first selection the result depends on ``q`` and that selection only: the ``memo`` key."""
-    n = np.array([-d[1], d[0]])
-    sel = np.abs((q - m) @ n) <= tol
-    if sel.sum() < 3:
-        return m, d
-    key = None if memo is None else ("fit", tol, iters, q.tobytes(), sel.tobytes())
-    hit = None if key is None else memo.get(key)
-    if hit is not None:
-        return hit
-    m, d = _pca_line(q[sel])
-    for _ in range(iters):
-        n = np.array([-d[1], d[0]])
-        new = np.abs((q - m) @ n) <= tol
-        if new.sum() < 3 or np.array_equal(new, sel):   # the same cells would give (m, d) again
-            break
-        sel = new
-        m, d = _pca_line(q[sel])
-    if key is not None:
-        memo.put(key, (m, d))
-    return m, d
+    return Lines(p0, p1, ang, np.hypot(d[:, 0], d[:, 1]), support)
 
 
 def extract_corners(lines: Lines, params: FeatureParams | None = None) -> Corners:
@@ -388,13 +288,13 @@ def extract_ends(lines: Lines, corners: Corners, params: FeatureParams | None = 
                    np.stack([seg[free], np.full(int(free.sum()), -1)], -1))
 
 
-def extract_features(occupied, params: FeatureParams | None = None, memo=None) -> MapFeatures:
-    """:func:`extract_lines` (with its ``memo``), then :func:`extract_corners` and
+def extract_features(occupied, params: FeatureParams | None = None) -> MapFeatures:
+    """:func:`extract_lines`, then :func:`extract_corners` and
     (``params.use_ends``) :func:`extract_ends`, on one raster. ``MapFeatures.corners`` holds the
     corners followed by the ends (``opening == 0``)."""
     p = params or FeatureParams()
     occ = _as_occupied(occupied)
-    lines = extract_lines(occ, p, memo)
+    lines = extract_lines(occ, p)
     corners = extract_corners(lines, p)
     if p.use_ends:
         ends = extract_ends(lines, corners, p)

@@ -45,7 +45,6 @@ import numpy as np
 from pslam.agent.prediction.confinement import confine_to_space
 from pslam.agent.prediction.corridor import CorridorConfig, continue_corridor, wall_chains
 from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
-from pslam.agent.prediction.fit_memo import FitMemo
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.outline import gap_barriers
@@ -203,7 +202,6 @@ class StructurePredictor:
         self._memo: dict[tuple[int, int], int] = {}
         self.pruned_cells = 0
         self.features: MapFeatures | None = None
-        self._fit_memo = FitMemo()               # wall fits of the previous extraction (exact reuse)
         self._walls = self._codes = None        # per call: the wall mask, cell_codes of the map
         self._barrier = None                    # per call: the outline's gap barriers
         self._chains = None                     # per call: the wall chains of corridor continuation
@@ -239,7 +237,7 @@ class StructurePredictor:
         if self._barrier is None:
             c = self.config
             if self.features is None:
-                self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
+                self.features = extract_features(tri == 1, self._feature_params)
             res = self.spec.resolution
             self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
         return self._barrier
@@ -312,7 +310,7 @@ class StructurePredictor:
             n_tried += 1
             if self.features is None:
                 tf0 = time.perf_counter()
-                self.features = extract_features(tri == 1, self._feature_params, self._fit_memo)
+                self.features = extract_features(tri == 1, self._feature_params)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
             if h is None and config.corridor.length_m > 0:

@@ -1,7 +1,7 @@
 """The predictor's fast paths give exactly what the direct computations they replace give.
 
-* the wall-fit memo (:class:`~pslam.agent.prediction.fit_memo.FitMemo`) kept over a sequence of
-  maps gives the features and predictor steps of a fresh extraction at every map;
+* the numba loop over the Hough pieces finds the segments of the numpy loop it replaced (kept
+  here as the reference), end points equal to rounding;
 * the scoring kernel gives the counts of the direct sampling, and its early stop only drops
   transforms that cannot pass the tests or be the registration's result;
 * the layer kernels (verification at the hypotheses' cells, pruning by flood fill) and the frontier
@@ -14,12 +14,10 @@ import numpy as np
 import pytest
 
 from pslam.agent.prediction import registration as registration_module
-from pslam.agent.prediction.features import FeatureParams, extract_features
-from pslam.agent.prediction.fit_memo import FitMemo
+from pslam.agent.prediction.features import FeatureParams, extract_features, extract_lines
 from pslam.agent.prediction.frontier import find_frontiers, predictable_unknown
 from pslam.agent.prediction.hypothesis import HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.layer_ops import agreement_at, prune_mask
-from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.agent.prediction.registration import RegistrationConfig, register
 from pslam.agent.prediction.similarity import (
     crop_window,
@@ -28,7 +26,6 @@ from pslam.agent.prediction.similarity import (
     score_for_search,
     score_transforms,
 )
-from pslam.core.geometry import GridSpec
 from synthetic import room_row, visible_cells, wall_raster
 
 RES = 0.1
@@ -66,65 +63,99 @@ def _lines_equal(a, b):
         assert np.array_equal(getattr(a.corners, f), getattr(b.corners, f)), f
 
 
-def test_fit_memo_over_a_map_sequence_equals_fresh_extraction():
-    maps = _exploration()
-    memo = FitMemo()
-    for params in (FeatureParams(), FeatureParams(use_ends=True, merge_offset=2.0)):
-        for tri in maps:
-            _lines_equal(extract_features(tri == 1, params, memo), extract_features(tri == 1, params))
-    assert memo.hits > 0 and memo.misses > 0       # the memo was used, and not only hit
-    assert len(memo) < 2000                        # two generations at most
+def _reference_lines(occ, p: FeatureParams):
+    """The wall segments as the numpy loop over the Hough pieces computed them (the reference of
+    :func:`~pslam.agent.prediction.feature_kernels.wall_segments`): ``(p0, p1, support)`` before
+    the end points are put in angle order."""
+    img = occ.astype(np.uint8) * 255
+    raw = cv2.HoughLinesP(img, 1.0, math.radians(p.hough_theta_deg), int(p.hough_threshold),
+                          minLineLength=float(p.min_length), maxLineGap=float(p.max_gap))
+    seg = raw.reshape(-1, 4).astype(np.float64)
+    a0, a1 = seg[:, :2], seg[:, 2:]
+    d = a1 - a0
+    ln = np.hypot(d[:, 0], d[:, 1])
+    a0, a1, d, ln = a0[ln > 0], a1[ln > 0], d[ln > 0], ln[ln > 0]
+    ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
+    order = np.argsort(-ln, kind="stable")
+    a0, a1, ang = a0[order], a1[order], ang[order]
+    mid = 0.5 * (a0 + a1)
+    ys, xs = np.nonzero(occ)
+    pts = np.stack([xs, ys], -1).astype(np.float64)
+
+    def pca(q):
+        m = q.mean(0)
+        e = q - m
+        a = 0.5 * math.atan2(2.0 * (e[:, 0] * e[:, 1]).sum(), (e[:, 0] ** 2).sum() - (e[:, 1] ** 2).sum())
+        return m, np.array([math.cos(a), math.sin(a)])
+
+    def robust(q, m, dd):
+        sel = np.abs((q - m) @ np.array([-dd[1], dd[0]])) <= 0.8
+        if sel.sum() < 3:
+            return m, dd
+        m, dd = pca(q[sel])
+        for _ in range(2):
+            new = np.abs((q - m) @ np.array([-dd[1], dd[0]])) <= 0.8
+            if new.sum() < 3 or np.array_equal(new, sel):
+                break
+            sel = new
+            m, dd = pca(q[sel])
+        return m, dd
+
+    assigned = np.zeros(len(ang), bool)
+    covered = np.zeros(len(pts), bool)
+    out = []
+    for i in range(len(ang)):
+        if assigned[i]:
+            continue
+        ni = np.array([-math.sin(ang[i]), math.cos(ang[i])])
+        rho = ni @ mid[i]
+        dang = np.abs(((ang - ang[i]) + np.pi / 2) % np.pi - np.pi / 2)
+        assigned |= (dang <= math.radians(p.merge_angle_deg)) & (np.abs(a0 @ ni - rho) <= p.merge_offset + 1) \
+            & (np.abs(a1 @ ni - rho) <= p.merge_offset + 1)
+        q = pts[np.abs(pts @ ni - rho) <= p.merge_offset]
+        if len(q) < p.min_length:
+            continue
+        m, dd = pca(q)
+        idx = np.flatnonzero(np.abs((pts - m) @ np.array([-dd[1], dd[0]])) <= p.merge_offset)
+        s = (pts[idx] - m) @ dd
+        o = np.argsort(s, kind="stable")
+        idx, s = idx[o], s[o]
+        brk = np.flatnonzero(np.diff(s) > p.max_gap)
+        for a, b in zip(np.r_[0, brk + 1], np.r_[brk, len(s) - 1]):
+            run = idx[a:b + 1]
+            if s[b] - s[a] + 1.0 < p.min_length or np.count_nonzero(covered[run]) * 5 > 4 * len(run):
+                continue
+            mm, dr = robust(pts[run], m, dd)
+            ss = (pts[run] - mm) @ dr
+            out.append((mm + ss.min() * dr, mm + ss.max() * dr, len(run)))
+            covered[run] = True
+    return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-def test_fit_memo_on_perturbed_walls_equals_fresh_extraction():
-    # walls that keep their cells while cells elsewhere in their band come and go: the memo must
-    # not hand back a fit made for another band fit (the keys hold the exact inputs of each step)
+def test_wall_segment_kernel_equals_the_numpy_loop():
+    """The numba merge-and-refit loop finds the numpy loop's segments on a growing exploration and
+    on walls with cells flipped next to them, end points equal to rounding."""
     rng = np.random.default_rng(5)
-    base = _exploration(n_maps=3)[-1] == 1
+    maps = [tri == 1 for tri in _exploration()]
+    base = maps[-1]
     rr, cc = np.nonzero(cv2.dilate(base.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0)
-    memo = FitMemo()
+    for _ in range(10):
+        occ = base.copy()
+        k = rng.choice(len(rr), 25, replace=False)
+        occ[rr[k], cc[k]] = ~occ[rr[k], cc[k]]      # a few cells flipped next to the walls
+        maps.append(occ)
+    n_segments = 0
     for params in (FeatureParams(), FeatureParams(merge_offset=1.0, max_gap=1.5)):
-        for _ in range(15):
-            occ = base.copy()
-            k = rng.choice(len(rr), 25, replace=False)
-            occ[rr[k], cc[k]] = ~occ[rr[k], cc[k]]      # a few cells flipped next to the walls
-            _lines_equal(extract_features(occ, params, memo), extract_features(occ, params))
-    assert memo.hits > 0
-
-
-def test_robust_fit_memo_keys_on_the_first_selection():
-    from pslam.agent.prediction.features import _robust_line_fit
-    q = np.array([[x, 10.0 + (x % 3 == 0)] for x in range(30)], float)
-    memo = FitMemo()
-    memo.new_generation()
-    for m, d in (((15.0, 10.0), (1.0, 0.0)), ((15.0, 10.6), (1.0, 0.0)), ((15.0, 10.0), (0.999, 0.0447))):
-        m, d = np.array(m), np.array(d) / np.hypot(*d)
-        got = _robust_line_fit(q, m, d, memo=memo)
-        want = _robust_line_fit(q, m, d)
-        assert np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
-
-
-def _state(p, res):
-    return ([(h.id, h.rows.tolist(), h.cols.tolist(), h.states.tolist(), h.psi, h.transform, h.window)
-             for h in res.new], res.confirmed, res.retired,
-            [(a.target, a.window, a.psi, a.reason, a.n_candidates) for a in res.attempts],
-            p.layer.state.copy(), p.layer.owner.copy(), p.attempted.copy(), dict(p._memo), p.pruned_cells)
-
-
-def test_predictor_with_memo_equals_predictor_without():
-    maps = _exploration()
-    spec = GridSpec(RES, 0.0, 0.0, maps[0].shape[1], maps[0].shape[0])
-    config = PredictorConfig(max_targets=6, ends_fallback=True)
-    kept, fresh = StructurePredictor(spec, config), StructurePredictor(spec, config)
-    n_new = 0
-    for k, tri in enumerate(maps):
-        fresh._fit_memo = FitMemo()                # a fresh memo: every fit computed
-        a, b = kept.step(tri, None, k), fresh.step(tri, None, k)
-        sa, sb = _state(kept, a), _state(fresh, b)
-        for x, y in zip(sa, sb):
-            assert (np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y), k
-        n_new += len(a.new)
-    assert n_new > 0 and kept._fit_memo.hits > 0
+        for occ in maps:
+            lines = extract_lines(occ, params)
+            p0, p1, support = _reference_lines(occ, params)
+            flip = np.mod(np.arctan2(*(p1 - p0)[:, ::-1].T), 2 * np.pi) >= np.pi
+            p0[flip], p1[flip] = p1[flip].copy(), p0[flip].copy()
+            np.testing.assert_array_equal(lines.support, support)
+            np.testing.assert_allclose(lines.p0, p0, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(lines.p1, p1, rtol=0, atol=1e-9)
+            n_segments += len(lines)
+    assert n_segments > 200
 
 
 def _reference_counts(grid, window, theta, tx, ty, predictable):
