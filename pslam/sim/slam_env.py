@@ -149,6 +149,8 @@ class PSlamEnv(gym.Env):
         elif not isinstance(world, World):
             world = load_world(world, clearance=self.robot_params.radius)
         self.gyro = Gyro(self.gyro_params, self.control_period)
+        k, n = self.gyro.samples_per_step, self.substeps   # the physics substep each gyro sample reads
+        self._gyro_idx = np.minimum(((np.arange(k) + 0.5) * n / k).astype(int), n - 1)
         self.encoders = WheelEncoders(self.encoder_params, self.robot_params.metres_per_tick)
         self._set_world(world)
 
@@ -264,17 +266,15 @@ class PSlamEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,):
             raise ValueError(f"action: expected 2 values, got shape {np.shape(action)}")
-        if not np.all(np.isfinite(a)):
+        if not (math.isfinite(a[0]) and math.isfinite(a[1])):
             raise ValueError(f"action: must be finite, got {a.tolist()}")
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)        # np.clip's values, without its overhead
         v_target, w_target = self._target_twist(a)
         rng = self.np_random if self.noise else None
         dt = self.control_period / self.substeps
         travel, rates, collision = self.robot.drive(v_target, w_target, dt, self.substeps)
         ticks = self.encoders.step(travel, rng)
-        k_gyro = self.gyro.samples_per_step
-        idx = np.minimum(((np.arange(k_gyro) + 0.5) * self.substeps / k_gyro).astype(int), self.substeps - 1)
-        gyro = np.clip(self.gyro.step(rates[idx], rng), -GYRO_BOUND, GYRO_BOUND)
+        gyro = np.minimum(np.maximum(self.gyro.step(rates[self._gyro_idx], rng), -GYRO_BOUND), GYRO_BOUND)
         pose = self.robot.pose
         scan = self.lidar.scan(pose, rng)
         self._last_scan = scan

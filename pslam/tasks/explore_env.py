@@ -356,7 +356,8 @@ class PSlamExploreEnv(gym.Env):
         # x_r = (cv - v)·res_c, y_r = (cu - u)·res_c ; X = x + c·x_r - sn·y_r ; Y = y + sn·x_r + c·y_r
         a_u, a_v = sn * k, -c * k            # d col / du, d col / dv
         b_u, b_v = -c * k, -sn * k           # d row / du, d row / dv
-        col_r, row_r = spec.world_to_pixel(np.array([x, y]))   # the robot's pixel in the map image
+        col_r = (x - spec.origin_x) / spec.resolution - 0.5   # the robot's pixel in the map image, as
+        row_r = (y - spec.origin_y) / spec.resolution - 0.5   # GridSpec.world_to_pixel
         col0 = col_r - a_u * cu - a_v * cv
         row0 = row_r - b_u * cu - b_v * cv
         M = np.array([[a_u, a_v, col0], [b_u, b_v, row0]], np.float64)
@@ -367,9 +368,9 @@ class PSlamExploreEnv(gym.Env):
         ds = dx * math.cos(self._prev_odom[2]) + dy * math.sin(self._prev_odom[2])
         dth = float(wrap_angle(odom[2] - self._prev_odom[2]))
         ev = self._n_eval
-        state = np.array([ds / dt, dth / dt, float(np.mean(obs["gyro"])),
+        state = np.array([ds / dt, dth / dt, float(obs["gyro"].sum() / len(obs["gyro"])),
                           int(self._counts[5]) / ev, int(self._counts[6]) / ev], np.float32)
-        return {"map": np.ascontiguousarray(crop.transpose(2, 0, 1)), "state": np.clip(state, -50, 50)}
+        return {"map": np.ascontiguousarray(crop.transpose(2, 0, 1)), "state": np.minimum(np.maximum(state, -50), 50)}
 
     def _info(self, sim_info, terms, cov, observed, predicted) -> dict:
         counts = self.agent.predictor.layer.counts() if self.agent.predictor is not None else \

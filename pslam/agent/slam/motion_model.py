@@ -175,7 +175,9 @@ class EncoderGyroOdometry:
         else:
             dth = np.array([(right - left) / self.params.track_width])
         k = len(dth)
-        heading = self.pose[2] + np.concatenate([[0.0], np.cumsum(dth)])
+        heading = np.empty(k + 1)
+        heading[0] = self.pose[2] + 0.0
+        heading[1:] = self.pose[2] + np.cumsum(dth)
         mid = 0.5 * (heading[:-1] + heading[1:])
         ds = forward / k
         self.pose = np.array([self.pose[0] + ds * np.cos(mid).sum(),

@@ -388,7 +388,7 @@ class OccupancyGrid:
         px, py, pth = (float(v) for v in pose)
         ranges = np.ascontiguousarray(ranges, np.float64)
         angles = np.ascontiguousarray(angles, np.float64)
-        reach = min(float(config.usable_range), float(np.max(ranges, initial=0.0)))
+        reach = min(float(config.usable_range), float(ranges.max(initial=0.0)))
         s.ensure_contains(px - reach, py - reach, px + reach, py + reach)
         table = self.table
         # worst case tiles written: all tiles within reach (+ kernel) of the sensor
