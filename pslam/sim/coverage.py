@@ -24,15 +24,17 @@ class CoverageMap:
         self.spec = spec
         self.seen = np.zeros(spec.shape, bool)
         self.floor_area = float(self.floor.sum()) * spec.cell_area
+        self._n_seen = 0                   # = count_nonzero(seen), kept by update()
 
     def reset(self) -> None:
         """Forget everything seen."""
         self.seen[:] = False
+        self._n_seen = 0
 
     @property
     def seen_area(self) -> float:
         """Floor area seen so far, m²."""
-        return float(np.count_nonzero(self.seen)) * self.spec.cell_area
+        return float(self._n_seen) * self.spec.cell_area
 
     def update(self, pose_world: Pose2D, angles_sensor: np.ndarray, true_ranges: np.ndarray,
                range_max: float) -> float:
@@ -52,6 +54,7 @@ class CoverageMap:
         mask = np.zeros((r1 - r0, c1 - c0), np.uint8)
         cv2.fillPoly(mask, [poly], 1, lineType=cv2.LINE_8, shift=self._SHIFT)
         n = _merge_seen(mask, self.floor, self.seen, r0, c0)
+        self._n_seen += n
         return n * self.spec.cell_area
 
 

@@ -84,6 +84,10 @@ def test_reward_is_newly_seen_floor_area():
     assert info["seen_area"] == pytest.approx(24.0, rel=0.08)
     _, r, _, _, info = env.step(np.array([0.2, 0.0], np.float32))
     assert r == pytest.approx(0.0, abs=1e-9)
+    cov = env.coverage                     # the running count is the raster's
+    assert info["seen_area"] == np.count_nonzero(cov.seen) * cov.spec.cell_area > 0
+    env.reset(seed=1)
+    assert cov.seen_area == np.count_nonzero(cov.seen) * cov.spec.cell_area
 
 
 def test_seeded_episodes_are_identical():
