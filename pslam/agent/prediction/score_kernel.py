@@ -16,7 +16,11 @@ and every target cell that can count (known, or predictable unknown), the refere
 too), and the gain is at most the number of predictable target cells. A transform whose
 ``Σ J(S)`` is below ``need_js`` (it fails the acceptance tests) or whose bound on the search key
 ``Ψ·1e6 + gain·1e-3`` is below ``beat_key`` (it cannot be the registration's result) is not counted
-further and is flagged, so the registration can drop it; every other row is counted in full.
+further and is flagged, so the registration can drop it. The target's other known cells come
+next: after them Ψ itself is final (only ``gain`` / ``gain_occ`` count the predictable unknown
+cells), so the key is tested again with the exact Ψ (the expression of
+:func:`~pslam.agent.prediction.similarity.psi_from_counts`) before the unknown cells; every row
+not flagged is counted in full.
 """
 from __future__ import annotations
 
@@ -77,13 +81,14 @@ def _count_cells(codes, u, v, tcodes, lut, txk, tyk, m0, m1, a0, a1):
 
 
 @njit(cache=True)
-def _kernel(codes, xs, ys, tcodes, n_occ, starts, cs, sn, tx, ty, lut, need_js, beat_key, n_pred,
+def _kernel(codes, xs, ys, tcodes, n_occ, n_known, starts, cs, sn, tx, ty, lut, need_js, beat_key, n_pred,
             out, skipped):
     """Adds the counts of every transform to ``out``; transforms ``starts[g] .. starts[g+1]-1``
-    share a rotation; the first ``n_occ`` cells are the target's occupied ones; early stop and
-    ``skipped`` as in the module docstring."""
+    share a rotation; the first ``n_occ`` cells are the target's occupied ones, the first
+    ``n_known`` its known ones; early stop and ``skipped`` as in the module docstring."""
     n = xs.shape[0]
     n_occ = min(n_occ, n)
+    n_known = min(max(n_known, n_occ), n)
     u = np.empty(n)
     v = np.empty(n)
     for g in range(starts.shape[0] - 1):
@@ -105,10 +110,15 @@ def _kernel(codes, xs, ys, tcodes, n_occ, starts, cs, sn, tx, ty, lut, need_js, 
             ub = 2.0 * i_ / (js + i_) if js + i_ > 0 else 0.0
             if js < need_js or ub * 1e6 + n_pred * 1e-3 < beat_key:
                 skipped[k] = True
-                n_rest = n_occ
             else:
-                n_rest = n
-            a0, a1 = _count_cells(codes, u, v, tcodes, lut, txk, tyk, n_occ, n_rest, a0, a1)
+                a0, a1 = _count_cells(codes, u, v, tcodes, lut, txk, tyk, n_occ, n_known, a0, a1)
+                i_ = a0 & 0xFFFF
+                den = ((a0 >> 16) & 0xFFFF) + ((a0 >> 32) & 0xFFFF)    # Σ J(S) + Σ J(C̃), now final
+                psi = 2.0 * i_ / max(den, 1.0) if den > 0 else 0.0
+                if psi * 1e6 + n_pred * 1e-3 < beat_key:
+                    skipped[k] = True
+                else:
+                    a0, a1 = _count_cells(codes, u, v, tcodes, lut, txk, tyk, n_known, n, a0, a1)
             for f in range(4):
                 out[k, f] += (a0 >> (16 * f)) & 0xFFFF
                 out[k, 4 + f] += (a1 >> (16 * f)) & 0xFFFF
@@ -123,16 +133,20 @@ def score_cells(codes, xs, ys, tcodes, theta, tx, ty, out, need_js: int = 0, bea
     K = len(theta)
     starts = np.concatenate([[0], np.flatnonzero(np.diff(theta) != 0) + 1, [K]]).astype(np.int64)
     occ = (tcodes & OCC_BIT) != 0
-    order = np.concatenate([np.flatnonzero(occ), np.flatnonzero(~occ)])   # occupied cells first
+    known = (tcodes & KNOWN_BIT) != 0
+    # occupied cells first, then the other known ones, then the predictable unknown ones
+    order = np.concatenate([np.flatnonzero(occ), np.flatnonzero(known & ~occ), np.flatnonzero(~known & ~occ)])
     xs, ys, tcodes = xs[order], ys[order], tcodes[order]
     n_occ = int(occ.sum())
-    n_pred = int(((tcodes & KNOWN_BIT) == 0).sum())
+    n_known = int(known.sum())
+    n_pred = len(xs) - n_known
     if len(xs) > MAX_CELLS:
         need_js, beat_key = 0, -math.inf     # the bound needs all occupied cells in one call
     cs, sn = np.cos(theta), np.sin(theta)
     skipped = np.zeros(K, np.bool_)
     for a in range(0, len(xs), MAX_CELLS):
         b = a + MAX_CELLS
-        _kernel(codes, xs[a:b], ys[a:b], tcodes[a:b], n_occ if a == 0 else 0, starts, cs, sn, tx, ty,
+        _kernel(codes, xs[a:b], ys[a:b], tcodes[a:b], n_occ if a == 0 else 0, n_known if a == 0 else 0, starts, cs,
+                sn, tx, ty,
                 _COUNT_TABLE, int(need_js), float(beat_key), n_pred, out, skipped)
     return skipped

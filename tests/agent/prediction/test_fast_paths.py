@@ -201,6 +201,12 @@ def test_score_kernel_equals_direct_sampling(seed):
     assert np.array_equal(counts[~skipped], want[~skipped])
     assert ((want[skipped, 1] < need_js) | (key[skipped] < beat)).all()
     assert ((want[:, 1] < need_js) & skipped).any() and n_occ > 0
+    # rows past the bound after the occupied cells but not with their final Ψ stop before the
+    # unknown cells, with I, Σ J(S), Σ J(C̃) and the overlap counted in full
+    n_pred = int(((crop_window(grid, win) < 0) & pred).sum())
+    ub = np.where(want[:, 1] + want[:, 0] > 0, 2.0 * want[:, 0] / np.maximum(want[:, 1] + want[:, 0], 1), 0.0)
+    second = skipped & (want[:, 1] >= need_js) & (ub * 1e6 + n_pred * 1e-3 >= beat)
+    assert second.any() and np.array_equal(counts[second, :4], want[second, :4])
     # a key no transform reaches: every row stops after the occupied cells, where I and Σ J(S) are final
     counts, skipped = score_for_search(grid, win, theta, tx, ty, pred, beat_key=2e6)
     assert skipped.all() and np.array_equal(counts[:, :2], want[:, :2])
