@@ -24,14 +24,16 @@ from pslam.core.tristate import FREE, OCCUPIED, check_tristate
 
 
 @njit(cache=True)
-def _large_components(lab, n, min_area):
+def _large_components(lab, n, min_area, large=0, extra=0):
     """Bool mask of the cells of ``lab`` (labels ``0 .. n-1``, 0 = background) whose component
-    has at least ``min_area`` cells."""
+    has at least ``min_area`` cells, counting ``extra`` more cells for label ``large`` (> 0)."""
     area = np.zeros(n, np.int64)
     H, W = lab.shape
     for i in range(H):
         for j in range(W):
             area[lab[i, j]] += 1
+    if large > 0:
+        area[large] += extra
     out = np.zeros((H, W), np.bool_)
     for i in range(H):
         for j in range(W):
@@ -113,16 +115,50 @@ def _cluster_targets(rows, cols, starts, sr, sc):
     return cent, near
 
 
+def known_box(tri, margin: int):
+    """``(r0, r1, c0, c1)``: the bounding box of the known cells of ``tri`` grown by ``margin``
+    cells and clipped to the raster (None when no cell is known)."""
+    known = tri >= 0
+    rows = np.flatnonzero(known.any(axis=1))
+    if not len(rows):
+        return None
+    cols = np.flatnonzero(known.any(axis=0))
+    H, W = tri.shape
+    return (max(0, int(rows[0]) - margin), min(H, int(rows[-1]) + 1 + margin),
+            max(0, int(cols[0]) - margin), min(W, int(cols[-1]) + 1 + margin))
+
+
 def predictable_unknown(tri, min_area: int = 50, open_size: int = 3) -> np.ndarray:
-    """Bool mask of the unknown cells a prediction may fill (see module docstring)."""
+    """Bool mask of the unknown cells a prediction may fill (see module docstring).
+
+    Computed on the known cells' bounding box grown by ``open_size`` cells when unknown cells
+    surround that box on every side (the same mask): outside it every cell is unknown, so the
+    opening keeps them all and they are one component, the ring around the box; the component
+    of the box's corner cell (in the grown margin, unknown) is that ring, its area in the box plus
+    the cells outside."""
     tri = check_tristate(tri, "tri")
+    o = max(int(open_size), 1)
+    box = known_box(tri, o)
+    H, W = tri.shape
+    if box is None or box[0] == 0 or box[2] == 0 or box[1] == H or box[3] == W or min_area <= 1:
+        return _predictable_in(tri, min_area, open_size)
+    r0, r1, c0, c1 = box
+    inside = _predictable_in(tri[r0:r1, c0:c1], min_area, open_size, H * W - (r1 - r0) * (c1 - c0))
+    out = np.full(tri.shape, inside[0, 0])          # outside the box: the ring, as its corner cell
+    out[r0:r1, c0:c1] = inside
+    return out
+
+
+def _predictable_in(tri, min_area, open_size, ring_extra: int = 0) -> np.ndarray:
+    """:func:`predictable_unknown` on the raster ``tri`` as it is; ``ring_extra`` > 0: the component
+    of its corner cell has that many cells more (the ring around a box, see :func:`predictable_unknown`)."""
     unk = (tri < 0).astype(np.uint8)
     if open_size > 1:
         k = np.ones((int(open_size), int(open_size)), np.uint8)
         unk = cv2.morphologyEx(unk, cv2.MORPH_OPEN, k, borderType=cv2.BORDER_CONSTANT, borderValue=1)
     if min_area > 1:   # labels + a numba area count: 3-5x faster than connectedComponentsWithStats
         n, lab = cv2.connectedComponents(unk, connectivity=4)
-        return _large_components(lab, n, int(min_area))
+        return _large_components(lab, n, int(min_area), int(lab[0, 0]) if ring_extra else 0, int(ring_extra))
     return unk.astype(bool)
 
 
@@ -152,13 +188,29 @@ class Frontier:
 
 
 def find_frontiers(tri, min_size: int = 5, predictable=None, include_occupied: bool = False) -> list[Frontier]:
-    """8-connected clusters of frontier cells with at least ``min_size`` cells, largest first."""
-    fm = frontier_mask(tri, predictable, include_occupied).view(np.uint8)
+    """8-connected clusters of frontier cells with at least ``min_size`` cells, largest first.
+
+    Frontier cells are known, so the work is done on the known cells' bounding box (grown by one
+    cell for their neighbours); labels there come in the whole raster's order."""
+    tri = check_tristate(tri, "tri")
+    box = known_box(tri, 1)
+    if box is None:
+        return []
+    r0, r1, c0, c1 = box
+    unk = (tri < 0) if predictable is None else np.asarray(predictable, bool)
+    if unk.shape != tri.shape:
+        raise ValueError(f"predictable must have the map's shape {tri.shape}, got {unk.shape}")
+    fm = frontier_mask(tri[r0:r1, c0:c1], unk[r0:r1, c0:c1], include_occupied).view(np.uint8)
     n, lab = cv2.connectedComponents(fm, connectivity=8)
     if n <= 1:
         return []
     # the cells of each label in raster order, and the centroids sum/area as OpenCV's stats give them
     rows, cols, starts, sr, sc = _group_cells(lab, n)
+    area = np.diff(starts)[:n]
+    rows += r0
+    cols += c0
+    sr += r0 * area
+    sc += c0 * area
     cent, near = _cluster_targets(rows, cols, starts, sr, sc)
     allrc = np.stack([rows, cols], -1)
     out = []

@@ -325,11 +325,19 @@ def _predictable_reference(tri, min_area):
 
 
 def test_frontier_kernels_equal_opencv_stats():
+    """Also on maps inside a margin of unknown cells (the known cells' bounding box is then where
+    the work is done, with the ring around it counted in full), touching the raster's edges or not,
+    with components smaller and larger than the ring."""
     maps = _exploration(n_maps=5)
     rng = np.random.default_rng(0)
     maps.append(rng.choice(np.array([-1, 0, 1], np.int8), size=(60, 80), p=[0.4, 0.5, 0.1]))
+    maps += [np.pad(maps[k], pad, constant_values=-1) for k in (2, 5)
+             for pad in (((6, 6), (6, 6)), ((0, 6), (6, 6)), ((1, 2), (3, 4)), ((6, 0), (6, 1)), ((4, 4), (4, 4)))]
+    lone = np.full((40, 40), -1, np.int8)
+    lone[20, 20] = 0                                 # one known cell: the ring is nearly everything
+    maps.append(lone)
     for tri in maps:
-        for min_area in (1, 20, 100):
+        for min_area in (1, 20, 100, 1500, 10 ** 6):
             pu = predictable_unknown(tri, min_area)
             assert np.array_equal(pu, _predictable_reference(tri, min_area))
             for inc in (False, True):
