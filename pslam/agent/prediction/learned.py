@@ -211,7 +211,7 @@ class LearnedCompleter:
 
     def _hypothesis(self, tri, obs, fr, win, p, pred_unknown, step, cfg, layer: HypothesisLayer):
         r0, c0, h, w = win
-        pw = crop_window(pred_unknown.astype(np.int8), win, 0).astype(bool)
+        pw = crop_window(pred_unknown, win, 0)
         rr, cc = np.nonzero(pw)
         self.owner.attempted[rr + r0, cc + c0] = True
         ref = np.full((h, w), -1, np.int8)

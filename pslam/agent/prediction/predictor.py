@@ -49,7 +49,7 @@ from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictabl
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
 from pslam.agent.prediction.outline import gap_barriers
 from pslam.agent.prediction.registration import RegistrationConfig, RigidTransform, register, window_centre
-from pslam.agent.prediction.similarity import cell_codes, crop_window, sample_transformed
+from pslam.agent.prediction.similarity import cell_codes, crop_window, known_in_window, sample_transformed
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
 
@@ -257,7 +257,7 @@ class StructurePredictor:
         f = self.config.window_shift
         if f <= 0:
             return win
-        pw = crop_window(pred_unknown.astype(np.uint8), win, 0)
+        pw = crop_window(pred_unknown, win, 0)
         rr, cc = np.nonzero(pw)
         if not len(rr):
             return win
@@ -302,7 +302,7 @@ class StructurePredictor:
             if n_tried >= config.max_targets:
                 break
             win = self.window_for(fr, pred_unknown)
-            known_now = int((crop_window(tri, win) >= 0).sum())
+            known_now = known_in_window(tri, win)
             key = (fr.target[0] * 4 // self.window_cells, fr.target[1] * 4 // self.window_cells)
             last = self._memo.get(key)
             if last is not None and abs(known_now - last) < config.retry_known_frac * self.window_cells ** 2:
@@ -356,7 +356,7 @@ class StructurePredictor:
         if config.ends_fallback and not config.features.use_ends:
             is_end = corners.opening == 0
             inwin &= is_end if not (inwin & ~is_end).any() else ~is_end   # wall ends only without corners
-        pw = crop_window(pred_unknown.astype(np.int8), win, 0).astype(bool)
+        pw = crop_window(pred_unknown, win, 0)
         # record the cells this window could have predicted (for recall)
         rr, cc = np.nonzero(pw)
         self.attempted[rr + r0, cc + c0] = True

@@ -28,6 +28,7 @@ the target's walls, not a corner of it next to unknown space).
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -200,6 +201,18 @@ def _best(psi, valid, counts):
     return int(np.argmax(_search_key(psi, valid, counts)))
 
 
+@functools.lru_cache(maxsize=8)
+def _refine_offsets(refine_deg: float, step_deg: float, shift: int):
+    """The refinement's rotations (rad) and centre shifts (cells) about a seed, flattened in
+    ``meshgrid(dθ, ds, ds, indexing="ij")`` order (read-only)."""
+    dth = np.radians(np.arange(-refine_deg, refine_deg + 1e-9, step_deg))
+    ds = np.arange(-shift, shift + 1, dtype=float)
+    out = tuple(a.ravel() for a in np.meshgrid(dth, ds, ds, indexing="ij"))
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def register(grid, window, target: Corners, reference: Corners, predictable=None,
              config: RegistrationConfig | None = None, near=None, codes=None) -> RegistrationResult:
     """Registration search for the target window ``(r0, c0, h, w)`` of tri-state ``grid``.
@@ -267,14 +280,12 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
                 chosen.append((th, qk))
             if len(chosen) >= config.refine_top:
                 break
-        dth = np.radians(np.arange(-config.refine_deg, config.refine_deg + 1e-9, config.refine_step_deg))
-        ds = np.arange(-config.refine_shift, config.refine_shift + 1, dtype=float)
-        DT, DX, DY = np.meshgrid(dth, ds, ds, indexing="ij")
+        DT, DX, DY = _refine_offsets(config.refine_deg, config.refine_step_deg, config.refine_shift)
         th_r, tx_r, ty_r = [], [], []
         for th0, q0 in chosen:
-            th1 = th0 + DT.ravel()
-            qx1 = q0[0] + DX.ravel()
-            qy1 = q0[1] + DY.ravel()
+            th1 = th0 + DT
+            qx1 = q0[0] + DX
+            qy1 = q0[1] + DY
             c1, s1 = np.cos(th1), np.sin(th1)
             th_r.append(th1)
             tx_r.append(qx1 - (c1 * centre[0] - s1 * centre[1]))

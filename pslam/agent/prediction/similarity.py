@@ -166,6 +166,15 @@ def sample_transformed(grid, window, theta: float, tx: float, ty: float) -> np.n
     return out
 
 
+def known_in_window(grid, window) -> int:
+    """How many cells of the window ``(r0, c0, h, w)`` of tri-state ``grid`` are known (outside the
+    grid: unknown) — ``(crop_window(grid, window) >= 0).sum()`` without the copy."""
+    r0, c0, h, w = (int(v) for v in window)
+    H, W = grid.shape
+    view = grid[max(r0, 0):min(r0 + h, H), max(c0, 0):min(c0 + w, W)]
+    return int(np.count_nonzero(view >= 0))
+
+
 def crop_window(grid, window, fill: int = -1) -> np.ndarray:
     """The window ``(r0, c0, h, w)`` of ``grid`` as an ``(h, w)`` array, ``fill`` outside the grid."""
     r0, c0, h, w = (int(v) for v in window)
