@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from pslam.core.geometry import wrap_angle
 
@@ -166,21 +167,74 @@ class EncoderGyroOdometry:
 
     def step(self, ticks, gyro, dt: float) -> np.ndarray:
         """Advance by one control step of length ``dt`` s: ``ticks`` = ``[left, right]`` since the
-        last step, ``gyro`` = yaw-rate samples (rad/s) evenly spaced over the step. Returns the pose."""
-        left, right = (float(v) * self.metres_per_tick for v in np.asarray(ticks).reshape(2))
-        forward = 0.5 * (left + right)
+        last step, ``gyro`` = yaw-rate samples (rad/s) evenly spaced over the step. Returns the pose.
+
+        The heading is integrated sample by sample, the position along the mid-sample headings:
+        with ``Δθ_i = g_i dt / K`` and ``θ_i = θ + Σ_{j≤i} Δθ_j``, ``x += (s/K) Σ cos((θ_{i-1} + θ_i)/2)``
+        (``s``: the mean wheel travel; without the gyro one sample of ``(r − l) / track``)."""
+        t = np.asarray(ticks).reshape(2)
+        mpt = self.metres_per_tick
+        left, right = float(t[0]) * mpt, float(t[1]) * mpt
         g = np.asarray(gyro, np.float64).reshape(-1)
-        if self.use_gyro and len(g):
-            dth = g * (dt / len(g))
-        else:
-            dth = np.array([(right - left) / self.params.track_width])
+        if not (self.use_gyro and len(g)):
+            g = np.array([(right - left) / self.params.track_width])
+            dt = float(len(g))                 # the one sample is the whole heading change
+        if len(g) <= _FAST_SAMPLES:
+            self.pose = _integrate(self.pose, left, right, g, float(dt))
+            return self.pose.copy()
+        dth = g * (dt / len(g))
         k = len(dth)
         heading = np.empty(k + 1)
         heading[0] = self.pose[2] + 0.0
         heading[1:] = self.pose[2] + np.cumsum(dth)
         mid = 0.5 * (heading[:-1] + heading[1:])
-        ds = forward / k
+        ds = 0.5 * (left + right) / k
         self.pose = np.array([self.pose[0] + ds * np.cos(mid).sum(),
                               self.pose[1] + ds * np.sin(mid).sum(),
                               float(wrap_angle(heading[-1]))])
         return self.pose.copy()
+
+
+#: Gyro samples per step up to which :func:`_integrate` runs (its sums are numpy's up to 128 terms).
+_FAST_SAMPLES = 128
+
+
+@njit(cache=True)
+def _sum_as_numpy(a):
+    """``a.sum()`` for ``len(a) <= 128`` with numpy's floating-point result: sequential below 8
+    terms, else numpy's pairwise base case (eight interleaved partial sums, combined in a tree,
+    then the remainder)."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r = a[:8].copy()
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] += a[i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _integrate(pose, left, right, g, dt):
+    """:meth:`EncoderGyroOdometry.step`'s integration (its numpy path's operations in its order)."""
+    k = g.shape[0]
+    h = dt / k
+    heading = np.empty(k + 1)
+    heading[0] = pose[2] + 0.0
+    acc = 0.0
+    for i in range(k):
+        acc += g[i] * h
+        heading[i + 1] = pose[2] + acc
+    mid = 0.5 * (heading[:-1] + heading[1:])
+    ds = 0.5 * (left + right) / k
+    th = (heading[k] + np.pi) % (2.0 * np.pi) - np.pi
+    return np.array([pose[0] + ds * _sum_as_numpy(np.cos(mid)), pose[1] + ds * _sum_as_numpy(np.sin(mid)), th])

@@ -67,3 +67,33 @@ def test_encoder_gyro_odometry():
     od = EncoderGyroOdometry(wp)
     od.step([100, 300], np.zeros(4), 0.1)
     assert od.pose[2] == 0.0
+
+
+def _reference_step(pose, ticks, gyro, dt, wheel, use_gyro=True):
+    """EncoderGyroOdometry.step as numpy operations (the reference of its compiled integration)."""
+    mpt = 2.0 * math.pi * wheel.wheel_radius / wheel.ticks_per_rev
+    left, right = (float(v) * mpt for v in np.asarray(ticks).reshape(2))
+    g = np.asarray(gyro, np.float64).reshape(-1)
+    dth = g * (dt / len(g)) if use_gyro and len(g) else np.array([(right - left) / wheel.track_width])
+    heading = pose[2] + np.concatenate([[0.0], np.cumsum(dth)])
+    mid = 0.5 * (heading[:-1] + heading[1:])
+    ds = 0.5 * (left + right) / len(dth)
+    return np.array([pose[0] + ds * np.cos(mid).sum(), pose[1] + ds * np.sin(mid).sum(),
+                     float(wrap_angle(heading[-1]))])
+
+
+@pytest.mark.parametrize("samples", [1, 5, 8, 10, 17, 130])
+def test_encoder_gyro_odometry_equals_its_numpy_operations(samples):
+    """Bit for bit, over random steps (headings across ±π, every sample count path)."""
+    wheel = WheelParams(0.0975, 0.381, 500.0)
+    rng = np.random.default_rng(samples)
+    for use_gyro in (True, False):
+        odo = EncoderGyroOdometry(wheel, pose=(1.0, -2.0, 3.1), use_gyro=use_gyro)
+        pose = odo.pose.copy()
+        for _ in range(300):
+            ticks = rng.integers(-60, 60, 2)
+            gyro = (rng.standard_normal(samples) * 3).astype(np.float32)
+            want = _reference_step(pose, ticks, gyro, 0.1, wheel, use_gyro)
+            got = odo.step(ticks, gyro, 0.1)
+            assert np.array_equal(got, want)
+            pose = want
