@@ -7,13 +7,14 @@ a frontier explorer on the agent's map (its planning time is reported apart: it 
 the env) or are uniformly random.
 
     taskset -c 1 python benchmarks/bench_oracle.py [--steps 1500] [--rbpf-steps 200] [--particles 30]
-        [--policy frontier|random] [--seed 0] [--predict-every 10] [--warmup 300]
+        [--policy frontier|random] [--seed 0] [--predict-every 10] [--warmup 300] [--repeat 1]
 
 Rows: oracle, oracle without the predictor, rbpf. One core (pslam's numba kernels use no threads).
 Each row first runs an untimed ``--warmup`` episode (seed + 1): on a cold numba cache (the first
 run after an install or a code change) the first predictor calls' compilation otherwise counted
 ~1.7 ms a call over a 1,500-step run (frontiers 2.58 instead of 0.9 ms a call), which a training
-run of hours does not see.
+run of hours does not see. ``--repeat N`` runs every row N times (the same episode) and ends with
+each row's median steps/s: this VM's speed moves by ±30 % from run to run.
 """
 from __future__ import annotations
 
@@ -75,6 +76,7 @@ def main():
     ap.add_argument("--policy", choices=("frontier", "random"), default="frontier")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--predict-every", type=int, default=10, help="steps between predictor calls (all rows)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs of every row; the median steps/s is reported too")
     ap.add_argument("--warmup", type=int, default=300,
                     help="steps of an untimed episode per row first (another seed), so that numba's first-call "
                          "compilation and cache loading are not timed (0: time them too)")
@@ -91,9 +93,11 @@ def main():
     if args.warmup > 0:     # numba's first calls (compilation or cache loading) are not a training run's steady state
         for _, config, _ in rows:
             run(args.env, config, args.warmup, args.policy, args.seed + 1)
-    for label, config, steps in rows:
+    rates: dict[str, list[float]] = {}
+    for label, config, steps in [r for _ in range(max(args.repeat, 1)) for r in rows]:
         res = run(args.env, config, steps, args.policy, args.seed)
         n, et = res["steps"], res["env_time"]
+        rates.setdefault(label, []).append(n / et)
         ms = "  / ".join(f"{1e3 * v / n:5.3f}" for v in res["parts"].values())
         print(f"{label:>24s} {n:6d} {n / et:8.1f} {1e3 * et / n:8.3f}   {ms}   ({res['policy_ms']:.2f}, "
               f"{res['coverage']:.0%})")
@@ -102,6 +106,10 @@ def main():
             parts = ", ".join(f"{key} {1e3 * pt[key] / pt['calls']:.2f}" for key in
                               ("verify", "frontiers", "features", "register", "hypothesis", "total"))
             print(f"{'':>24s} predictor ms per call ({pt['calls']} calls): {parts}")
+    if args.repeat > 1:
+        for label, r in rates.items():
+            print(f"{label:>24s} median {np.median(r):.1f} steps/s over {len(r)} runs "
+                  f"({', '.join(f'{v:.0f}' for v in r)})")
 
 
 if __name__ == "__main__":
