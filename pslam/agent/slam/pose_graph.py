@@ -17,22 +17,26 @@ Magazine 2010; the same least-squares problem Cartographer's global SLAM solves,
 * **Objective** ``sum_ij rho(e_ij^T Omega_ij e_ij)``: plain squares for sequential edges and a robust
   kernel ``rho`` on loop edges (``"cauchy"``: ``c² log(1 + s / c²)``, or ``"huber"``), minimised by
   iteratively reweighted Gauss-Newton with Levenberg-Marquardt damping on the sparse normal
-  equations ``(H + lambda diag H) dx = -b`` (``scipy.sparse``, SuperLU via ``spsolve``; no
-  CHOLMOD). Node 0 (or any node in ``fixed``) is held fixed: it anchors the gauge freedom, so the
+  equations ``(H + lambda diag H) dx = -b`` (an LDLᵀ factorisation of its upper triangle, QDLDL,
+  with the ordering and symbolic analysis done once per :meth:`PoseGraph.optimize` call: the
+  pattern does not change while the edges do not; the blocks of ``H`` assembled by a compiled
+  kernel into that pattern). Node 0 (or any node in ``fixed``) is held fixed: it anchors the gauge freedom, so the
   map frame stays the frame of the first scan. A wrong closure has a large ``s`` and a small
   weight ``rho'(s)``; :meth:`PoseGraph.outliers` names the loop edges left with a large error.
 
-Why scipy and not GTSAM: the problem has one variable type and one factor type, a few thousand
-nodes; the vectorised assembly below solves a 5,000-node graph in tens of milliseconds without a
-compiled dependency that must match the platform.
+Why not GTSAM: the problem has one variable type and one factor type, a few thousand nodes; the
+assembly below and QDLDL (a small LDLᵀ library, OSQP's) solve an iteration of the Intel lab's
+900-node graph in about a millisecond. SuperLU (``scipy.sparse.linalg.spsolve``) took ~5 ms a
+solve there, most of it the ordering and symbolic work redone every time.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+import qdldl
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
+from numba import njit
 
 from pslam.core.geometry import wrap_angle
 
@@ -220,18 +224,19 @@ class PoseGraph:
         scale = c.kernel_scale
         if c.kernel != "none" and loop.any():
             scale = max(c.kernel_scale, float(np.sqrt(chi2[loop].max())))
+        if nv == 0:
+            return {"iterations": 0, "initial_cost": cost0, "final_cost": cost0}
         lam = c.initial_damping
+        system = NormalSystem(ii, J, col, nv)
         it = 0
         while it < iters:
             it += 1
             cost = self._robust_cost(chi2, kind, scale)
             W = Om * self._robust_weights(chi2, kind, scale)[:, None, None]
-            H, b = _normal_equations(ii, J, A, B, W, e, col, nv)
-            diag = H.diagonal()
+            b = system.assemble(A, B, W, e)
             improved = False
             for _ in range(8):
-                Hd = H + sp.diags(lam * diag + 1e-12, format="csc")
-                dx = spsolve(Hd, -b)
+                dx = system.solve(lam, b)
                 xn = x.copy()
                 xn[free] += dx.reshape(-1, 3)
                 xn[:, 2] = wrap_angle(xn[:, 2])
@@ -251,26 +256,123 @@ class PoseGraph:
         return {"iterations": it, "initial_cost": cost0, "final_cost": self._robust_cost(chi2, kind)}
 
 
-def _normal_equations(ii, J, A, B, W, e, col, nv):
-    """Sparse ``H = sum J^T W J`` and dense ``b = sum J^T W e`` over the free variables."""
-    blocks = ((ii, A), (J, B))
-    rows, cols, vals = [], [], []
-    b = np.zeros(nv)
-    for na, Ja in blocks:
-        ca = col[na]
-        JaT_W = np.matmul(Ja.transpose(0, 2, 1), W)
-        g = np.matmul(JaT_W, e[:, :, None])[:, :, 0]          # J_a^T W e
-        ok = ca >= 0
-        np.add.at(b, (3 * ca[ok, None] + np.arange(3)).ravel(), g[ok].ravel())
-        for nb, Jb in blocks:
-            cb = col[nb]
-            m = ok & (cb >= 0)
-            blk = np.matmul(JaT_W[m], Jb[m])
-            r = 3 * ca[m, None, None] + np.arange(3)[None, :, None]
-            q = 3 * cb[m, None, None] + np.arange(3)[None, None, :]
-            rows.append(np.broadcast_to(r, blk.shape).ravel())
-            cols.append(np.broadcast_to(q, blk.shape).ravel())
-            vals.append(blk.ravel())
-    H = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(nv, nv)).tocsc()
-    return H, b
+class NormalSystem:
+    """The normal equations ``H dx = -b`` of one :meth:`PoseGraph.optimize` call (its edges fixed):
+    the upper triangle of ``H`` in compressed-column form, its pattern (from the edges' node
+    pairs; ``col``: each node's variable index, -1 when fixed; ``nv`` variables) found once, then
+    filled by :meth:`assemble` and factorised (LDLᵀ) by :meth:`solve` every iteration."""
+
+    def __init__(self, ii, jj, col, nv: int):
+        rows, cols = _block_coords(ii, jj, col)
+        diag = np.arange(nv)
+        r = np.concatenate([rows, diag])
+        c = np.concatenate([cols, diag])
+        upper = r <= c
+        key = c[upper] * nv + r[upper]                 # column-major order of the upper triangle
+        uniq, inv = np.unique(key, return_inverse=True)
+        self.slots = np.full(len(r), -1, np.int64)
+        self.slots[np.flatnonzero(upper)] = inv
+        self.diag_slots = self.slots[len(rows):]
+        self.slots = self.slots[:len(rows)]
+        self.indices = (uniq % nv).astype(np.int32)
+        self.indptr = np.searchsorted(uniq // nv, np.arange(nv + 1)).astype(np.int32)
+        self.ii, self.jj, self.col, self.nv = ii, jj, col, nv
+        self.data = np.zeros(len(uniq))
+        self._solver = None
+
+    def assemble(self, A, B, W, e) -> np.ndarray:
+        """Fill ``H = sum J^T W J`` (Jacobians ``A``, ``B`` ``(E, 3, 3)`` of the edges' two nodes,
+        weighted information ``W``, errors ``e``); returns ``b = sum J^T W e``."""
+        self.data[:] = 0.0
+        b = np.zeros(self.nv)
+        _assemble_kernel(self.ii, self.jj, A, B, W, e, self.col, self.slots, self.data, b)
+        return b
+
+    def solve(self, lam: float, b: np.ndarray) -> np.ndarray:
+        """``dx`` of ``(H + diag(lam · diag H + 1e-12)) dx = -b``."""
+        data = self.data.copy()
+        data[self.diag_slots] += lam * self.data[self.diag_slots] + 1e-12
+        M = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.nv, self.nv))
+        if self._solver is None:
+            self._solver = qdldl.Solver(M, upper=True)
+        else:
+            self._solver.update(M, upper=True)
+        return self._solver.solve(-b)
+
+
+@njit(cache=True)
+def _block_coords(ii, jj, col):
+    """Rows and columns of the 3 × 3 blocks of ``H`` in :func:`_assemble_kernel`'s order: the
+    blocks (i, i), (i, j), (j, i), (j, j) of every edge with both nodes free, or the free node's
+    own block, each row-major."""
+    E = ii.shape[0]
+    n = 0
+    for a in range(2):
+        for c in range(2):
+            for k in range(E):
+                if col[ii[k] if a == 0 else jj[k]] >= 0 and col[ii[k] if c == 0 else jj[k]] >= 0:
+                    n += 9
+    rows = np.empty(n, np.int64)
+    cols = np.empty(n, np.int64)
+    pos = 0
+    for a in range(2):
+        for c in range(2):
+            for k in range(E):
+                c1 = col[ii[k] if a == 0 else jj[k]]
+                c2 = col[ii[k] if c == 0 else jj[k]]
+                if c1 < 0 or c2 < 0:
+                    continue
+                for p in range(3):
+                    for q in range(3):
+                        rows[pos] = 3 * c1 + p
+                        cols[pos] = 3 * c2 + q
+                        pos += 1
+    return rows, cols
+
+
+@njit(cache=True)
+def _assemble_kernel(ii, jj, A, B, W, e, col, slots, data, b):
+    """``data[slots] += (J_a^T W J_b)`` entries in :func:`_block_coords`' order (slot -1: below the
+    diagonal, not stored) and ``b += J_a^T W e``."""
+    E = ii.shape[0]
+    JtW = np.empty((3, 3))
+    pos = 0
+    for a in range(2):
+        for c in range(2):
+            for k in range(E):
+                c1 = col[ii[k] if a == 0 else jj[k]]
+                c2 = col[ii[k] if c == 0 else jj[k]]
+                if c1 < 0 or c2 < 0:
+                    continue
+                Ja = A[k] if a == 0 else B[k]
+                Jb = A[k] if c == 0 else B[k]
+                for p in range(3):
+                    for q in range(3):
+                        s = 0.0
+                        for t in range(3):
+                            s += Ja[t, p] * W[k, t, q]
+                        JtW[p, q] = s
+                for p in range(3):
+                    for q in range(3):
+                        slot = slots[pos]
+                        pos += 1
+                        if slot < 0:
+                            continue
+                        s = 0.0
+                        for t in range(3):
+                            s += JtW[p, t] * Jb[t, q]
+                        data[slot] += s
+    for a in range(2):
+        for k in range(E):
+            c1 = col[ii[k] if a == 0 else jj[k]]
+            if c1 < 0:
+                continue
+            Ja = A[k] if a == 0 else B[k]
+            for p in range(3):
+                g = 0.0
+                for q in range(3):
+                    s = 0.0
+                    for t in range(3):
+                        s += Ja[t, p] * W[k, t, q]
+                    g += s * e[k, q]
+                b[3 * c1 + p] += g

@@ -67,3 +67,42 @@ def test_fixed_first_node_and_errors():
     np.testing.assert_allclose(g.poses, [[0, 0, 0], [1, 0, 0], [2, 0, 0]], atol=1e-6)
     with pytest.raises(ValueError):
         g.add_edge(0, 5, [0, 0, 0], np.eye(3))
+
+
+def test_normal_system_equals_the_dense_normal_equations():
+    """The compiled assembly into the upper triangle's pattern and its LDLᵀ solve give the dense
+    ``H = Σ Jᵀ W J``, ``b = Σ Jᵀ W e`` and the damped step of ``numpy.linalg.solve``."""
+    from pslam.agent.slam.pose_graph import NormalSystem
+
+    rng = np.random.default_rng(3)
+    truth, g = _square(rng, np.array([0.02, 0.02, 0.01]))
+    g.add_edge(0, len(truth) - 1, relative_pose(truth[0], truth[-1]), np.diag([400.0, 400.0, 900.0]), LOOP)
+    g.add_edge(5, 40, relative_pose(truth[5], truth[40]) + 0.05, np.diag([100.0, 100.0, 400.0]), LOOP)
+    ii, jj, Z, Om, _ = g._arrays()
+    x = g.poses + rng.standard_normal(g.poses.shape) * 0.05
+    e, A, B = PoseGraph._errors(x, ii, jj, Z, True)
+    W = Om * rng.uniform(0.2, 1.0, len(ii))[:, None, None]
+    n = g.n_nodes
+    col = np.arange(-1, n - 1)                       # node 0 fixed
+    nv = 3 * (n - 1)
+    H = np.zeros((nv, nv))
+    b = np.zeros(nv)
+    for k in range(len(ii)):
+        for na, Ja in ((ii[k], A[k]), (jj[k], B[k])):
+            if col[na] < 0:
+                continue
+            ra = slice(3 * col[na], 3 * col[na] + 3)
+            b[ra] += Ja.T @ W[k] @ e[k]
+            for nb, Jb in ((ii[k], A[k]), (jj[k], B[k])):
+                if col[nb] >= 0:
+                    H[ra, 3 * col[nb]:3 * col[nb] + 3] += Ja.T @ W[k] @ Jb
+    system = NormalSystem(ii, jj, col, nv)
+    np.testing.assert_allclose(system.assemble(A, B, W, e), b, rtol=1e-12, atol=1e-9)
+    upper = np.zeros((nv, nv))
+    for cidx in range(nv):                            # the stored upper triangle
+        for p in range(system.indptr[cidx], system.indptr[cidx + 1]):
+            upper[system.indices[p], cidx] = system.data[p]
+    np.testing.assert_allclose(upper, np.triu(H), rtol=1e-12, atol=1e-9)
+    for lam in (1e-4, 0.3):                           # the first call orders and factorises, the next refactorises
+        want = np.linalg.solve(H + np.diag(lam * np.diag(H) + 1e-12), -b)
+        np.testing.assert_allclose(system.solve(lam, b), want, rtol=1e-8, atol=1e-10)
