@@ -151,10 +151,16 @@ def _pyramid(grid: np.ndarray, levels: int) -> np.ndarray:
     base = cv2.copyMakeBorder(grid, k_max, k_max, k_max, k_max, cv2.BORDER_CONSTANT, value=0.0)
     out = np.empty((levels + 1, H + k_max, W + k_max), np.float32)
     out[0] = base[:H + k_max, :W + k_max]
+    g, m = base, np.empty_like(base)
     for h in range(1, levels + 1):
-        k = 1 << h
-        g = cv2.dilate(base, np.ones((k, k), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
-                       borderValue=0.0)
+        # a 2^h block is four 2^(h-1) blocks: G_h(r, c) = max G_(h-1) at (r, c), (r + s, c),
+        # (r, c + s), (r + s, c + s), s = 2^(h-1), zero beyond the array (the values are >= 0)
+        s = 1 << (h - 1)
+        m[-s:] = g[-s:]
+        np.maximum(g[:-s], g[s:], out=m[:-s])
+        g = np.empty_like(base)
+        g[:, -s:] = m[:, -s:]
+        np.maximum(m[:, :-s], m[:, s:], out=g[:, :-s])
         out[h] = g[:H + k_max, :W + k_max]
     return out
 

@@ -83,3 +83,24 @@ def test_backend_rejects_unknown_name():
     from pslam.eval.runs import run_log
     with pytest.raises(ValueError):
         run_log(None, backend="nope")
+
+
+def test_max_pyramid_equals_dilations_by_growing_blocks():
+    """Level h of the branch-and-bound's pyramid is the max over 2^h × 2^h blocks (a dilation with
+    that block anchored at its corner, zero beyond the padded grid), bit for bit."""
+    import cv2
+
+    from pslam.agent.slam.loop_closure import _pyramid
+
+    rng = np.random.default_rng(0)
+    for shape in [(37, 53), (3, 5), (130, 70)]:
+        grid = (np.exp(-rng.uniform(0, 5, shape)) * (rng.random(shape) < 0.3)).astype(np.float32)
+        levels = 7
+        K = 1 << levels
+        base = cv2.copyMakeBorder(grid, K, K, K, K, cv2.BORDER_CONSTANT, value=0.0)
+        pyr = _pyramid(grid, levels)
+        for h in range(levels + 1):
+            k = 1 << h
+            want = cv2.dilate(base, np.ones((k, k), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
+                              borderValue=0.0)[:shape[0] + K, :shape[1] + K]
+            assert np.array_equal(pyr[h], want), (shape, h)
