@@ -78,6 +78,24 @@ def coarse_slices(box, factor: int, shape) -> tuple[slice, slice]:
     return slice(r0, r1), slice(c0, c1)
 
 
+@njit(cache=True, inline="always")
+def _block_state(table, pool_lo, shift, mask, f, lut, R, C):
+    """The coarse cell ``(R, C)``: the max of the fine tri-states ``lut[log-odds + 128]`` over its
+    ``f × f`` block, straight from the tiles (a missing tile is never observed)."""
+    v = -1
+    for i in range(f):
+        rr = R * f + i
+        trow = table[rr >> shift]
+        pr = rr & mask
+        for j in range(f):
+            cc = C * f + j
+            t = trow[cc >> shift]
+            u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
+            if u > v:
+                v = u
+    return v
+
+
 @njit(cache=True)
 def coarse_window_kernel(table, pool_lo, shift, f, lut, r0, r1, c0, c1, observed, state, predicted, use_state):
     """Coarse cells ``[r0:r1, c0:c1]`` of the observed map straight from the grid's tiles — the
@@ -88,18 +106,7 @@ def coarse_window_kernel(table, pool_lo, shift, f, lut, r0, r1, c0, c1, observed
     mask = (1 << shift) - 1
     for R in range(r0, r1):
         for C in range(c0, c1):
-            v = -1
-            for i in range(f):
-                rr = R * f + i
-                trow = table[rr >> shift]
-                pr = rr & mask
-                for j in range(f):
-                    cc = C * f + j
-                    t = trow[cc >> shift]
-                    u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
-                    if u > v:
-                        v = u
-            observed[R, C] = v
+            observed[R, C] = _block_state(table, pool_lo, shift, mask, f, lut, R, C)
     changed = 0
     if use_state:
         for R in range(r0, r1):
@@ -125,17 +132,7 @@ def coarse_cells_kernel(table, pool_lo, shift, f, lut, cells, width, observed, s
         C = (cells[k] % width) // f
         if R >= H or C >= W:
             continue
-        v = -1
-        for i in range(f):
-            rr = R * f + i
-            trow = table[rr >> shift]
-            pr = rr & mask
-            for j in range(f):
-                cc = C * f + j
-                t = trow[cc >> shift]
-                u = lut[128] if t < 0 else lut[np.int32(pool_lo[t, pr, cc & mask]) + 128]
-                if u > v:
-                    v = u
+        v = _block_state(table, pool_lo, shift, mask, f, lut, R, C)
         observed[R, C] = v
         if use_state:
             p = state[R, C]

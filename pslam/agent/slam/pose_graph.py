@@ -263,7 +263,10 @@ class NormalSystem:
     filled by :meth:`assemble` and factorised (LDLᵀ) by :meth:`solve` every iteration."""
 
     def __init__(self, ii, jj, col, nv: int):
-        rows, cols = _block_coords(ii, jj, col)
+        self.blocks = _blocks(ii, jj, col)
+        _, _, _, ca, cc = self.blocks
+        rows = (3 * ca[:, None, None] + np.arange(3)[None, :, None] + np.zeros(3, np.int64)).ravel()
+        cols = (3 * cc[:, None, None] + np.zeros((1, 3, 1), np.int64) + np.arange(3)).ravel()
         diag = np.arange(nv)
         r = np.concatenate([rows, diag])
         c = np.concatenate([cols, diag])
@@ -276,7 +279,7 @@ class NormalSystem:
         self.slots = self.slots[:len(rows)]
         self.indices = (uniq % nv).astype(np.int32)
         self.indptr = np.searchsorted(uniq // nv, np.arange(nv + 1)).astype(np.int32)
-        self.ii, self.jj, self.col, self.nv = ii, jj, col, nv
+        self.nv = nv
         self.data = np.zeros(len(uniq))
         self._solver = None
 
@@ -285,7 +288,7 @@ class NormalSystem:
         weighted information ``W``, errors ``e``); returns ``b = sum J^T W e``."""
         self.data[:] = 0.0
         b = np.zeros(self.nv)
-        _assemble_kernel(self.ii, self.jj, A, B, W, e, self.col, self.slots, self.data, b)
+        _assemble_kernel(*self.blocks, A, B, W, e, self.slots, self.data, b)
         return b
 
     def solve(self, lam: float, b: np.ndarray) -> np.ndarray:
@@ -300,79 +303,50 @@ class NormalSystem:
         return self._solver.solve(-b)
 
 
-@njit(cache=True)
-def _block_coords(ii, jj, col):
-    """Rows and columns of the 3 × 3 blocks of ``H`` in :func:`_assemble_kernel`'s order: the
-    blocks (i, i), (i, j), (j, i), (j, j) of every edge with both nodes free, or the free node's
-    own block, each row-major."""
-    E = ii.shape[0]
-    n = 0
-    for a in range(2):
-        for c in range(2):
-            for k in range(E):
-                if col[ii[k] if a == 0 else jj[k]] >= 0 and col[ii[k] if c == 0 else jj[k]] >= 0:
-                    n += 9
-    rows = np.empty(n, np.int64)
-    cols = np.empty(n, np.int64)
-    pos = 0
-    for a in range(2):
-        for c in range(2):
-            for k in range(E):
-                c1 = col[ii[k] if a == 0 else jj[k]]
-                c2 = col[ii[k] if c == 0 else jj[k]]
-                if c1 < 0 or c2 < 0:
-                    continue
-                for p in range(3):
-                    for q in range(3):
-                        rows[pos] = 3 * c1 + p
-                        cols[pos] = 3 * c2 + q
-                        pos += 1
-    return rows, cols
+def _blocks(ii, jj, col):
+    """The 3 × 3 blocks of ``H`` in the order :func:`_assemble_kernel` fills them: the blocks (i, i),
+    (i, j), (j, i), (j, j) of every edge, those with both nodes free. Returns ``(edge, a, c, ca,
+    cc)``: the edge, which of its nodes gives the block's rows (``a``: 0 = i, 1 = j) and columns
+    (``c``), and those nodes' variable indices."""
+    E = len(ii)
+    nodes = np.stack([ii, jj])                         # (2, E)
+    a, c = np.repeat([0, 0, 1, 1], E), np.repeat([0, 1, 0, 1], E)
+    edge = np.tile(np.arange(E), 4)
+    ca, cc = col[nodes[a, edge]], col[nodes[c, edge]]
+    keep = (ca >= 0) & (cc >= 0)
+    return edge[keep], a[keep], c[keep], ca[keep], cc[keep]
 
 
 @njit(cache=True)
-def _assemble_kernel(ii, jj, A, B, W, e, col, slots, data, b):
-    """``data[slots] += (J_a^T W J_b)`` entries in :func:`_block_coords`' order (slot -1: below the
-    diagonal, not stored) and ``b += J_a^T W e``."""
-    E = ii.shape[0]
+def _assemble_kernel(edge, a, c, ca, cc, A, B, W, e, slots, data, b):
+    """``data[slots] += J_a^T W J_c`` for the blocks of :func:`_blocks` (row-major; slot -1: below
+    the diagonal, not stored), and ``b += J_a^T W e`` once per free node of every edge (its
+    ``(a, a)`` block)."""
     JtW = np.empty((3, 3))
     pos = 0
-    for a in range(2):
-        for c in range(2):
-            for k in range(E):
-                c1 = col[ii[k] if a == 0 else jj[k]]
-                c2 = col[ii[k] if c == 0 else jj[k]]
-                if c1 < 0 or c2 < 0:
-                    continue
-                Ja = A[k] if a == 0 else B[k]
-                Jb = A[k] if c == 0 else B[k]
-                for p in range(3):
-                    for q in range(3):
-                        s = 0.0
-                        for t in range(3):
-                            s += Ja[t, p] * W[k, t, q]
-                        JtW[p, q] = s
-                for p in range(3):
-                    for q in range(3):
-                        slot = slots[pos]
-                        pos += 1
-                        if slot < 0:
-                            continue
-                        s = 0.0
-                        for t in range(3):
-                            s += JtW[p, t] * Jb[t, q]
-                        data[slot] += s
-    for a in range(2):
-        for k in range(E):
-            c1 = col[ii[k] if a == 0 else jj[k]]
-            if c1 < 0:
-                continue
-            Ja = A[k] if a == 0 else B[k]
+    for m in range(edge.shape[0]):
+        k = edge[m]
+        Ja = A[k] if a[m] == 0 else B[k]
+        Jb = A[k] if c[m] == 0 else B[k]
+        for p in range(3):
+            for q in range(3):
+                s = 0.0
+                for t in range(3):
+                    s += Ja[t, p] * W[k, t, q]
+                JtW[p, q] = s
+        if a[m] == c[m]:                      # the node's own block: its share of b
             for p in range(3):
                 g = 0.0
                 for q in range(3):
-                    s = 0.0
-                    for t in range(3):
-                        s += Ja[t, p] * W[k, t, q]
-                    g += s * e[k, q]
-                b[3 * c1 + p] += g
+                    g += JtW[p, q] * e[k, q]
+                b[3 * ca[m] + p] += g
+        for p in range(3):
+            for q in range(3):
+                slot = slots[pos]
+                pos += 1
+                if slot < 0:
+                    continue
+                s = 0.0
+                for t in range(3):
+                    s += JtW[p, t] * Jb[t, q]
+                data[slot] += s
