@@ -37,6 +37,7 @@ import numpy as np
 import qdldl
 import scipy.sparse as sp
 from numba import njit
+from scipy.sparse.linalg import spsolve
 
 from pslam.core.geometry import wrap_angle
 
@@ -296,11 +297,16 @@ class NormalSystem:
         data = self.data.copy()
         data[self.diag_slots] += lam * self.data[self.diag_slots] + 1e-12
         M = sp.csc_matrix((data, self.indices, self.indptr), shape=(self.nv, self.nv))
-        if self._solver is None:
-            self._solver = qdldl.Solver(M, upper=True)
-        else:
-            self._solver.update(M, upper=True)
-        return self._solver.solve(-b)
+        try:
+            if self._solver is None:
+                self._solver = qdldl.Solver(M, upper=True)
+            else:
+                self._solver.update(M, upper=True)
+            return self._solver.solve(-b)
+        except RuntimeError:                 # a zero pivot: LU with pivoting on the full matrix
+            self._solver = None
+            full = M + sp.triu(M, 1, format="csc").T
+            return spsolve(full.tocsc(), -b)
 
 
 def _blocks(ii, jj, col):

@@ -106,3 +106,27 @@ def test_normal_system_equals_the_dense_normal_equations():
     for lam in (1e-4, 0.3):                           # the first call orders and factorises, the next refactorises
         want = np.linalg.solve(H + np.diag(lam * np.diag(H) + 1e-12), -b)
         np.testing.assert_allclose(system.solve(lam, b), want, rtol=1e-8, atol=1e-10)
+
+
+def test_normal_system_falls_back_to_lu_on_a_failed_factorisation(monkeypatch):
+    """Where the LDLᵀ factorisation fails (a zero pivot), the step comes from SuperLU instead."""
+    import qdldl
+
+    from pslam.agent.slam import pose_graph as pg
+
+    rng = np.random.default_rng(4)
+    truth, g = _square(rng, np.array([0.02, 0.02, 0.01]))
+    ii, jj, Z, Om, _ = g._arrays()
+    e, A, B = PoseGraph._errors(g.poses, ii, jj, Z, True)
+    col = np.arange(-1, g.n_nodes - 1)
+    system = pg.NormalSystem(ii, jj, col, 3 * (g.n_nodes - 1))
+    b = system.assemble(A, B, Om, e)
+    want = system.solve(1e-3, b)
+
+    class Failing:
+        def __init__(self, *a, **k):
+            raise RuntimeError("zero pivot")
+
+    monkeypatch.setattr(qdldl, "Solver", Failing)
+    system._solver = None
+    np.testing.assert_allclose(system.solve(1e-3, b), want, rtol=1e-8, atol=1e-12)
