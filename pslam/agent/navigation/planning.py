@@ -32,10 +32,8 @@ def clearance_map(tri_state: np.ndarray, spec: GridSpec) -> np.ndarray:
 
 
 @njit(cache=True)
-def _dijkstra(step_cost, start_r, start_c, max_dist):
-    """Travel cost from (start_r, start_c); ``step_cost[r, c]`` is the cost of one straight step
-    into a cell (metres × comfort factor; diagonal steps √2 that), ``inf`` for blocked cells.
-    Returns a float64 field (inf = unreachable)."""
+def _dijkstra_heap(step_cost, start_r, start_c, max_dist):
+    """:func:`_dijkstra` with a binary heap (any range of step costs)."""
     h, w = step_cost.shape
     dist = np.full((h, w), np.inf)
     dist[start_r, start_c] = 0.0
@@ -61,6 +59,94 @@ def _dijkstra(step_cost, start_r, start_c, max_dist):
             if nd < dist[rr, cc]:
                 dist[rr, cc] = nd
                 heapq.heappush(heap, (nd, rr, cc))
+    return dist
+
+
+#: Step-cost ratios (largest diagonal step / smallest step) up to which :func:`_dijkstra` uses buckets.
+_MAX_BUCKETS = 64
+
+
+@njit(cache=True)
+def _dijkstra(step_cost, start_r, start_c, max_dist):
+    """Travel cost from (start_r, start_c); ``step_cost[r, c]`` is the cost of one straight step
+    into a cell (metres × comfort factor; diagonal steps √2 that), ``inf`` for blocked cells.
+    Returns a float64 field (inf = unreachable).
+
+    Dial's bucket queue with the smallest step cost ``δ`` as the bucket width: a step adds at least
+    ``δ``, so labels in the bucket being processed cannot lower each other below it and every cell
+    is expanded at its final label (a label rounded into the current bucket is expanded there
+    again). The field does not depend on the order cells are expanded in — each label is the least
+    left-to-right floating-point sum over the paths to its cell — so it is the heap version's bit
+    for bit (:func:`_dijkstra_heap`, used when the costs span more than :data:`_MAX_BUCKETS`
+    buckets), at about 2/3 of its time on a 0.1 m office raster."""
+    h, w = step_cost.shape
+    lo = np.inf
+    hi = 0.0
+    for r in range(h):
+        for c in range(w):
+            v = step_cost[r, c]
+            if np.isfinite(v):
+                if v < lo:
+                    lo = v
+                if v > hi:
+                    hi = v
+    if not (lo > 0.0) or 1.4142135623730951 * hi / lo + 2 > _MAX_BUCKETS:
+        return _dijkstra_heap(step_cost, start_r, start_c, max_dist)
+    dist = np.full((h, w), np.inf)
+    dist[start_r, start_c] = 0.0
+    n_b = int(1.4142135623730951 * hi / lo) + 2      # a step never reaches past the next n_b - 1 buckets
+    cap = 1024
+    b_cell = np.empty((n_b, cap), np.int64)          # bucket b: cells (and labels) in the order added
+    b_dist = np.empty((n_b, cap))
+    count = np.zeros(n_b, np.int64)
+    b_cell[0, 0] = start_r * w + start_c
+    b_dist[0, 0] = 0.0
+    count[0] = 1
+    live = 1
+    dr = (-1, -1, -1, 0, 0, 1, 1, 1)
+    dc = (-1, 0, 1, -1, 1, -1, 0, 1)
+    dl = (1.4142135623730951, 1.0, 1.4142135623730951, 1.0, 1.0, 1.4142135623730951, 1.0, 1.4142135623730951)
+    k = 0
+    while live > 0:
+        b = k % n_b
+        i = 0
+        while i < count[b]:             # cells added to this bucket while it is processed come last
+            cell = b_cell[b, i]
+            d = b_dist[b, i]
+            i += 1
+            r = cell // w
+            c = cell - r * w
+            if d > dist[r, c] or d > max_dist:
+                continue
+            for q in range(8):
+                rr = r + dr[q]
+                cc = c + dc[q]
+                if rr < 0 or rr >= h or cc < 0 or cc >= w:
+                    continue
+                sc = step_cost[rr, cc]
+                if not np.isfinite(sc):
+                    continue
+                if dl[q] > 1.0 and (not np.isfinite(step_cost[r, cc]) or not np.isfinite(step_cost[rr, c])):
+                    continue                  # no diagonal step past a blocked side cell
+                nd = d + dl[q] * sc
+                if nd < dist[rr, cc]:
+                    dist[rr, cc] = nd
+                    t = max(int(nd / lo), k) % n_b
+                    if count[t] == cap:
+                        grown = np.empty((n_b, 2 * cap), np.int64)
+                        grown[:, :cap] = b_cell
+                        b_cell = grown
+                        grown_d = np.empty((n_b, 2 * cap))
+                        grown_d[:, :cap] = b_dist
+                        b_dist = grown_d
+                        cap *= 2
+                    b_cell[t, count[t]] = rr * w + cc
+                    b_dist[t, count[t]] = nd
+                    count[t] += 1
+                    live += 1
+        live -= count[b]
+        count[b] = 0
+        k += 1
     return dist
 
 

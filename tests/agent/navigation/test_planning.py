@@ -122,3 +122,20 @@ def test_goal_switch_at_speed_does_not_hit_the_wall_beside():
     res = policy_episode(env, load_policy(str(shipped_policy_path())), seed=0)
     env.close()
     assert res.collisions == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_bucket_dijkstra_equals_the_heap_one_bit_for_bit(seed):
+    """Dial's buckets give the heap Dijkstra's field exactly: blocked cells, the corner rule, a
+    distance limit, costs that spread over many buckets, and the heap fallback past the limit."""
+    from pslam.agent.navigation.planning import _MAX_BUCKETS, _dijkstra, _dijkstra_heap
+
+    rng = np.random.default_rng(seed)
+    for shape, spread in (((120, 170), 4.5), ((60, 90), 30.0), ((40, 50), 3 * _MAX_BUCKETS)):
+        cost = rng.uniform(1.0, spread, shape) * 0.1
+        cost[rng.random(shape) < 0.2] = np.inf
+        cost[20, 30] = 0.1
+        for max_dist in (np.inf, 2.5):
+            np.testing.assert_array_equal(_dijkstra(cost, 20, 30, max_dist), _dijkstra_heap(cost, 20, 30, max_dist))
+    world_cost = GridPlanner(np.zeros((80, 80), np.int8), GridSpec(0.1, 0.0, 0.0, 80, 80)).step_cost
+    np.testing.assert_array_equal(_dijkstra(world_cost, 40, 40, np.inf), _dijkstra_heap(world_cost, 40, 40, np.inf))
