@@ -310,16 +310,16 @@ class NormalSystem:
 
 
 def _blocks(ii, jj, col):
-    """The 3 × 3 blocks of ``H`` in the order :func:`_assemble_kernel` fills them: the blocks (i, i),
-    (i, j), (j, i), (j, j) of every edge, those with both nodes free. Returns ``(edge, a, c, ca,
-    cc)``: the edge, which of its nodes gives the block's rows (``a``: 0 = i, 1 = j) and columns
-    (``c``), and those nodes' variable indices."""
+    """The 3 × 3 blocks of ``H``'s upper triangle in the order :func:`_assemble_kernel` fills them:
+    the blocks (i, i), (i, j), (j, i), (j, j) of every edge, those with both nodes free and not
+    wholly below the diagonal. Returns ``(edge, a, c, ca, cc)``: the edge, which of its nodes gives
+    the block's rows (``a``: 0 = i, 1 = j) and columns (``c``), and those nodes' variable indices."""
     E = len(ii)
     nodes = np.stack([ii, jj])                         # (2, E)
     a, c = np.repeat([0, 0, 1, 1], E), np.repeat([0, 1, 0, 1], E)
     edge = np.tile(np.arange(E), 4)
     ca, cc = col[nodes[a, edge]], col[nodes[c, edge]]
-    keep = (ca >= 0) & (cc >= 0)
+    keep = (ca >= 0) & (ca <= cc)
     return edge[keep], a[keep], c[keep], ca[keep], cc[keep]
 
 
