@@ -18,7 +18,8 @@ rem_1..rem_m ipc_timestamp host logger_timestamp``
     laser without a pose: the pose is interpolated from the ODOM messages around it (in time),
     scans outside the ODOM time span take the nearest ODOM pose.
 ``PARAM name value ...``
-    kept in :attr:`CarmenLog.params` (``robot_front_laser_max`` sets FLASER's max range).
+    kept in :attr:`CarmenLog.params` (``robot_front_laser_max`` sets FLASER's max range, unless
+    the readings contradict it: see :func:`_check_declared_max`).
 
 Timestamps are the *logger* timestamp (the last field), which is what the reference TUM files of
 ``shared/datasets`` use. Lines that cannot be parsed (truncated, non-numeric, wrong field count) are
@@ -280,6 +281,8 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
             s.max_range = float(max_range)
     _fill_missing_poses(log)
     _check_ranges(log)
+    if max_range is None:
+        _check_declared_max(log)
     _sort_by_time(log)
     if log.malformed:
         nums = [str(n) for n, _ in log.malformed]
@@ -310,6 +313,43 @@ def _check_ranges(log: CarmenLog) -> None:
     if empty_lines:
         warnings.warn(f"{log.path}: {len(empty_lines)} scan(s) without any positive range (first: line "
                       f"{empty_lines[0]}) kept for their pose, with no measurement", CarmenLogWarning, stacklevel=3)
+
+
+#: Readings within this distance (m) of a log's largest FLASER reading are the laser's "no return"
+#: code (edmonton's 51.15 / 51.16 m, the SICK's 81.83 / 81.91 m).
+NO_RETURN_CLUSTER_M = 0.05
+#: Share of the positive FLASER readings that may lie between the declared max range and the
+#: no-return code before the declared value is taken to be a setting, not the laser's limit.
+MAX_RANGE_CONTRADICTED = 0.01
+
+
+def _check_declared_max(log: CarmenLog) -> None:
+    """``robot_front_laser_max`` is CARMEN's *setting* for the front laser, which modules such as
+    its mapper use to drop long readings; it need not be the laser's limit. ``edmonton`` declares
+    10 m while 35 % of its readings are real returns between 10 m and its no-return code 51.15 m:
+    taken as declared, every one of them would be a "no return" and large halls would lose their
+    walls. When more than :data:`MAX_RANGE_CONTRADICTED` of the positive FLASER readings lie
+    between the declared max and the cluster of largest readings, the FLASER max range becomes the
+    bottom of that cluster (one :class:`CarmenLogWarning` says so); ``read_carmen(max_range=)``
+    still overrides everything."""
+    fl = [s for s in log.scans if s.kind == "FLASER"]
+    if not fl:
+        return
+    declared = fl[0].max_range
+    r = np.concatenate([s.ranges for s in fl])
+    r = r[r > 0]
+    if not len(r) or r.max() <= declared:
+        return
+    code = float(r[r >= r.max() - NO_RETURN_CLUSTER_M].min())
+    between = int(np.count_nonzero((r >= declared) & (r < code)))
+    if between <= MAX_RANGE_CONTRADICTED * len(r):
+        return
+    for s in fl:
+        s.max_range = code
+    warnings.warn(f"{log.path}: the log declares a front-laser max range of {declared:g} m, but "
+                  f"{between} of its {len(r)} readings ({100 * between / len(r):.1f} %) lie between that "
+                  f"and its largest readings ({code:.2f} m, taken as the no-return code): using "
+                  f"max range {code:.2f} m (read_carmen(max_range=...) overrides)", CarmenLogWarning, stacklevel=3)
 
 
 def _sort_by_time(log: CarmenLog) -> None:

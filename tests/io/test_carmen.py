@@ -80,6 +80,27 @@ def test_clean_log_no_warning_and_max_scans(tmp_path):
     assert len(log.scans) == 1 and not log.malformed
 
 
+def _range_log(declared, scans):
+    lines = [f"PARAM robot_front_laser_max {declared} nohost 0"]
+    for i, r in enumerate(scans):
+        lines += [f"ODOM {0.1 * i} 0 0 0 0 0 {i}.0 h {i}.0", _flaser(len(r), r, (0.1 * i, 0.0, 0.0), i + 0.5)]
+    return lines
+
+
+def test_declared_max_range_contradicted_by_the_readings_gives_way_to_the_no_return_code(tmp_path):
+    # declared 10 m, but real returns at 12-30 m and a no-return code at 51.15 / 51.16 m (edmonton)
+    p = _write(tmp_path, _range_log(10, [[2, 12, 25, 51.15, 51.16], [3, 30, 4, 5, 51.15]]))
+    with pytest.warns(CarmenLogWarning, match=r"declares a front-laser max range of 10 m.*using max range 51.15 m"):
+        log = read_carmen(p)
+    assert [s.max_range for s in log.scans] == pytest.approx([51.15, 51.15])
+    assert read_carmen(p, max_range=10.0).scans[0].max_range == 10.0     # an explicit value wins
+    # declared 80.99 m with readings above it only at the SICK's no-return code: kept, no warning
+    p = _write(tmp_path, _range_log(80.99, [[2, 12, 25, 81.91, 81.91], [3, 30, 4, 5, 81.91]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert read_carmen(p).scans[0].max_range == pytest.approx(80.99)
+
+
 def test_unusable_files(tmp_path):
     with pytest.raises(CarmenFormatError, match="no such file"):
         read_carmen(tmp_path / "missing.log")
