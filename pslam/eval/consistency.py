@@ -1,0 +1,126 @@
+"""How well a trajectory overlays a log's scans where the robot came back: a score without ground truth.
+
+The references of real logs are another SLAM system's output (GMapping's corrected poses), not
+ground truth, so an ATE against them mixes the estimate's error with the reference's. This score
+asks the laser data instead. With the scans placed at a trajectory's poses, every endpoint of a
+scan is compared with the endpoints of the scans taken *before* it, at least ``gap_m`` metres of
+travel earlier: the point-to-line distance to the line fitted through its nearest such
+endpoints. Only revisits qualify, so the local accuracy every SLAM system has (and the
+references' own jitter) hardly enters; what is measured is whether a place seen twice lines up.
+A doubled corridor or a wing rotated against where the robot saw it before scores metres; two
+views of the same wall at the right poses score the laser's noise. It is in the spirit of the
+no-ground-truth map scores of the literature (mean map entropy, Droeschel et al.), restricted to
+revisits.
+
+Frames: poses are laser poses ``(x, y, theta)`` (m, rad) in any common frame; beams are
+``(ranges, angles)`` in the laser frame. The same scans and the same revisit pairs (``travel``)
+must be used for every trajectory compared.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class ConsistencyConfig:
+    """``gap_m``: the least travel (m) between a scan and the earlier scans it is compared with;
+    ``max_range``: endpoints beyond this (m) are not used; ``voxel``: one endpoint a cell of this
+    size (m) per scan; ``k`` nearest earlier endpoints within ``radius`` (m) define the line (at
+    least ``min_neighbours``); ``cap``: a distance (m) is counted as at most this; ``chunk_m``: the
+    travel (m) of the scans queried against one tree of earlier endpoints."""
+
+    gap_m: float = 15.0
+    max_range: float = 12.0
+    voxel: float = 0.05
+    k: int = 8
+    radius: float = 0.5
+    min_neighbours: int = 4
+    cap: float = 0.5
+    chunk_m: float = 10.0
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """``median_m`` / ``mean_m`` / ``p90_m``: point-to-line distance (capped) over the endpoints that
+    found earlier neighbours (``points``); ``share``: those points over all revisit endpoints
+    (every endpoint of a scan with some scan ``gap_m`` earlier)."""
+
+    median_m: float
+    mean_m: float
+    p90_m: float
+    points: int
+    share: float
+
+
+def scan_endpoints(poses, scans, config: ConsistencyConfig = ConsistencyConfig()) -> list[np.ndarray]:
+    """Per scan, its endpoints ``(N, 2)`` in the frame of ``poses`` (one a ``voxel`` cell)."""
+    c = config
+    out = []
+    for (x, y, th), (r, a) in zip(np.asarray(poses, np.float64).reshape(-1, 3), scans):
+        r = np.asarray(r, np.float64)
+        a = np.asarray(a, np.float64)
+        ok = (r > 0.05) & (r < c.max_range) & np.isfinite(r)
+        ca, sa = np.cos(a[ok] + th), np.sin(a[ok] + th)
+        p = np.stack([x + r[ok] * ca, y + r[ok] * sa], 1)
+        if len(p):
+            _, keep = np.unique(np.floor(p / c.voxel).astype(np.int64), axis=0, return_index=True)
+            p = p[np.sort(keep)]
+        out.append(p)
+    return out
+
+
+def revisit_consistency(poses, scans, travel, config: ConsistencyConfig = ConsistencyConfig()) -> Consistency:
+    """Score ``poses`` (one per scan) on ``scans`` (``(ranges, angles)`` each); ``travel`` the
+    cumulative travel (m) of each scan that defines which scans are revisits (take it from one
+    trajectory for all the trajectories compared). See the module docstring."""
+    c = config
+    travel = np.asarray(travel, np.float64)
+    if len(travel) != len(scans) or len(np.asarray(poses).reshape(-1, 3)) != len(scans):
+        raise ValueError(f"need one pose and one travel value per scan: {len(scans)} scans, "
+                         f"{len(np.asarray(poses).reshape(-1, 3))} poses, {len(travel)} travel values")
+    if np.any(np.diff(travel) < 0):
+        raise ValueError("travel must not decrease")
+    pts = scan_endpoints(poses, scans, c)
+    counts = np.array([len(p) for p in pts])
+    allp = np.concatenate(pts) if counts.sum() else np.zeros((0, 2))
+    start = np.concatenate([[0], np.cumsum(counts)])
+    dists, revisit_points = [], 0
+    i = int(np.searchsorted(travel, travel[0] + c.gap_m))
+    while i < len(scans):
+        j = int(np.searchsorted(travel, travel[i] + c.chunk_m))
+        j = max(j, i + 1)
+        # earlier endpoints: every scan at least gap_m before the chunk's first scan
+        n_old = int(np.searchsorted(travel, travel[i] - c.gap_m, side="right"))
+        q = allp[start[i]:start[j]]
+        revisit_points += len(q)
+        if n_old and len(q):
+            tree = cKDTree(allp[:start[n_old]])
+            d, idx = tree.query(q, k=c.k, distance_upper_bound=c.radius)
+            dists.append(_line_distances(q, allp, d, idx, tree.n, c))
+        i = j
+    d = np.concatenate(dists) if dists else np.zeros(0)
+    if not len(d):
+        return Consistency(float("nan"), float("nan"), float("nan"), 0, 0.0)
+    return Consistency(float(np.median(d)), float(d.mean()), float(np.percentile(d, 90)), int(len(d)),
+                       len(d) / max(revisit_points, 1))
+
+
+def _line_distances(q, allp, d, idx, n, c: ConsistencyConfig) -> np.ndarray:
+    """Point-to-line distance of each query point to the principal line of its neighbours (rows
+    with fewer than ``min_neighbours`` dropped), capped at ``cap``."""
+    ok = np.isfinite(d)
+    use = ok.sum(1) >= c.min_neighbours
+    q, ok, idx = q[use], ok[use], np.where(ok[use], idx[use], 0)
+    nb = allp[np.minimum(idx, n - 1)]                       # (M, k, 2)
+    w = ok[..., None].astype(np.float64)
+    cnt = w.sum(1)
+    mu = (nb * w).sum(1) / cnt
+    r = (nb - mu[:, None, :]) * w
+    sxx, syy, sxy = (r[..., 0] ** 2).sum(1), (r[..., 1] ** 2).sum(1), (r[..., 0] * r[..., 1]).sum(1)
+    ang = 0.5 * np.arctan2(2 * sxy, sxx - syy)               # direction of the principal axis
+    normal = np.stack([-np.sin(ang), np.cos(ang)], 1)
+    dist = np.abs(((q - mu) * normal).sum(1))
+    return np.minimum(dist, c.cap)

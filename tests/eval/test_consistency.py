@@ -1,0 +1,66 @@
+"""The revisit consistency score on a room whose scans are exact."""
+
+import numpy as np
+import pytest
+
+from pslam.eval.consistency import ConsistencyConfig, revisit_consistency
+
+W, H = 10.0, 6.0
+
+
+def _box_ranges(pose, angles):
+    """Exact ranges from ``pose`` inside the box [0, W] x [0, H]."""
+    x, y, th = pose
+    c, s = np.cos(angles + th), np.sin(angles + th)
+    with np.errstate(divide="ignore"):
+        tx = np.where(c > 0, (W - x) / c, np.where(c < 0, -x / c, np.inf))
+        ty = np.where(s > 0, (H - y) / s, np.where(s < 0, -y / s, np.inf))
+    return np.minimum(tx, ty)
+
+
+def _two_laps():
+    """Poses every 0.25 m around the rectangle 1.5 m inside the walls, twice; heading along the path."""
+    corners = np.array([[1.5, 1.5], [8.5, 1.5], [8.5, 4.5], [1.5, 4.5], [1.5, 1.5]])
+    pts = []
+    for a, b in zip(corners[:-1], corners[1:]):
+        n = int(round(np.hypot(*(b - a)) / 0.25))
+        t = np.arange(n)[:, None] / n
+        th = np.arctan2(*(b - a)[::-1])
+        pts += [np.c_[a + t * (b - a), np.full(n, th)]]
+    lap = np.concatenate(pts)
+    poses = np.concatenate([lap, lap])
+    travel = 0.25 * np.arange(len(poses))
+    return poses, travel
+
+
+def test_right_poses_score_the_noise_floor_and_a_turned_second_lap_scores_its_offset():
+    poses, travel = _two_laps()
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    scans = [(_box_ranges(p, angles), angles) for p in poses]
+    right = revisit_consistency(poses, scans, travel)
+    assert right.points > 1000 and right.share > 0.9
+    assert right.median_m < 1e-9 and right.mean_m < 3e-3         # exact scans; only the corners fit badly
+
+    turned = poses.copy()                                        # second lap turned 1 deg about the room centre
+    half = len(poses) // 2
+    a = np.radians(1.0)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    centre = np.array([W / 2, H / 2])
+    turned[half:, :2] = (turned[half:, :2] - centre) @ rot.T + centre
+    turned[half:, 2] += a
+    bad = revisit_consistency(turned, scans, travel)
+    # walls 3-5.8 m from the centre move by 5-10 cm against the first lap (later parts of the
+    # second lap also find the second lap's own start, which agrees with them)
+    assert bad.median_m > 0.01 and bad.p90_m > 0.04 and bad.mean_m > 10 * right.mean_m
+
+
+def test_the_score_refuses_mismatched_inputs():
+    poses, travel = _two_laps()
+    angles = np.linspace(-np.pi, np.pi, 36, endpoint=False)
+    scans = [(_box_ranges(p, angles), angles) for p in poses]
+    with pytest.raises(ValueError, match="one pose and one travel value per scan"):
+        revisit_consistency(poses[:-1], scans, travel)
+    with pytest.raises(ValueError, match="travel must not decrease"):
+        revisit_consistency(poses, scans, travel[::-1])
+    none = revisit_consistency(poses, scans, travel, ConsistencyConfig(gap_m=1e6))   # no revisits at all
+    assert none.points == 0 and np.isnan(none.mean_m)
