@@ -49,8 +49,8 @@ def register(sub) -> None:
                         "the time. Measured (30 particles): simulated office ATE 0.012 / 0.021 / 0.050 m "
                         "with graph against 0.060 / 0.034 / 0.051 (seeds 0-2), generated offices 5-7 "
                         "0.011-0.024 against 0.035-0.063; on the logs over seeds 0-2 aligned ATE intel "
-                        "0.050 against 0.056 m, freiburg-079 0.071 against 0.070, edmonton 0.32 against "
-                        "0.31, belgioioso 0.15 against 0.17, and the infinite corridor, which only graph "
+                        "0.050 against 0.056 m, freiburg-079 0.071 against 0.070, edmonton 0.15 against "
+                        "0.14, belgioioso 0.15 against 0.17, and the infinite corridor, which only graph "
                         "closes, 0.38 against 6.0 m (seed 0)")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
