@@ -90,6 +90,7 @@ class BackendConfig:
     agree_xy: float = 0.3
     agree_theta: float = 0.03
     max_candidates: int = 3
+    verify_same_submap: bool = True
     optimize_every: int = 10
     cache_submaps: int = 24
 
@@ -311,17 +312,23 @@ class GraphBackend:
 
     def _verify(self, k: int, sm, pose_in_submap, info) -> None:
         """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
-        until a second one, to another submap within ``verify_nodes`` nodes, implies the same
-        correction of the map frame (``agree_xy`` m / ``agree_theta`` rad at the current pose);
-        then both enter the graph. Returns whether they did."""
+        until a second one within ``verify_nodes`` nodes implies the same correction of the map
+        frame (``agree_xy`` m / ``agree_theta`` rad at the current pose); then both enter the
+        graph. The second one is to another submap, or (``verify_same_submap``) to the same submap
+        from a query that shares no node with the first one's: on a long corridor the robot passes
+        one old submap at a time, and the previous rule held every closure to it (infinite
+        corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m with it,
+        0.354 / 0.633 / 1.073 without; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
+        seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110)."""
         c = self.config
         P = self.graph.poses
         corrected = compose(P[sm.first], pose_in_submap)
         # rigid map-frame correction C with C ⊕ P[k] = corrected, applied to the current pose
         corr = compose(corrected, relative_pose(P[k], np.zeros(3)))
         self._tentative = [t for t in self._tentative if k - t[0] <= c.verify_nodes]
+        first = self.query_first(k)
         for t in self._tentative:
-            if t[1] is sm:
+            if t[1] is sm and (not c.verify_same_submap or t[0] >= first):
                 continue
             a = compose(t[3], P[k])
             b = compose(corr, P[k])

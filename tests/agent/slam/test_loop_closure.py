@@ -104,3 +104,35 @@ def test_max_pyramid_equals_dilations_by_growing_blocks():
             want = cv2.dilate(base, np.ones((k, k), np.uint8), anchor=(0, 0), borderType=cv2.BORDER_CONSTANT,
                               borderValue=0.0)[:shape[0] + K, :shape[1] + K]
             assert np.array_equal(pyr[h], want), (shape, h)
+
+
+def _corridor_backend(same_submap: bool):
+    """A back end with 40 nodes 1 m apart along x and one old submap anchored at node 0."""
+    from types import SimpleNamespace
+
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+    gb = GraphBackend(BackendConfig(verify_same_submap=same_submap))
+    for i in range(40):
+        gb.graph.add_node(np.array([float(i), 0.0, 0.0]))
+        gb.travel.append(float(i))
+    return gb, SimpleNamespace(first=0, rel=np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("same_submap", [True, False])
+def test_a_large_correction_is_confirmed_by_a_later_disjoint_query_to_the_same_submap(same_submap):
+    from pslam.core.geometry import compose, relative_pose
+    gb, sm = _corridor_backend(same_submap)
+    correction = np.array([2.0, 0.3, 0.02])        # the map frame is off by this (beyond verify_xy)
+    info = np.eye(3)
+
+    def closure(k, c=correction):
+        return relative_pose(gb.graph.poses[sm.first], compose(c, gb.graph.poses[k]))
+
+    gb._verify(20, sm, closure(20), info)
+    assert gb.n_closures == 0 and len(gb._tentative) == 1
+    gb._verify(22, sm, closure(22), info)           # its query (nodes 19-22) shares nodes with node 20's
+    assert gb.n_closures == 0
+    gb._verify(26, sm, closure(26, correction + [0.5, 0, 0]), info)   # disjoint, but disagrees by 0.5 m
+    assert gb.n_closures == 0
+    gb._verify(30, sm, closure(30), info)           # disjoint and agreeing
+    assert gb.n_closures == (2 if same_submap else 0)
