@@ -10,7 +10,10 @@ backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE withou
 after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotation over 1 m pairs
 (:func:`pslam.eval.metrics.trajectory_scores`; the constant-timestamp logs are matched by order),
 ms per scan (wall clock and this process's CPU time: the machine may be shared, CPU ms is the
-fairer speed figure), wall seconds of the run, and for ``graph`` the closures accepted. The map of
+fairer speed figure; the revisit score below is computed after the timed run), wall seconds of
+the run, for ``graph`` the closures accepted, and the revisit consistency (mean / 90th percentile,
+mm; :func:`pslam.eval.consistency.score_on_log`) of the run and of the reference, which the
+references cannot be scored against by ATE (docs/slam.md, "What the references can tell"). The map of
 each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
 the table to ``OUT/results.json``. The numba kernels are compiled by a short warm-up first.
 """
@@ -33,6 +36,7 @@ def map_png(grid, path: Path) -> None:
 
 def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, object]:
     from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.consistency import score_on_log
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
@@ -40,7 +44,11 @@ def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, o
     r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend)
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
-    row = {"backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
+    cons = score_on_log(log, ref, {"estimate": (r.timestamps, r.poses)})
+    row = {"revisit_mean_mm": 1000 * cons["estimate"].mean_m, "revisit_p90_mm": 1000 * cons["estimate"].p90_m,
+           "reference_revisit_mean_mm": 1000 * cons["reference"].mean_m,
+           "reference_revisit_p90_mm": 1000 * cons["reference"].p90_m,
+           "backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
            "ate_aligned_m": sc.ate_aligned_m, "rpe_trans_m": sc.rpe_trans_m, "rpe_rot_deg": sc.rpe_rot_deg,
            "ms_per_scan": 1000.0 * wall / r.n_scans, "cpu_ms_per_scan": 1000.0 * cpu / r.n_scans,
            "wall_s": wall, "backend_stats": r.extra.get("backend")}
@@ -72,8 +80,8 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in a.seeds.split(",")]
     rows = []
     print("| log | backend | seed | ATE m | ATE aligned m | RPE trans m | RPE rot deg | ms/scan | "
-          "CPU ms/scan | wall s | closures |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "CPU ms/scan | wall s | closures | revisit mean / p90 mm (reference) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     warm = False
     for name in names:
         log = read_carmen(carmen / f"{name}-noisy.log.gz")
@@ -91,7 +99,9 @@ def main(argv=None) -> int:
                 print(f"| {name} | {backend} | {seed} | {row['ate_m']:.3f} | {row['ate_aligned_m']:.3f} | "
                       f"{row['rpe_trans_m']:.4f} | {row['rpe_rot_deg']:.3f} | {row['ms_per_scan']:.1f} | "
                       f"{row['cpu_ms_per_scan']:.1f} | {row['wall_s']:.1f} | "
-                      f"{st['loop_edges'] if st else '-'} |", flush=True)
+                      f"{st['loop_edges'] if st else '-'} | {row['revisit_mean_mm']:.1f} / "
+                      f"{row['revisit_p90_mm']:.1f} ({row['reference_revisit_mean_mm']:.1f} / "
+                      f"{row['reference_revisit_p90_mm']:.1f}) |", flush=True)
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     return 0
 

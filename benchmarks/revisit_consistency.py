@@ -46,9 +46,20 @@ def perturbed(ref: np.ndarray, heading_sd_deg: float = 0.0, scale: float = 1.0, 
     return out
 
 
+def _on_reference(case, ref, ir) -> np.ndarray:
+    """A trajectory's poses at the reference poses ``ir`` (matched as the score matches them)."""
+    from pslam.eval.metrics import match_poses
+
+    t, poses = case
+    je, jr, _ = match_poses(t, ref.timestamps[ir])
+    out = np.full((len(ir), 3), np.nan)
+    out[jr] = np.asarray(poses, np.float64).reshape(-1, 3)[je]
+    return out
+
+
 def main(argv=None) -> int:
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.consistency import revisit_consistency
+    from pslam.eval.consistency import score_on_log
     from pslam.eval.metrics import ate_aligned, match_poses
     from pslam.eval.runs import run_log
     from pslam.io.atomic import write_text_atomic
@@ -79,11 +90,6 @@ def main(argv=None) -> int:
             warnings.simplefilter("ignore")
             log = read_carmen(carmen / f"{name}-noisy.log.gz")
         ref = read_tum(carmen / f"{name}-ref.tum")
-        ts = log.scan_timestamps()
-        ie, ir, _ = match_poses(ts, ref.timestamps)
-        R = ref.poses[ir]
-        scans = [(log.scans[i].ranges, log.scans[i].angles) for i in ie]
-        travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(R[:, :2], axis=0).T))])
         if name in given:
             t = read_tum(given[name])
             label, t_est, est = "estimate", t.timestamps, t.poses
@@ -91,18 +97,16 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             r = run_log(log, RBPFConfig(n_particles=a.particles), seed=a.seed, backend="graph")
             label, t_est, est = f"graph s{a.seed} ({time.perf_counter() - t0:.0f} s)", r.timestamps, r.poses
-        je, js, _ = match_poses(t_est, ts[ie])
-        if len(je) != len(ie):
-            raise SystemExit(f"{name}: the estimate has poses for {len(je)} of the {len(ie)} scans")
-        E = np.empty_like(R)
-        E[js] = est[je]
-        odo = np.array([log.scans[i].pose for i in ie])
-        cases = [("reference", R), (label, E), ("dead reckoning", odo),
-                 ("reference + 0.05 deg/scan heading noise", perturbed(R, 0.05)),
-                 ("reference + 0.1 deg/scan heading noise", perturbed(R, 0.1)),
-                 ("reference, translations x 1.005", perturbed(R, scale=1.005))]
-        for what, P in cases:
-            c = revisit_consistency(P, scans, travel)
+        ie, ir, _ = match_poses(log.scan_timestamps(), ref.timestamps)
+        R = ref.poses[ir]
+        t_ref = ref.timestamps[ir]
+        cases = {label: (t_est, est), "dead reckoning": (t_ref, np.array([log.scans[i].pose for i in ie])),
+                 "reference + 0.05 deg/scan heading noise": (t_ref, perturbed(R, 0.05)),
+                 "reference + 0.1 deg/scan heading noise": (t_ref, perturbed(R, 0.1)),
+                 "reference, translations x 1.005": (t_ref, perturbed(R, scale=1.005))}
+        scores = score_on_log(log, ref, cases)
+        for what, c in scores.items():
+            P = R if what == "reference" else _on_reference(cases[what], ref, ir)
             row = {"log": name, "trajectory": what, "ate_aligned_m": ate_aligned(P[:, :2], R[:, :2]),
                    "mean_mm": 1000 * c.mean_m, "median_mm": 1000 * c.median_m, "p90_mm": 1000 * c.p90_m,
                    "points": c.points, "share": c.share}

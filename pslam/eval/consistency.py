@@ -124,3 +124,28 @@ def _line_distances(q, allp, d, idx, n, c: ConsistencyConfig) -> np.ndarray:
     normal = np.stack([-np.sin(ang), np.cos(ang)], 1)
     dist = np.abs(((q - mu) * normal).sum(1))
     return np.minimum(dist, c.cap)
+
+
+def score_on_log(log, ref, trajectories: dict, config: ConsistencyConfig = ConsistencyConfig()) -> dict:
+    """:func:`revisit_consistency` of each ``name -> (timestamps, poses)`` in ``trajectories`` on a
+    :class:`pslam.io.carmen.CarmenLog`'s scans, and of the reference (``"reference"``), a
+    :class:`pslam.io.tum.Trajectory` of the same log. Scans are matched to the reference as
+    :func:`pslam.eval.metrics.match_poses` does (by time, or by order on logs without a usable
+    clock); the revisit pairs come from the reference's travel, the same for every trajectory.
+    Each trajectory must have a pose for every matched scan (``ValueError`` naming it if not)."""
+    from pslam.eval.metrics import match_poses
+
+    ts = log.scan_timestamps()
+    ie, ir, _ = match_poses(ts, ref.timestamps)
+    R = ref.poses[ir]
+    scans = [(log.scans[i].ranges, log.scans[i].angles) for i in ie]
+    travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(R[:, :2], axis=0).T))])
+    out = {"reference": revisit_consistency(R, scans, travel, config)}
+    for name, (t_est, est) in trajectories.items():
+        je, js, _ = match_poses(t_est, ts[ie])
+        if len(je) != len(ie):
+            raise ValueError(f"{name}: poses for {len(je)} of the {len(ie)} scans matched with the reference")
+        P = np.empty_like(R)
+        P[js] = np.asarray(est, np.float64).reshape(-1, 3)[je]
+        out[name] = revisit_consistency(P, scans, travel, config)
+    return out

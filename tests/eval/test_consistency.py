@@ -64,3 +64,22 @@ def test_the_score_refuses_mismatched_inputs():
         revisit_consistency(poses, scans, travel[::-1])
     none = revisit_consistency(poses, scans, travel, ConsistencyConfig(gap_m=1e6))   # no revisits at all
     assert none.points == 0 and np.isnan(none.mean_m)
+
+
+def test_on_a_real_log_the_reference_lines_up_and_dead_reckoning_does_not(carmen_dir):
+    import warnings
+
+    from pslam.eval.consistency import score_on_log
+    from pslam.io.carmen import read_carmen
+    from pslam.io.tum import read_tum
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = read_carmen(carmen_dir / "intel-noisy.log.gz", max_scans=300)
+    ref = read_tum(carmen_dir / "intel-ref.tum")
+    ts = log.scan_timestamps()
+    odo = np.array([s.pose for s in log.scans])
+    s = score_on_log(log, ref, {"odometry": (ts, odo)})
+    assert s["reference"].points > 10000 and s["reference"].median_m < 0.02
+    assert s["odometry"].median_m > 5 * s["reference"].median_m
+    with pytest.raises(ValueError, match=r"short: poses for 297 of the 298 scans matched"):
+        score_on_log(log, ref, {"short": (ts[:-1], odo[:-1])})
