@@ -51,7 +51,7 @@ def register(sub) -> None:
                         "0.011-0.024 against 0.035-0.063; on the logs over seeds 0-2 aligned ATE intel "
                         "0.050 against 0.056 m, freiburg-079 0.071 against 0.070, edmonton 0.15 against "
                         "0.14, belgioioso 0.15 against 0.17, and the infinite corridor, which only graph "
-                        "closes, 0.38 against 6.0 m (seed 0)")
+                        "closes, 0.35 / 0.63 / 1.07 against 6.0 / 1.1 / 1.3 m")
     p.add_argument("--drop-no-return", action="store_true",
                    help="log: ignore max-range ('no return') readings instead of clearing free space "
                         "with them (cleaner maps outside windows, less accurate on freiburg-079)")
