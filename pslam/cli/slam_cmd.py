@@ -13,7 +13,9 @@ back end, the final best particle's whole path with ``--backend rbpf``), ``traje
 reckoning), ``map.png`` (occupancy probability, white = free, black = occupied, grey = unknown),
 ``trajectory.png`` (map with the estimate in red, the reference in green), ``map.yaml`` + ``map.pgm``
 (ROS ``map_server`` trinary map), ``texture.png`` where the lidar gives colour (simulator), and
-``metrics.json`` when there is a reference (``--ref``, or the simulator's true pose).
+``metrics.json`` when there is a reference (``--ref``, or the simulator's true pose). On a log
+``metrics.json`` also holds the revisit consistency of the estimate and of the reference
+(``revisit_consistency``, :mod:`pslam.eval.consistency`), which needs no ground truth.
 """
 from __future__ import annotations
 
@@ -105,7 +107,7 @@ def _run_log(args, config, tqdm) -> dict:
                     backend=args.backend)
     finally:
         bar.close()
-    info, metrics = log_run_metrics(r, ref, args.source, args.seed)
+    info, metrics = log_run_metrics(r, ref, args.source, args.seed, log)
     if metrics is None:
         print(to_json(info))
     return {"slam": r.slam, "timestamps": r.timestamps, "poses": r.poses, "online": r.online_poses,

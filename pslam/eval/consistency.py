@@ -54,6 +54,13 @@ class Consistency:
     points: int
     share: float
 
+    def as_dict(self) -> dict:
+        """The figures in mm (rounded to 0.1 mm; ``None`` for a score without revisits)."""
+        def mm(v):
+            return None if not np.isfinite(v) else round(1000 * v, 1)
+        return {"mean_mm": mm(self.mean_m), "median_mm": mm(self.median_m), "p90_mm": mm(self.p90_m),
+                "points": self.points, "share": round(self.share, 4)}
+
 
 def scan_endpoints(poses, scans, config: ConsistencyConfig = ConsistencyConfig()) -> list[np.ndarray]:
     """Per scan, its endpoints ``(N, 2)`` in the frame of ``poses`` (one a ``voxel`` cell)."""

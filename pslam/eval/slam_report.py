@@ -40,9 +40,12 @@ def require_matching_reference(t_est, t_ref, est_name: str, ref_name: str, max_d
     return how
 
 
-def log_run_metrics(r, ref, source: str, seed: int) -> tuple[dict, dict | None]:
+def log_run_metrics(r, ref, source: str, seed: int, log=None) -> tuple[dict, dict | None]:
     """``(run info, metrics or None)`` of a :func:`~pslam.eval.runs.run_log` result ``r`` scored
-    against the reference trajectory ``ref`` (``None``: no metrics)."""
+    against the reference trajectory ``ref`` (``None``: no metrics). With the run's ``log``
+    (:class:`~pslam.io.carmen.CarmenLog`) also the revisit consistency of the estimate and of the
+    reference (:func:`pslam.eval.consistency.score_on_log`): a reference of a real log is another
+    SLAM system's output, and this score needs no ground truth (docs/slam.md)."""
     info = {"source": str(source), "scans": r.n_scans, "particles": r.slam.config.n_particles,
             "seed": seed, "ms_per_scan": round(r.ms_per_scan, 3),
             "real_time_factor": _rtf(r.timestamps, r.seconds), "resamples": r.slam.n_resamples}
@@ -51,10 +54,17 @@ def log_run_metrics(r, ref, source: str, seed: int) -> tuple[dict, dict | None]:
     s = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
     so = trajectory_scores(r.timestamps, r.online_poses, ref.timestamps, ref.poses)
     d = trajectory_scores(r.timestamps, r.odometry, ref.timestamps, ref.poses)
-    return info, {"run": info, "slam": s.as_dict(), "slam_online": so.as_dict(), "dead_reckoning": d.as_dict(),
-                  "summary": {"ate_m": round(s.ate_m, 4), "ate_aligned_m": round(s.ate_aligned_m, 4),
-                              "matching": s.matching, "rpe_trans_m": round(s.rpe_trans_m, 4),
-                              "rpe_rot_deg": round(s.rpe_rot_deg, 3), "ms_per_scan": info["ms_per_scan"]}}
+    out = {"run": info, "slam": s.as_dict(), "slam_online": so.as_dict(), "dead_reckoning": d.as_dict(),
+           "summary": {"ate_m": round(s.ate_m, 4), "ate_aligned_m": round(s.ate_aligned_m, 4),
+                       "matching": s.matching, "rpe_trans_m": round(s.rpe_trans_m, 4),
+                       "rpe_rot_deg": round(s.rpe_rot_deg, 3), "ms_per_scan": info["ms_per_scan"]}}
+    if log is not None:
+        from pslam.eval.consistency import score_on_log
+        c = {k: v.as_dict() for k, v in score_on_log(log, ref, {"slam": (r.timestamps, r.poses)}).items()}
+        out["revisit_consistency"] = c
+        out["summary"]["revisit_mean_mm"] = c["slam"]["mean_mm"]
+        out["summary"]["reference_revisit_mean_mm"] = c["reference"]["mean_mm"]
+    return info, out
 
 
 def sim_run_metrics(r, seed: int) -> dict:

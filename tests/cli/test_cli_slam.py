@@ -22,6 +22,9 @@ def test_slam_cli_on_log(tmp_path, carmen_dir):
     m = json.loads((out / "metrics.json").read_text())
     assert m["run"]["scans"] == 40 and m["slam"]["pairs"] == 40
     assert m["slam"]["ate_m"] < m["dead_reckoning"]["ate_m"]
+    # revisit consistency of the estimate and of the reference (40 scans: no place seen twice yet)
+    assert set(m["revisit_consistency"]) == {"slam", "reference"}
+    assert m["revisit_consistency"]["slam"]["points"] == 0 and m["summary"]["revisit_mean_mm"] is None
     # the default back end is the pose graph, and the manifest says which ran
     assert json.loads((out / "manifest.json").read_text())["arguments"]["backend"] == "graph"
     from pslam.io.rosmap import read_ros_map
