@@ -317,8 +317,8 @@ class GraphBackend:
         graph. The second one is to another submap, or (``verify_same_submap``) to the same submap
         from a query that shares no node with the first one's: on a long corridor the robot passes
         one old submap at a time, and the previous rule held every closure to it (infinite
-        corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m with it,
-        0.354 / 0.633 / 1.073 without; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
+        corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m under
+        that rule, 0.354 / 0.633 / 1.073 with this one; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
         seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110)."""
         c = self.config
         P = self.graph.poses
