@@ -25,8 +25,9 @@ recesses is one chain) at least ``min_wall_m`` long:
    an observed occupied cell (a wall across ends the corridor). The longest guide wall wins.
 
 Hypotheses from here carry Ψ = 0 (nothing was registered; explorers that trust hypotheses by Ψ do
-not trust these). Measured (``python benchmarks/l_corridor_leg2.py``; ``pslam eval hitrate``) in
-docs/learned_predictor.md.
+not trust these) and *yield* to registration, which may later take over their cells
+(:meth:`~pslam.agent.prediction.hypothesis.HypothesisLayer.add`, ``take_yielding``). Measured
+(``python benchmarks/l_corridor_leg2.py``; ``pslam eval hitrate``) in docs/learned_predictor.md.
 
 Units: cells throughout; :class:`CorridorConfig` converts from metres with the raster's resolution.
 """

@@ -80,7 +80,8 @@ class Hypothesis:
     :class:`~pslam.agent.prediction.predictor.PredictorConfig` ``chain``); ``target``: the frontier
     target cell ``(row, col)``; ``frontier_cells``: that frontier cluster's size; ``counts``: the
     registration's :data:`~pslam.agent.prediction.similarity.COUNT_FIELDS` counts of the accepted
-    transform.
+    transform. ``yields``: a fallback (corridor continuation) whose cells a later hypothesis added
+    with ``take_yielding`` may take over (:meth:`HypothesisLayer.add`).
     """
 
     id: int
@@ -102,6 +103,7 @@ class Hypothesis:
     target: tuple[int, int] | None = None
     frontier_cells: int = 0
     counts: tuple[int, ...] = ()
+    yields: bool = False
 
     @property
     def n_cells(self) -> int:
@@ -134,10 +136,12 @@ class HypothesisLayer:
     # ------------------------------------------------------------------ content
     def add(self, tri, rows, cols, states, psi: float, transform: RigidTransform, window,
             source_centre, step: int = 0, *, chained: bool = False, target=None, frontier_cells: int = 0,
-            counts=()) -> Hypothesis | None:
+            counts=(), yields: bool = False, take_yielding: bool = False) -> Hypothesis | None:
         """Add ``h_k`` with the given cells; cells observed in ``tri`` or owned by a live hypothesis
-        are dropped. Returns the hypothesis, or None if fewer than ``min_cells`` cells remain.
-        ``chained`` / ``target`` / ``frontier_cells`` / ``counts``: provenance (:class:`Hypothesis`)."""
+        are dropped, except, with ``take_yielding``, cells of a hypothesis that ``yields`` (they
+        change owner; the old hypothesis keeps its other cells). Returns the hypothesis, or None
+        if fewer than ``min_cells`` cells remain. ``chained`` / ``target`` / ``frontier_cells`` /
+        ``counts``: provenance (:class:`Hypothesis`)."""
         tri = check_tristate(tri, "map", self.shape)
         rows = np.asarray(rows, np.int64).ravel()
         cols = np.asarray(cols, np.int64).ravel()
@@ -149,7 +153,11 @@ class HypothesisLayer:
         H, W = self.shape
         ok = (rows >= 0) & (rows < H) & (cols >= 0) & (cols < W)
         rows, cols, states = rows[ok], cols[ok], states[ok]
-        keep = (tri[rows, cols] < 0) & (self.owner[rows, cols] < 0)
+        own = self.owner[rows, cols]
+        open_cells = own < 0
+        if take_yielding:
+            open_cells |= self._yield_flags()[own]
+        keep = (tri[rows, cols] < 0) & open_cells
         rows, cols, states = rows[keep], cols[keep], states[keep]
         if len(rows) < self.config.min_cells:
             return None
@@ -157,11 +165,20 @@ class HypothesisLayer:
                        float(psi), transform, tuple(int(v) for v in window),
                        tuple(float(v) for v in source_centre), int(step), chained=bool(chained),
                        target=None if target is None else (int(target[0]), int(target[1])),
-                       frontier_cells=int(frontier_cells), counts=tuple(int(v) for v in counts))
+                       frontier_cells=int(frontier_cells), counts=tuple(int(v) for v in counts),
+                       yields=bool(yields))
         self.hypotheses.append(h)
         self.state[rows, cols] = states
         self.owner[rows, cols] = h.id
         return h
+
+    def _yield_flags(self) -> np.ndarray:
+        """Per hypothesis id whether it ``yields``; index -1 (no owner) reads False."""
+        return np.array([h.yields for h in self.hypotheses] + [False], bool)
+
+    def yielding_mask(self) -> np.ndarray:
+        """Cells owned by a hypothesis that ``yields`` (bool raster)."""
+        return self._yield_flags()[self.owner]
 
     def view(self, tri) -> np.ndarray:
         """The map with predictions in its unknown cells (int8 tri-state); observed cells unchanged."""

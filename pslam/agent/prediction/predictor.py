@@ -102,8 +102,11 @@ class PredictorConfig:
     generated offices' occupied precision 87.6 → 88.0 % (``pslam eval hitrate``). ``corridor``:
     corridor continuation where registration left a target without a prediction
     (:mod:`pslam.agent.prediction.corridor`; ``length_m`` 0 = off, the default; 6 m in ``pslam
-    reproduce l-corridor``): off because it lowers the generated offices' occupied precision to
-    86.8 % (docs/learned_predictor.md).
+    reproduce l-corridor``). Its hypotheses *yield*: registration still targets frontiers over
+    their cells and takes the cells it predicts (``HypothesisLayer.add(take_yielding=True)``).
+    With that the generated offices keep their occupied precision (87.8 % with it, 87.6 % without;
+    86.8 % before yielding), but it is off by default: the exploration envs and the learned policy
+    were evaluated without it, and it predicts more outside the L-corridor (docs/learned_predictor.md).
     """
 
     window_m: float = 6.0
@@ -287,7 +290,11 @@ class StructurePredictor:
         obs = tri
         if config.chain:                     # predict on the combined map: hypotheses extend hypotheses
             tri = self.layer.view(obs)
-        pred_unknown = predictable_unknown(tri, self.min_unknown) & (self.layer.state < 0)
+        continuing = config.corridor.length_m > 0
+        # registration may take the cells of corridor continuations (they yield to it): a
+        # continued corridor claims cells where a later registration would predict its walls
+        open_cells = (self.layer.state < 0) | self.layer.yielding_mask() if continuing else self.layer.state < 0
+        pred_unknown = predictable_unknown(tri, self.min_unknown) & open_cells
         fronts = find_frontiers(tri, self.min_frontier, pred_unknown, config.include_occupied_frontiers)
         robot_rc = None
         if robot_xy is not None:
@@ -313,8 +320,8 @@ class StructurePredictor:
                 self.features = extract_features(tri == 1, self._feature_params)
                 self.timing["features"] += time.perf_counter() - tf0
             att, h = self._predict_target(tri, obs, fr, win, pred_unknown, step)
-            if h is None and config.corridor.length_m > 0:
-                h = self._continue_corridor(obs, fr, win, pred_unknown, step, att)
+            if h is None and continuing:
+                h = self._continue_corridor(obs, fr, win, pred_unknown & (self.layer.state < 0), step, att)
             att.step = int(step)
             attempts.append(att)
             if h is None:
@@ -322,9 +329,12 @@ class StructurePredictor:
             else:
                 self._memo.pop(key, None)
                 new.append(h)
-                pred_unknown &= self.layer.state < 0
+                pred_unknown &= (self.layer.state < 0) | self.layer.yielding_mask() if continuing \
+                    else self.layer.state < 0
         if self.learned is not None:         # the network at the same targets, on the cells still unclaimed
             tl = time.perf_counter()
+            if continuing:
+                pred_unknown &= self.layer.state < 0
             hl, al = self.learned.predict(tri, obs, targets[:config.max_targets], pred_unknown, step)
             new += hl
             attempts += al
@@ -400,7 +410,7 @@ class StructurePredictor:
                                or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
             hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
                                  chained=chained, target=fr.target, frontier_cells=fr.size,
-                                 counts=res.counts.tolist())
+                                 counts=res.counts.tolist(), take_yielding=True)
         t2 = time.perf_counter()
         self.timing["hypothesis"] += t2 - t1
         reason = "accepted" if hyp is not None else "too few cells after confinement"
@@ -419,7 +429,8 @@ class StructurePredictor:
         if got is not None and len(got[0]) >= self.reg_config.min_gain:
             r0, c0, hh, ww = win
             h = self.layer.add(obs, got[0], got[1], got[2], 0.0, RigidTransform(0.0, 0.0, 0.0), win,
-                               (c0 + ww / 2.0, r0 + hh / 2.0), step, target=fr.target, frontier_cells=fr.size)
+                               (c0 + ww / 2.0, r0 + hh / 2.0), step, target=fr.target, frontier_cells=fr.size,
+                               yields=True)
         if h is not None:
             att.accepted, att.hypothesis, att.reason = True, h.id, "corridor continued"
         self.timing["corridor"] = self.timing.get("corridor", 0.0) + time.perf_counter() - t0

@@ -38,6 +38,29 @@ def test_add_never_overwrites_observed_or_claimed_cells():
     assert not layer.predicted_mask(tri2)[15, 15]
 
 
+def test_a_hypothesis_that_yields_gives_its_cells_to_one_that_takes_them_and_keeps_the_rest():
+    tri = np.full((40, 40), -1, np.int8)
+    layer = HypothesisLayer(tri.shape)
+    r, c = _block(0, 20, 0, 20)
+    cont = layer.add(tri, r, c, np.zeros(len(r), np.int8), 0.0, TF, (0, 0, 20, 20), (10, 10), yields=True)
+    plain = layer.add(tri, *_block(0, 20, 20, 30), np.zeros(200, np.int8), 0.9, TF, (0, 20, 20, 10), (25, 10))
+    assert layer.yielding_mask()[:20, :20].all() and not layer.yielding_mask()[:20, 20:].any()
+    # without take_yielding nothing changes hands
+    assert layer.add(tri, *_block(10, 30, 10, 30), np.ones(400, np.int8), 0.9, TF, (10, 10, 20, 20),
+                     (20, 20)).n_cells == 400 - 100 - 100
+    # with it, the yielding hypothesis's cells change owner; the plain one's do not
+    r3, c3 = _block(0, 10, 10, 25)
+    reg = layer.add(tri, r3, c3, np.ones(len(r3), np.int8), 0.9, TF, (0, 10, 10, 15), (17, 5),
+                    take_yielding=True)
+    assert reg.n_cells == 10 * 10                              # columns 10-19 taken, 20-24 kept by plain
+    assert (layer.owner[:10, 10:20] == reg.id).all() and (layer.state[:10, 10:20] == 1).all()
+    assert (layer.owner[:10, 20:25] == plain.id).all()
+    assert (layer.owner[:10, :10] == cont.id).all()             # the rest stays the continuation's
+    # retiring the continuation frees only the cells it still owns
+    layer.retire(cont)
+    assert (layer.owner[:10, 10:20] == reg.id).all() and (layer.state[:10, :10] == -1).all()
+
+
 def test_too_small_hypothesis_is_dropped():
     tri = np.zeros((10, 10), np.int8)
     tri[0, :5] = -1
