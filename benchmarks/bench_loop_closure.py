@@ -12,7 +12,7 @@ after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotati
 ms per scan (wall clock and this process's CPU time: the machine may be shared, CPU ms is the
 fairer speed figure; the revisit score below is computed after the timed run), wall seconds of
 the run, for ``graph`` the closures accepted, and the revisit consistency (mean / 90th percentile,
-mm; :func:`pslam.eval.consistency.score_on_log`) of the run and of the reference, which the
+mm; :class:`pslam.eval.consistency.LogRevisits`) of the run and of the reference, which the
 references cannot be scored against by ATE (docs/slam.md, "What the references can tell"). The map of
 each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
 the table to ``OUT/results.json``. The numba kernels are compiled by a short warm-up first.
@@ -34,9 +34,8 @@ def map_png(grid, path: Path) -> None:
     cv2.imwrite(str(path), np.flipud((255 * (1.0 - p)).clip(0, 255).astype(np.uint8)))
 
 
-def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, object]:
+def run_case(log, ref, revisits, backend: str, seed: int, particles: int) -> tuple[dict, object]:
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.consistency import score_on_log
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
@@ -44,10 +43,9 @@ def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, o
     r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend)
     cpu, wall = time.process_time() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
-    cons = score_on_log(log, ref, {"estimate": (r.timestamps, r.poses)})
-    row = {"revisit_mean_mm": 1000 * cons["estimate"].mean_m, "revisit_p90_mm": 1000 * cons["estimate"].p90_m,
-           "reference_revisit_mean_mm": 1000 * cons["reference"].mean_m,
-           "reference_revisit_p90_mm": 1000 * cons["reference"].p90_m,
+    est, rc = revisits.score(r.timestamps, r.poses), revisits.reference
+    row = {"revisit_mean_mm": 1000 * est.mean_m, "revisit_p90_mm": 1000 * est.p90_m,
+           "reference_revisit_mean_mm": 1000 * rc.mean_m, "reference_revisit_p90_mm": 1000 * rc.p90_m,
            "backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
            "ate_aligned_m": sc.ate_aligned_m, "rpe_trans_m": sc.rpe_trans_m, "rpe_rot_deg": sc.rpe_rot_deg,
            "ms_per_scan": 1000.0 * wall / r.n_scans, "cpu_ms_per_scan": 1000.0 * cpu / r.n_scans,
@@ -57,6 +55,7 @@ def run_case(log, ref, backend: str, seed: int, particles: int) -> tuple[dict, o
 
 def main(argv=None) -> int:
     from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.consistency import LogRevisits
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
     from pslam.io.datasets import datasets_dir
@@ -86,12 +85,13 @@ def main(argv=None) -> int:
     for name in names:
         log = read_carmen(carmen / f"{name}-noisy.log.gz")
         ref = read_tum(carmen / f"{name}-ref.tum")
+        revisits = LogRevisits(log, ref)                # the reference is scored once per log
         if not warm:                                   # JIT warm-up of both back ends' kernels
             run_log(log, RBPFConfig(n_particles=2), max_scans=60, backend="graph")
             warm = True
         for backend in a.backends.split(","):
             for seed in seeds:
-                row, grid = run_case(log, ref, backend, seed, a.particles)
+                row, grid = run_case(log, ref, revisits, backend, seed, a.particles)
                 row["log"] = name
                 rows.append(row)
                 map_png(grid, out / f"{name}-{backend}-s{seed}.png")

@@ -6,7 +6,7 @@
 
 The ``*-ref.tum`` references are GMapping's corrections of the same scans, not ground truth, so an
 aligned ATE against them holds both trajectories' errors. For each ``*-noisy`` log this scores, on
-the same scans and the same revisit pairs (:func:`pslam.eval.consistency.revisit_consistency`:
+the same scans and the same revisit pairs (:class:`pslam.eval.consistency.LogRevisits`:
 point-to-line distance of each endpoint to the endpoints seen >= 15 m of travel earlier; mean,
 median and 90th percentile in mm, lower is better), these trajectories:
 
@@ -46,21 +46,10 @@ def perturbed(ref: np.ndarray, heading_sd_deg: float = 0.0, scale: float = 1.0, 
     return out
 
 
-def _on_reference(case, ref, ir) -> np.ndarray:
-    """A trajectory's poses at the reference poses ``ir`` (matched as the score matches them)."""
-    from pslam.eval.metrics import match_poses
-
-    t, poses = case
-    je, jr, _ = match_poses(t, ref.timestamps[ir])
-    out = np.full((len(ir), 3), np.nan)
-    out[jr] = np.asarray(poses, np.float64).reshape(-1, 3)[je]
-    return out
-
-
 def main(argv=None) -> int:
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.consistency import score_on_log
-    from pslam.eval.metrics import ate_aligned, match_poses
+    from pslam.eval.consistency import LogRevisits
+    from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
     from pslam.io.atomic import write_text_atomic
     from pslam.io.carmen import read_carmen
@@ -97,17 +86,17 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             r = run_log(log, RBPFConfig(n_particles=a.particles), seed=a.seed, backend="graph")
             label, t_est, est = f"graph s{a.seed} ({time.perf_counter() - t0:.0f} s)", r.timestamps, r.poses
-        ie, ir, _ = match_poses(log.scan_timestamps(), ref.timestamps)
-        R = ref.poses[ir]
-        t_ref = ref.timestamps[ir]
-        cases = {label: (t_est, est), "dead reckoning": (t_ref, np.array([log.scans[i].pose for i in ie])),
+        lr = LogRevisits(log, ref)
+        R, t_ref = lr.ref_poses, lr.timestamps
+        cases = {label: (t_est, est), "dead reckoning": (t_ref, np.array([log.scans[i].pose for i in lr.scan_index])),
                  "reference + 0.05 deg/scan heading noise": (t_ref, perturbed(R, 0.05)),
                  "reference + 0.1 deg/scan heading noise": (t_ref, perturbed(R, 0.1)),
                  "reference, translations x 1.005": (t_ref, perturbed(R, scale=1.005))}
-        scores = score_on_log(log, ref, cases)
+        scores = {"reference": lr.reference, **{what: lr.score(*case, what) for what, case in cases.items()}}
+        cases["reference"] = (t_ref, R)
         for what, c in scores.items():
-            P = R if what == "reference" else _on_reference(cases[what], ref, ir)
-            row = {"log": name, "trajectory": what, "ate_aligned_m": ate_aligned(P[:, :2], R[:, :2]),
+            ate = trajectory_scores(*cases[what], ref.timestamps, ref.poses).ate_aligned_m
+            row = {"log": name, "trajectory": what, "ate_aligned_m": ate,
                    "mean_mm": 1000 * c.mean_m, "median_mm": 1000 * c.median_m, "p90_mm": 1000 * c.p90_m,
                    "points": c.points, "share": c.share}
             rows.append(row)

@@ -133,26 +133,47 @@ def _line_distances(q, allp, d, idx, n, c: ConsistencyConfig) -> np.ndarray:
     return np.minimum(dist, c.cap)
 
 
-def score_on_log(log, ref, trajectories: dict, config: ConsistencyConfig = ConsistencyConfig()) -> dict:
-    """:func:`revisit_consistency` of each ``name -> (timestamps, poses)`` in ``trajectories`` on a
-    :class:`pslam.io.carmen.CarmenLog`'s scans, and of the reference (``"reference"``), a
-    :class:`pslam.io.tum.Trajectory` of the same log. Scans are matched to the reference as
-    :func:`pslam.eval.metrics.match_poses` does (by time, or by order on logs without a usable
-    clock); the revisit pairs come from the reference's travel, the same for every trajectory.
-    Each trajectory must have a pose for every matched scan (``ValueError`` naming it if not)."""
-    from pslam.eval.metrics import match_poses
+class LogRevisits:
+    """A :class:`pslam.io.carmen.CarmenLog`'s scans matched with its reference, a
+    :class:`pslam.io.tum.Trajectory` of the same log, as :func:`pslam.eval.metrics.match_poses`
+    does (by time, or by order on logs without a usable clock); the revisit pairs come from the
+    reference's travel, the same for every trajectory scored. :attr:`reference` is the
+    reference's own score (computed once, on first use)."""
 
-    ts = log.scan_timestamps()
-    ie, ir, _ = match_poses(ts, ref.timestamps)
-    R = ref.poses[ir]
-    scans = [(log.scans[i].ranges, log.scans[i].angles) for i in ie]
-    travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(R[:, :2], axis=0).T))])
-    out = {"reference": revisit_consistency(R, scans, travel, config)}
-    for name, (t_est, est) in trajectories.items():
-        je, js, _ = match_poses(t_est, ts[ie])
-        if len(je) != len(ie):
-            raise ValueError(f"{name}: poses for {len(je)} of the {len(ie)} scans matched with the reference")
-        P = np.empty_like(R)
+    def __init__(self, log, ref, config: ConsistencyConfig = ConsistencyConfig()):
+        from pslam.eval.metrics import match_poses
+
+        self.config = config
+        ts = log.scan_timestamps()
+        ie, ir, _ = match_poses(ts, ref.timestamps)
+        self.scan_index, self.timestamps = ie, ts[ie]      # the matched scans and their time stamps
+        self.ref_poses = ref.poses[ir]
+        self.scans = [(log.scans[i].ranges, log.scans[i].angles) for i in ie]
+        self.travel = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.ref_poses[:, :2], axis=0).T))])
+        self._reference = None
+
+    @property
+    def reference(self) -> Consistency:
+        if self._reference is None:
+            self._reference = revisit_consistency(self.ref_poses, self.scans, self.travel, self.config)
+        return self._reference
+
+    def score(self, t_est, est, name: str = "estimate") -> Consistency:
+        """:func:`revisit_consistency` of the trajectory ``(t_est, est)``, which must have a pose
+        for every matched scan (``ValueError`` naming it if not)."""
+        from pslam.eval.metrics import match_poses
+
+        je, js, _ = match_poses(t_est, self.timestamps)
+        if len(je) != len(self.timestamps):
+            raise ValueError(f"{name}: poses for {len(je)} of the {len(self.timestamps)} scans matched "
+                             f"with the reference")
+        P = np.empty_like(self.ref_poses)
         P[js] = np.asarray(est, np.float64).reshape(-1, 3)[je]
-        out[name] = revisit_consistency(P, scans, travel, config)
-    return out
+        return revisit_consistency(P, self.scans, self.travel, self.config)
+
+
+def score_on_log(log, ref, trajectories: dict, config: ConsistencyConfig = ConsistencyConfig()) -> dict:
+    """:func:`revisit_consistency` of the reference (``"reference"``) and of each ``name ->
+    (timestamps, poses)`` in ``trajectories`` on a log's scans (:class:`LogRevisits`)."""
+    lr = LogRevisits(log, ref, config)
+    return {"reference": lr.reference, **{name: lr.score(t, p, name) for name, (t, p) in trajectories.items()}}

@@ -291,10 +291,7 @@ class StructurePredictor:
         if config.chain:                     # predict on the combined map: hypotheses extend hypotheses
             tri = self.layer.view(obs)
         continuing = config.corridor.length_m > 0
-        # registration may take the cells of corridor continuations (they yield to it): a
-        # continued corridor claims cells where a later registration would predict its walls
-        open_cells = (self.layer.state < 0) | self.layer.yielding_mask() if continuing else self.layer.state < 0
-        pred_unknown = predictable_unknown(tri, self.min_unknown) & open_cells
+        pred_unknown = predictable_unknown(tri, self.min_unknown) & self._open_cells(continuing)
         fronts = find_frontiers(tri, self.min_frontier, pred_unknown, config.include_occupied_frontiers)
         robot_rc = None
         if robot_xy is not None:
@@ -329,8 +326,7 @@ class StructurePredictor:
             else:
                 self._memo.pop(key, None)
                 new.append(h)
-                pred_unknown &= (self.layer.state < 0) | self.layer.yielding_mask() if continuing \
-                    else self.layer.state < 0
+                pred_unknown &= self._open_cells(continuing)
         if self.learned is not None:         # the network at the same targets, on the cells still unclaimed
             tl = time.perf_counter()
             if continuing:
@@ -353,6 +349,13 @@ class StructurePredictor:
         self.timing["calls"] += 1
         self.timing["total"] += dt
         return StepResult(new, confirmed, retired, attempts, dt)
+
+    def _open_cells(self, continuing: bool) -> np.ndarray:
+        """Cells registration may still predict: those no hypothesis holds and, with corridor
+        continuation on, those of continuations (they yield: a continued corridor claims cells
+        where a later registration would predict its walls)."""
+        free = self.layer.state < 0
+        return free | self.layer.yielding_mask() if continuing else free
 
     def _predict_target(self, tri, obs, fr: Frontier, win, pred_unknown,
                         step) -> tuple[TargetAttempt, Hypothesis | None]:
