@@ -271,3 +271,39 @@ def grid_search(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, xy, 
                     best = ll
                     bx, by, bth = cx, cy, t
     return bx, by, bth
+
+
+@njit(cache=True)
+def lm_match_many(tables, pool_f, shift, ox, oy, res, inv_peak, pts, starts, max_iter, scan_w, mus, Ps,
+                  H_out, xy_tol, rel_tol):
+    """:func:`lm_match` of one scan against ``n`` grids of one store (``tables`` ``(n, th, tw)``),
+    grid ``i`` from ``starts[i]`` with prior ``mus[i]`` / ``Ps[i]``; returns ``(n, 5)`` rows
+    ``(x, y, th, cost, n_good)``, ``H_out[i]`` the Hessians (one call for the particle set instead
+    of ``n``)."""
+    n = starts.shape[0]
+    out = np.empty((n, 5))
+    for i in range(n):
+        x, y, th, cost, ng, _ = lm_match(tables[i], pool_f, shift, ox, oy, res, inv_peak, pts, starts[i, 0],
+                                         starts[i, 1], starts[i, 2], max_iter, scan_w, mus[i], Ps[i], H_out[i],
+                                         xy_tol, rel_tol)
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = th
+        out[i, 3] = cost
+        out[i, 4] = ng
+    return out
+
+
+@njit(cache=True)
+def scan_log_likelihood_many(tables, pool_f, shift, origin_x, origin_y, res, inv_peak, pts, poses, z_hit, z_rand):
+    """:func:`scan_log_likelihood` of one scan at ``poses[i]`` against grid ``i`` (``tables``
+    ``(n, th, tw)``): ``(log_likelihoods (n,), n_good (n,))``."""
+    n = poses.shape[0]
+    ll = np.empty(n)
+    good = np.empty(n)
+    for i in range(n):
+        a, b = scan_log_likelihood(tables[i], pool_f, shift, origin_x, origin_y, res, inv_peak, pts, poses[i, 0],
+                                   poses[i, 1], poses[i, 2], z_hit, z_rand)
+        ll[i] = a
+        good[i] = b
+    return ll, good

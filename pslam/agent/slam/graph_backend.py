@@ -418,6 +418,5 @@ class GraphBackend:
 
 def _moved_centre(sm, poses) -> np.ndarray:
     """The submap's centre carried along with its anchor node's optimised pose."""
-    mid = 0.5 * (sm.points.min(0) + sm.points.max(0))
-    return compose(poses[sm.first], np.array([mid[0], mid[1], 0.0]))[:2]
+    return compose(poses[sm.first], np.array([sm.mid[0], sm.mid[1], 0.0]))[:2]
 

@@ -83,6 +83,14 @@ class Submap:
     radius: float
     surfels: SurfelCloud | None = None
     _tables: tuple | None = None
+    _mid: np.ndarray | None = None
+
+    @property
+    def mid(self) -> np.ndarray:
+        """The centre ``(x, y)`` of the points' extent in the anchor frame (m)."""
+        if self._mid is None:
+            self._mid = 0.5 * (self.points.min(0) + self.points.max(0))
+        return self._mid
 
     def tables(self, config: LoopClosureConfig) -> tuple[np.ndarray, np.ndarray]:
         """``(origin, pyramid)``: the corner ``(x, y)`` of cell (0, 0) in the anchor frame and
@@ -122,7 +130,7 @@ def build_submap(first: int, last: int, poses: np.ndarray, points: list, config:
     cloud = None
     if surfels is not None:
         cloud = SurfelCloud(*gather_surfels(rel, surfels[first:last + 1], config.resolution))
-    return Submap(first, last, pts, rel, centre, radius, cloud)
+    return Submap(first, last, pts, rel, centre, radius, cloud, _mid=mid)
 
 
 def gather_surfels(rel: np.ndarray, surfels: list, voxel: float) -> tuple[np.ndarray, np.ndarray]:

@@ -21,7 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pslam.agent.slam.field_kernels import evaluate_scan, scan_log_likelihood  # noqa: F401 (re-exported)
+from pslam.agent.slam.field_kernels import (  # noqa: F401 (re-exported)
+    evaluate_scan,
+    scan_log_likelihood,
+    scan_log_likelihood_many,
+)
 
 
 @dataclass(frozen=True)
@@ -57,3 +61,15 @@ class LikelihoodField:
         return scan_log_likelihood(grid.table, s.pool_f, s.shift, s.origin_x, s.origin_y,
                                    s.resolution, 1.0 / s.field_line_peak, points, x, y, th,
                                    self.config.z_hit, self.config.z_rand)
+
+    def log_likelihood_many(self, grids, poses, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`log_likelihood` of one scan at ``poses[i]`` ``(n, 3)`` against ``grids[i]`` (one
+        store): ``(log_likelihoods (n,), endpoints near an obstacle (n,))``, in one kernel call."""
+        if not len(grids):
+            return np.zeros(0), np.zeros(0)
+        s = grids[0].store
+        tables = np.stack([g.table for g in grids])
+        return scan_log_likelihood_many(tables, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
+                                        1.0 / s.field_line_peak, points,
+                                        np.ascontiguousarray(poses, np.float64).reshape(-1, 3),
+                                        self.config.z_hit, self.config.z_rand)

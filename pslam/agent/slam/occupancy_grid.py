@@ -383,31 +383,7 @@ class OccupancyGrid:
         cleared, then logs the cells whose class the scan changed (indices in the grid as grown
         for this scan).
         """
-        config = self.config
-        s = self.store
-        px, py, pth = (float(v) for v in pose)
-        ranges = np.ascontiguousarray(ranges, np.float64)
-        angles = np.ascontiguousarray(angles, np.float64)
-        reach = min(float(config.usable_range), float(ranges.max(initial=0.0)))
-        s.ensure_contains(px - reach, py - reach, px + reach, py + reach)
-        table = self.table
-        # worst case tiles written: all tiles within reach (+ kernel) of the sensor
-        kr = (s.ktab.shape[1] // 2) * s.resolution
-        nt = int(math.pi * ((reach + kr) / s.tile_m + 2) ** 2) + 16
-        s.reserve(min(nt, table.size + 16))
-        if changes is None:
-            log = _NO_LOG
-        else:
-            changes.count[0] = 0
-            log = (changes.lut, changes.cells, changes.count)
-        ok = integrate_scan_kernel(table, s.pool_lo, s.pool_f, s.pool_h, s.refcount, s.free_stack,
-                                   s.free_top, s.ktab, s.shift, s.origin_x, s.origin_y, s.resolution,
-                                   px, py, pth, ranges, angles, float(max_range),
-                                   float(config.min_range), float(config.usable_range), s.lo_free,
-                                   s.lo_occ, s.lo_min, s.lo_max, s.lo_field,
-                                   int(config.hit_margin_cells), s.max_hits, *log)
-        if not ok:  # cannot happen with the reserve above; kept as a guard
-            raise MemoryError("map tile pool exhausted")
+        integrate_scan_many([self], np.asarray(pose, np.float64).reshape(1, 3), ranges, angles, max_range, changes)
 
     # ---------------------------------------------------------------- views
     def _dense(self, pool: np.ndarray, dtype) -> np.ndarray:
@@ -468,3 +444,39 @@ class OccupancyGrid:
         read_cells_kernel(self.table, self.store.pool_lo, self.store.shift,
                           np.ascontiguousarray(rc[:, 0]), np.ascontiguousarray(rc[:, 1]), out)
         return out.astype(np.float32) / LOGODDS_SCALE
+
+
+def integrate_scan_many(grids, poses, ranges, angles, max_range: float, changes: ChangeLog | None = None) -> None:
+    """:meth:`OccupancyGrid.integrate_scan` of one scan into each of ``grids`` (on one store) at
+    its sensor pose ``poses[i]`` (``(n, 3)``, world frame), in order; the per-scan preparation is
+    done once (the particle filter maps every scan into 30 grids). ``changes``: one grid only."""
+    if not grids:
+        return
+    if changes is not None and len(grids) != 1:
+        raise ValueError("a change log records one grid's changes")
+    s = grids[0].store
+    config = s.config
+    ranges = np.ascontiguousarray(ranges, np.float64)
+    angles = np.ascontiguousarray(angles, np.float64)
+    reach = min(float(config.usable_range), float(ranges.max(initial=0.0)))
+    # worst case tiles written a grid: all tiles within reach (+ kernel) of the sensor
+    kr = (s.ktab.shape[1] // 2) * s.resolution
+    nt = int(math.pi * ((reach + kr) / s.tile_m + 2) ** 2) + 16
+    if changes is None:
+        log = _NO_LOG
+    else:
+        changes.count[0] = 0
+        log = (changes.lut, changes.cells, changes.count)
+    mr, rmin, rmax = float(max_range), float(config.min_range), float(config.usable_range)
+    margin, max_hits = int(config.hit_margin_cells), s.max_hits
+    for grid, pose in zip(grids, np.asarray(poses, np.float64).reshape(-1, 3).tolist()):
+        px, py, pth = pose
+        s.ensure_contains(px - reach, py - reach, px + reach, py + reach)
+        table = grid.table
+        s.reserve(min(nt, table.size + 16))
+        ok = integrate_scan_kernel(table, s.pool_lo, s.pool_f, s.pool_h, s.refcount, s.free_stack,
+                                   s.free_top, s.ktab, s.shift, s.origin_x, s.origin_y, s.resolution,
+                                   px, py, pth, ranges, angles, mr, rmin, rmax, s.lo_free,
+                                   s.lo_occ, s.lo_min, s.lo_max, s.lo_field, margin, max_hits, *log)
+        if not ok:  # cannot happen with the reserve above; kept as a guard
+            raise MemoryError("map tile pool exhausted")

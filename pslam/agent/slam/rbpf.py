@@ -60,7 +60,7 @@ from pslam.agent.slam.motion_model import (
     odometry_increment,
     sample_motion,
 )
-from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
+from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid, integrate_scan_many
 from pslam.agent.slam.proposal import draw_around, perturb
 from pslam.agent.slam.resampling import RESAMPLERS, effective_sample_size, normalize_log_weights
 from pslam.agent.slam.scan_matching import MatcherConfig, ScanMatcher
@@ -392,8 +392,7 @@ class RBPF:
         matched = np.zeros(n, bool)
         mposes = np.zeros((n, 3))
         hess = np.tile(np.eye(3), (n, 1, 1))
-        for i in range(n):
-            m = self.matcher.match(self.grids[i], pred[i], pts, pred[i], info_m[i], config.scan_weight)
+        for i, m in enumerate(self.matcher.match_many(self.grids, pred, pts, pred, info_m, config.scan_weight)):
             self.n_searches += int(m.searched)
             fractions[i] = m.good_fraction
             if m.good_fraction >= config.min_match_fraction:
@@ -424,11 +423,7 @@ class RBPF:
         if len(pts) < 3:
             return None
         config = self.config
-        n = self.n
-        ll = np.zeros(n)
-        good = np.zeros(n)
-        for i in range(n):
-            ll[i], good[i] = self.field_model.log_likelihood(self.grids[i], self.poses[i], pts)
+        ll, good = self.field_model.log_likelihood_many(self.grids, self.poses, pts)
         self.log_w += config.likelihood_gain * (ll - ll.max())
         if self.weight_hook is not None:      # P-SLAM's S2 term (pslam.agent.prediction.structure_likelihood)
             hook = np.asarray(self.weight_hook(self.poses, pts), np.float64)
@@ -439,8 +434,7 @@ class RBPF:
     def _update_maps(self, ranges, angles, max_range) -> None:
         """Step 4: integrate the scan into every particle's map at its new pose, before resampling
         (duplicates then share the updated map)."""
-        for i in range(self.n):
-            self.grids[i].integrate_scan(self.poses[i], ranges, angles, max_range)
+        integrate_scan_many(self.grids, self.poses, ranges, angles, max_range)
         self.mapped_poses = self.poses.copy()
 
     def _resample_if_degenerate(self) -> tuple[float, bool]:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pslam.agent.slam.field_kernels import grid_search, lm_match  # noqa: F401 (re-exported)
+from pslam.agent.slam.field_kernels import grid_search, lm_match, lm_match_many  # noqa: F401 (re-exported)
 
 
 @dataclass(frozen=True)
@@ -100,19 +100,52 @@ class ScanMatcher:
             if r2[3] < cost:
                 rx, ry, rth, cost, ng, _ = r2
                 H = H2
-        searched = False
-        if ng < config.min_good_fraction * n and config.search_xy > 0:
-            sub = np.ascontiguousarray(points[::max(1, config.search_beam_step)])
-            gx, gy, gth = grid_search(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
-                                      s.resolution, inv_peak, sub, x, y, th, config.search_xy,
-                                      config.search_xy_step, config.search_theta, config.search_theta_step,
-                                      self.z_hit, self.z_rand)
-            H2 = np.zeros((3, 3))
-            r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
-                          inv_peak, points, gx, gy, gth, config.max_iterations, w, mu, P, H2,
-                          config.xy_tolerance, config.relative_tolerance)
-            searched = True
-            if r2[3] < cost:
-                rx, ry, rth, cost, ng, _ = r2
-                H = H2
+        searched = ng < config.min_good_fraction * n and config.search_xy > 0
+        if searched:
+            rx, ry, rth, cost, ng, H = self._search_restart(grid, points, (x, y, th), mu, P, w,
+                                                            (rx, ry, rth, cost, ng, H))
         return MatchResult(np.array([rx, ry, rth]), float(cost), ng / n, H, searched)
+
+    def _search_restart(self, grid, points, start, mu, P, w, best):
+        """The grid search around ``start`` and LM from its best cell; ``best`` ``(x, y, th, cost,
+        n_good, H)`` replaced when that ends at a lower cost."""
+        s, config = grid.store, self.config
+        table, inv_peak = grid.table, 1.0 / s.field_line_peak
+        sub = np.ascontiguousarray(points[::max(1, config.search_beam_step)])
+        gx, gy, gth = grid_search(table, s.pool_f, s.shift, s.origin_x, s.origin_y,
+                                  s.resolution, inv_peak, sub, *start, config.search_xy,
+                                  config.search_xy_step, config.search_theta, config.search_theta_step,
+                                  self.z_hit, self.z_rand)
+        H2 = np.zeros((3, 3))
+        r2 = lm_match(table, s.pool_f, s.shift, s.origin_x, s.origin_y, s.resolution,
+                      inv_peak, points, gx, gy, gth, config.max_iterations, w, mu, P, H2,
+                      config.xy_tolerance, config.relative_tolerance)
+        return (*r2[:5], H2) if r2[3] < best[3] else best
+
+    def match_many(self, grids, poses, points: np.ndarray, prior_means, prior_informations,
+                   scan_weight: float = 1.0) -> list[MatchResult]:
+        """:meth:`match` of one scan against each of ``grids`` (one store) from ``poses[i]``
+        ``(n, 3)`` with prior ``prior_means[i]`` / ``prior_informations[i]`` ``(n, 3, 3)``: the
+        same results, the LM runs in one kernel call (the grid search, where it is due, per grid)."""
+        config = self.config
+        if any(d != 0.0 for d in config.theta_starts) or not len(grids):
+            return [self.match(g, p, points, m, i, scan_weight)
+                    for g, p, m, i in zip(grids, poses, prior_means, prior_informations)]
+        s = grids[0].store
+        starts = np.ascontiguousarray(poses, np.float64).reshape(-1, 3)
+        mus = np.ascontiguousarray(prior_means, np.float64).reshape(-1, 3)
+        Ps = np.ascontiguousarray(prior_informations, np.float64).reshape(-1, 3, 3)
+        H = np.zeros((len(starts), 3, 3))
+        w, n = float(scan_weight), max(len(points), 1)
+        rows = lm_match_many(np.stack([g.table for g in grids]), s.pool_f, s.shift, s.origin_x, s.origin_y,
+                             s.resolution, 1.0 / s.field_line_peak, points, starts, config.max_iterations, w,
+                             mus, Ps, H, config.xy_tolerance, config.relative_tolerance)
+        out = []
+        for i, (rx, ry, rth, cost, ng) in enumerate(rows.tolist()):
+            Hi = H[i]
+            searched = ng < config.min_good_fraction * n and config.search_xy > 0
+            if searched:
+                rx, ry, rth, cost, ng, Hi = self._search_restart(grids[i], points, tuple(starts[i].tolist()),
+                                                                 mus[i], Ps[i], w, (rx, ry, rth, cost, ng, Hi))
+            out.append(MatchResult(np.array([rx, ry, rth]), float(cost), ng / n, Hi, bool(searched)))
+        return out
