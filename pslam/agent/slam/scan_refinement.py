@@ -35,7 +35,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -88,24 +88,33 @@ def beam_surfels(ranges, angles, valid, config: RefineConfig) -> tuple[np.ndarra
 
 
 class SurfelCloud:
-    """Surfels of a submap (anchor frame) with a k-d tree built on first use."""
+    """Surfels of a submap (anchor frame) with a bucket grid for the neighbour search, built on first
+    use: cells of ``cell`` m (the refinement's ``max_pair_m``) over the surfels' extent, the surfel
+    indices sorted by cell (``start[c]:start[c + 1]`` are cell c's)."""
 
     def __init__(self, points: np.ndarray, normals: np.ndarray):
-        self.points = np.asarray(points, np.float64).reshape(-1, 2)
-        self.normals = np.asarray(normals, np.float64).reshape(-1, 2)
-        self._tree = None
+        self.points = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 2))
+        self.normals = np.ascontiguousarray(np.asarray(normals, np.float64).reshape(-1, 2))
+        self._grid = None
 
     def __len__(self) -> int:
         return len(self.points)
 
-    @property
-    def tree(self) -> cKDTree:
-        if self._tree is None:
-            self._tree = cKDTree(self.points)
-        return self._tree
+    def grid(self, cell: float) -> tuple:
+        """``(origin (2,), cell, width, height, start, order)`` of the bucket grid (module use)."""
+        if self._grid is None or self._grid[1] != cell:
+            lo = self.points.min(0) if len(self.points) else np.zeros(2)
+            ij = np.floor((self.points - lo) / cell).astype(np.int64)
+            w, h = (int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1) if len(ij) else (1, 1)
+            key = ij[:, 1] * w + ij[:, 0]
+            order = np.argsort(key, kind="stable").astype(np.int64)
+            start = np.searchsorted(key[order], np.arange(w * h + 1)).astype(np.int64)
+            self._grid = (lo.astype(np.float64), float(cell), w, h, start, order)
+        return self._grid
 
     def drop_tree(self) -> None:
-        self._tree = None
+        """Drop the bucket grid (rebuilt on the next use)."""
+        self._grid = None
 
 
 @dataclass
@@ -137,41 +146,114 @@ def refine(cloud: SurfelCloud, points: np.ndarray, normals: np.ndarray, pose, co
     start = np.asarray(pose, np.float64).reshape(3)
     if len(cloud) < config.min_pairs or len(q) < config.min_pairs:
         return Refined(None, None, 0, "few surfels")
+    lo, cell, gw, gh, gstart, order = cloud.grid(float(config.max_pair_m))
     x = start.copy()
-    sp, sn, tree = cloud.points, cloud.normals, cloud.tree
-    rows = np.arange(len(q))
-    H = None
-    m = 0
-    for _ in range(config.iterations):
-        c, s = math.cos(x[2]), math.sin(x[2])
-        R = np.array([[c, -s], [s, c]])
-        tq = q @ R.T + x[:2]
-        tn = qn @ R.T
-        d, idx = tree.query(tq, k=4, distance_upper_bound=config.max_pair_m)
-        valid = np.isfinite(d)
-        idx = np.where(valid, idx, 0)
-        compat = valid & ((sn[idx] * tn[:, None, :]).sum(-1) >= config.min_normal_dot)
-        first = np.argmax(compat, 1)                  # the nearest compatible surfel
-        has = compat[rows, first]
-        m = int(has.sum())
-        if m < config.min_pairs:
-            return Refined(None, None, m, "few pairs")
-        j = idx[rows, first][has]
-        t, n = tq[has], sn[j]
-        r = ((t - sp[j]) * n).sum(1)
-        lever = t - x[:2]
-        J = np.stack([n[:, 0], n[:, 1], n[:, 1] * lever[:, 0] - n[:, 0] * lever[:, 1]], 1)
-        w = np.minimum(1.0, config.huber_m / np.maximum(np.abs(r), 1e-12))
-        H = (J * w[:, None]).T @ J
-        g = (J * w[:, None]).T @ r
-        try:
-            dx = -np.linalg.solve(H + 1e-9 * np.eye(3), g)
-        except np.linalg.LinAlgError:
-            return Refined(None, None, m, "singular")
-        x += dx
-        if max(abs(dx[0]), abs(dx[1])) < 1e-5 and abs(dx[2]) < 1e-6:
-            break
+    H = np.zeros((3, 3))
+    status, m = _icp(q, qn, cloud.points, cloud.normals, lo, cell, gw, gh, gstart, order, x, H,
+                     int(config.iterations), float(config.max_pair_m), float(config.min_normal_dot),
+                     float(config.huber_m), int(config.min_pairs))
+    if status == 1:
+        return Refined(None, None, m, "few pairs")
+    if status == 2:
+        return Refined(None, None, m, "singular")
     shift = x - start
     if math.hypot(shift[0], shift[1]) > config.max_shift_xy or abs(shift[2]) > config.max_shift_theta:
         return Refined(None, H, m, "left the cell")
     return Refined(x, H, m, "ok")
+
+
+@njit(cache=True)
+def _icp(q, qn, sp, sn, lo, cell, gw, gh, gstart, order, x, H, iterations, max_pair, min_dot, huber, min_pairs):
+    """Gauss–Newton point-to-line ICP of :func:`refine`, in place on ``x`` (pose) and ``H``. Each
+    query surfel pairs with the nearest compatible (normals' dot ≥ ``min_dot``) of its 4 nearest
+    submap surfels closer than ``max_pair`` (none if none of the 4 is). Returns ``(status, pairs)``:
+    0 done, 1 too few pairs, 2 singular."""
+    nq = q.shape[0]
+    m = 0
+    kd = np.empty(4)
+    ki = np.empty(4, np.int64)
+    pair = np.empty(nq, np.int64)
+    tq = np.empty((nq, 2))
+    bound2 = max_pair * max_pair
+    for _ in range(iterations):
+        c, s = math.cos(x[2]), math.sin(x[2])
+        m = 0
+        for i in range(nq):
+            px = c * q[i, 0] - s * q[i, 1] + x[0]
+            py = s * q[i, 0] + c * q[i, 1] + x[1]
+            tq[i, 0] = px
+            tq[i, 1] = py
+            nx = c * qn[i, 0] - s * qn[i, 1]
+            ny = s * qn[i, 0] + c * qn[i, 1]
+            # the 4 nearest within the bound, by insertion into a sorted buffer
+            nk = 0
+            ci = int(math.floor((px - lo[0]) / cell))
+            cj = int(math.floor((py - lo[1]) / cell))
+            for dj in range(-1, 2):
+                jj = cj + dj
+                if jj < 0 or jj >= gh:
+                    continue
+                for di in range(-1, 2):
+                    ii = ci + di
+                    if ii < 0 or ii >= gw:
+                        continue
+                    b = jj * gw + ii
+                    for t in range(gstart[b], gstart[b + 1]):
+                        k = order[t]
+                        d2 = (sp[k, 0] - px) ** 2 + (sp[k, 1] - py) ** 2
+                        if d2 >= bound2 or (nk == 4 and d2 >= kd[3]):
+                            continue
+                        pos = nk if nk < 4 else 3
+                        while pos > 0 and (kd[pos - 1] > d2 or (kd[pos - 1] == d2 and ki[pos - 1] > k)):
+                            if pos < 4:
+                                kd[pos] = kd[pos - 1]
+                                ki[pos] = ki[pos - 1]
+                            pos -= 1
+                        kd[pos] = d2
+                        ki[pos] = k
+                        if nk < 4:
+                            nk += 1
+            pair[i] = -1
+            for t in range(nk):
+                k = ki[t]
+                if sn[k, 0] * nx + sn[k, 1] * ny >= min_dot:
+                    pair[i] = k
+                    m += 1
+                    break
+        if m < min_pairs:
+            return 1, m
+        h00 = h01 = h02 = h11 = h12 = h22 = 0.0
+        g0 = g1 = g2 = 0.0
+        for i in range(nq):
+            k = pair[i]
+            if k < 0:
+                continue
+            n0, n1 = sn[k, 0], sn[k, 1]
+            r = (tq[i, 0] - sp[k, 0]) * n0 + (tq[i, 1] - sp[k, 1]) * n1
+            j2 = n1 * (tq[i, 0] - x[0]) - n0 * (tq[i, 1] - x[1])
+            w = min(1.0, huber / max(abs(r), 1e-12))
+            h00 += w * n0 * n0
+            h01 += w * n0 * n1
+            h02 += w * n0 * j2
+            h11 += w * n1 * n1
+            h12 += w * n1 * j2
+            h22 += w * j2 * j2
+            g0 += w * n0 * r
+            g1 += w * n1 * r
+            g2 += w * j2 * r
+        H[0, 0], H[0, 1], H[0, 2] = h00, h01, h02
+        H[1, 0], H[1, 1], H[1, 2] = h01, h11, h12
+        H[2, 0], H[2, 1], H[2, 2] = h02, h12, h22
+        a00, a11, a22 = h00 + 1e-9, h11 + 1e-9, h22 + 1e-9
+        det = a00 * (a11 * a22 - h12 * h12) - h01 * (h01 * a22 - h12 * h02) + h02 * (h01 * h12 - a11 * h02)
+        if abs(det) < 1e-300:
+            return 2, m
+        d0 = ((a11 * a22 - h12 * h12) * g0 + (h02 * h12 - h01 * a22) * g1 + (h01 * h12 - h02 * a11) * g2) / det
+        d1 = ((h02 * h12 - h01 * a22) * g0 + (a00 * a22 - h02 * h02) * g1 + (h02 * h01 - a00 * h12) * g2) / det
+        d2 = ((h01 * h12 - h02 * a11) * g0 + (h02 * h01 - a00 * h12) * g1 + (a00 * a11 - h01 * h01) * g2) / det
+        x[0] -= d0
+        x[1] -= d1
+        x[2] -= d2
+        if max(abs(d0), abs(d1)) < 1e-5 and abs(d2) < 1e-6:
+            break
+    return 0, m
