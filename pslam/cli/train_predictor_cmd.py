@@ -48,13 +48,16 @@ def register(sub) -> None:
     p.add_argument("--per-snapshot", type=int, default=4, help="frontier crops per snapshot at most (default: 4)")
     p.add_argument("--max-sim-steps", type=int, default=8000, help="simulation steps per office at most "
                    "(default: 8000)")
+    p.add_argument("--occ-weight", type=float, default=1.0, help="weight of the occupied class in the loss "
+                   "(walls are rare among the unknown cells; default: 1)")
     add_overwrite_option(p)
     p.set_defaults(handler=run_train_predictor)
 
 
 def run_train_predictor(args) -> int:
-    if args.epochs < 1 or args.batch < 1 or args.snap_every < 1 or args.per_snapshot < 1 or not args.lr > 0:
-        raise CommandError("--epochs, --batch, --snap-every and --per-snapshot must be >= 1 and --lr > 0")
+    if args.epochs < 1 or args.batch < 1 or args.snap_every < 1 or args.per_snapshot < 1 or not args.lr > 0 \
+            or not args.occ_weight > 0:
+        raise CommandError("--epochs, --batch, --snap-every and --per-snapshot must be >= 1, --lr and --occ-weight > 0")
     seeds = parse_seeds(args.seeds)
     try:
         from pslam.learning.predictor_training import train_predictor
@@ -64,7 +67,7 @@ def run_train_predictor(args) -> int:
     with output_folder(args, "train-predictor") as run:
         s = train_predictor(run.staging, seeds, args.epochs, seed=args.seed, batch=args.batch, lr=args.lr,
                             snap_every=args.snap_every, per_snapshot=args.per_snapshot,
-                            max_sim_steps=args.max_sim_steps)
+                            max_sim_steps=args.max_sim_steps, occ_weight=args.occ_weight)
     th = s["thresholds"]
     print(f"{s['train_crops']} training crops (seeds {s['train_seeds']}), {s['val_crops']} validation crops "
           f"(seeds {s['val_seeds']}), {s['parameters']} parameters, final loss {s['losses'][-1]:.4f}")

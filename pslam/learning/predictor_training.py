@@ -135,9 +135,11 @@ def _augment(torch, x, y, k: int):
 
 
 def train_model(data: CropSet, epochs: int = 8, batch: int = 32, lr: float = 2e-3, seed: int = 0, base: int = 16,
-                depth: int = 3, max_steps: int | None = None, progress: bool = True):
+                depth: int = 3, max_steps: int | None = None, progress: bool = True, occ_weight: float = 1.0):
     """Train a :func:`~pslam.agent.prediction.learned.build_unet` network on ``data``; returns
-    ``(model, losses)`` (mean loss per epoch). ``max_steps``: stop after this many batches (tests)."""
+    ``(model, losses)`` (mean loss per epoch). ``max_steps``: stop after this many batches (tests).
+    ``occ_weight``: weight of the occupied class in the cross-entropy (free and unobserved: 1), to
+    offset how rare wall cells are among the unknown cells."""
     from tqdm import tqdm
 
     torch = require_torch()
@@ -152,6 +154,8 @@ def train_model(data: CropSet, epochs: int = 8, batch: int = 32, lr: float = 2e-
     n_batches = max(1, -(-n // batch))
     total = epochs * n_batches if max_steps is None else min(epochs * n_batches, int(max_steps))
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=total)
+    weight = torch.ones(3)
+    weight[OCC_CLASS] = float(occ_weight)
     losses, done = [], 0
     model.train()
     with tqdm(total=total, desc="training", unit="batch", disable=not progress) as bar:
@@ -165,7 +169,7 @@ def train_model(data: CropSet, epochs: int = 8, batch: int = 32, lr: float = 2e-
                 x = torch.from_numpy(encode(data.crops[idx]))
                 y = torch.from_numpy(data.labels[idx].astype(np.int64))
                 x, y = _augment(torch, x, y, int(rng.integers(8)))
-                loss = torch.nn.functional.cross_entropy(model(x), y, ignore_index=-1)
+                loss = torch.nn.functional.cross_entropy(model(x), y, weight=weight, ignore_index=-1)
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
@@ -235,7 +239,7 @@ def _seed_text(seeds: list[int]) -> str:
 
 def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 32, lr: float = 2e-3,
                     snap_every: int = 150, per_snapshot: int = 4, max_sim_steps: int = 8000,
-                    max_train_steps: int | None = None, progress: bool = True) -> dict:
+                    max_train_steps: int | None = None, progress: bool = True, occ_weight: float = 1.0) -> dict:
     """Make the data of ``seeds``, train, choose the thresholds, write ``out/unet64.pt`` and
     ``out/training.json``, and the crops as ``out/dataset.npz``; returns the summary. ``ValueError``
     for an evaluation seed (0-99)."""
@@ -257,7 +261,8 @@ def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 
         np.savez_compressed(tmp, crops=data.crops, labels=data.labels, seeds=data.seeds)
     val_mask = np.isin(data.seeds, seeds[-n_val:])
     train, val = data.subset(~val_mask), data.subset(val_mask)
-    model, losses = train_model(train, epochs, batch, lr, seed, max_steps=max_train_steps, progress=progress)
+    model, losses = train_model(train, epochs, batch, lr, seed, max_steps=max_train_steps, progress=progress,
+                                occ_weight=occ_weight)
     thr = choose_thresholds(validation_probabilities(model, val), val.labels) if len(val) else {
         "occ": {"tau": 0.9}, "free": {"tau": 0.97}}
     wall = time.perf_counter() - t0
@@ -267,7 +272,8 @@ def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 
     meta = {"resolution": round(ec.map_resolution * ec.factor, 9), "window": WINDOW, "base": 16, "depth": 3,
             "tau_occ": float(thr["occ"]["tau"]), "tau_free": float(thr["free"]["tau"]),
             "train_seeds": _seed_text(seeds[:-n_val]), "val_seeds": _seed_text(seeds[-n_val:]),
-            "epochs": int(epochs), "seed": int(seed), "train_crops": len(train), "val_crops": len(val)}
+            "epochs": int(epochs), "seed": int(seed), "train_crops": len(train), "val_crops": len(val),
+            "occ_weight": float(occ_weight)}
     save_weights(out / "unet64.pt", model, meta)
     n_params = sum(int(p.numel()) for p in model.parameters())
     summary = {**meta, "parameters": n_params, "losses": losses, "thresholds": thr, "data_s": t_data, "wall_s": wall,

@@ -39,3 +39,5 @@ def test_train_predictor_seed_ranges_are_one_clear_error(capsys):
         assert main(["train-predictor", "--seeds", seeds]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("pslam: error: --seeds") and "\n" not in err
+    assert main(["train-predictor", "--occ-weight", "0"]) == 2
+    assert "--occ-weight > 0" in capsys.readouterr().err

@@ -133,3 +133,18 @@ def test_training_losses_are_means_over_the_batches_run():
     assert len(full) == len(cut) == 1
     assert cut[0] == pytest.approx(full[0], rel=0.1)    # the first batch's loss (~ln 3), not half of it
     assert _seed_text([1000, 1001, 1002, 1010]) == "1000-1002,1010-1010"
+
+
+def test_occupied_class_weight_makes_the_network_call_more_cells_walls():
+    from pslam.agent.prediction.learned import OCC_CLASS, predict_proba
+    from pslam.learning.predictor_training import CropSet, train_model
+
+    rng = np.random.default_rng(0)
+    labels = rng.choice(np.array([0, 1, 2], np.int8), (8, WINDOW, WINDOW), p=[0.6, 0.1, 0.3])
+    data = CropSet(np.full((8, WINDOW, WINDOW), -1, np.int8), labels, np.zeros(8, np.int64))
+    share = []
+    for w in (1.0, 10.0):
+        model, _ = train_model(data, 3, 4, seed=2, progress=False, occ_weight=w)
+        p = predict_proba(model, data.crops[:2])
+        share.append(float((p.argmax(1) == OCC_CLASS).mean()))
+    assert share[0] < 0.05 and share[1] > 0.5         # walls are 10 % of the cells: argmax never picks them unweighted
