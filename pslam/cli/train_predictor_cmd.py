@@ -1,6 +1,6 @@
 """``pslam train-predictor``: train the learned structure predictor (a small U-Net, PyTorch on CPU).
 
-    pslam train-predictor --out DIR [--seeds 1000-1023] [--epochs 4] [--seed 0]
+    pslam train-predictor --out DIR [--seeds 1000-1199] [--epochs 6] [--occ-weight 12] [--seed 0]
 
 Makes crops of generated offices of the ``--seeds`` (never 0-99, which the evaluation uses; the
 last tenth of them is the validation split that chooses the confidence thresholds), partially
@@ -38,9 +38,9 @@ def register(sub) -> None:
     p = sub.add_parser("train-predictor", help="train the learned structure predictor (U-Net, CPU)",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default="out/train-predictor", help="output folder (default: out/train-predictor)")
-    p.add_argument("--seeds", default="1000-1023", help="generated-office seeds, A-B or a comma list; not 0-99 "
-                   "(default: 1000-1023; the last tenth validates)")
-    p.add_argument("--epochs", type=int, default=4, help="passes over the training crops (default: 4)")
+    p.add_argument("--seeds", default="1000-1199", help="generated-office seeds, A-B or a comma list; not 0-99 "
+                   "(default: 1000-1199, the shipped weights' recipe; the last tenth validates)")
+    p.add_argument("--epochs", type=int, default=6, help="passes over the training crops (default: 6)")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling, initialisation and batches (default: 0)")
     p.add_argument("--batch", type=int, default=32, help="crops per batch (default: 32)")
     p.add_argument("--lr", type=float, default=2e-3, help="peak Adam learning rate, one-cycle schedule (default: 2e-3)")
@@ -48,8 +48,8 @@ def register(sub) -> None:
     p.add_argument("--per-snapshot", type=int, default=4, help="frontier crops per snapshot at most (default: 4)")
     p.add_argument("--max-sim-steps", type=int, default=8000, help="simulation steps per office at most "
                    "(default: 8000)")
-    p.add_argument("--occ-weight", type=float, default=1.0, help="weight of the occupied class in the loss "
-                   "(walls are rare among the unknown cells; default: 1)")
+    p.add_argument("--occ-weight", type=float, default=12.0, help="weight of the occupied class in the loss "
+                   "(walls are rare among the unknown cells; default: 12)")
     add_overwrite_option(p)
     p.set_defaults(handler=run_train_predictor)
 

@@ -237,9 +237,9 @@ def _seed_text(seeds: list[int]) -> str:
     return ",".join(f"{a}-{b}" for a, b in runs)
 
 
-def train_predictor(out, seeds, epochs: int = 4, *, seed: int = 0, batch: int = 32, lr: float = 2e-3,
+def train_predictor(out, seeds, epochs: int = 6, *, seed: int = 0, batch: int = 32, lr: float = 2e-3,
                     snap_every: int = 150, per_snapshot: int = 4, max_sim_steps: int = 8000,
-                    max_train_steps: int | None = None, progress: bool = True, occ_weight: float = 1.0) -> dict:
+                    max_train_steps: int | None = None, progress: bool = True, occ_weight: float = 12.0) -> dict:
     """Make the data of ``seeds``, train, choose the thresholds, write ``out/unet64.pt`` and
     ``out/training.json``, and the crops as ``out/dataset.npz``; returns the summary. ``ValueError``
     for an evaluation seed (0-99)."""

@@ -36,20 +36,43 @@ def test_shipped_weights_load():
     assert int(meta["train_seeds"].split("-")[0]) >= 1000          # never the evaluation seeds 0-99
 
 
+@pytest.fixture(scope="module")
+def office_snapshot():
+    """The 0.1 m tri-state map of generated office 500 (neither a training nor an evaluation seed)
+    after the first 150 scans of its route with exact sensors, mapped as the hit-rate evaluation
+    maps, and the world's occupancy on the same raster."""
+    from pslam.agent.slam.occupancy_grid import GridConfig, MapStore
+    from pslam.core.tristate import downsample_tristate
+    from pslam.eval.hitrate import EvalConfig
+    from pslam.eval.prediction_runs import simulate_run
+    from pslam.sim.world.office_generator import generate_office
+
+    ec = EvalConfig()
+    run = simulate_run(generate_office(500), max_steps=160)
+    gc = GridConfig(resolution=ec.map_resolution, bounds=run.bounds, usable_range=ec.usable_range)
+    grid = MapStore(gc).new_grid()
+    for k in range(150):
+        grid.integrate_scan(run.poses[k], run.ranges[k], run.angles, run.max_range)
+    tri, spec = downsample_tristate(grid.tri_state(), ec.factor, grid.spec, ec.offset)
+    gt, _ = run.world.occupancy_raster(spec=spec)
+    return tri, spec, gt
+
+
 @pytest.mark.parametrize("method", ["learned", "both"])
-def test_corridor_far_end_is_predicted_into_the_layer(method):
-    tri, spec = _corridor()
+def test_a_partly_seen_office_is_completed_into_the_layer_mostly_right(method, office_snapshot):
+    tri, spec, gt = office_snapshot
     pred = StructurePredictor(spec, PredictorConfig(method=method))
     res = pred.step(tri, step=3)
     assert res.new, [a.reason for a in res.attempts]
-    h = res.new[0]
-    assert (tri[h.rows, h.cols] < 0).all()                         # only unknown cells are predicted
+    for h in res.new:
+        assert (tri[h.rows, h.cols] < 0).all()                     # only unknown cells are predicted
+        assert pred.layer.state[h.rows, h.cols].tolist() == h.states.tolist() and h.created == 3
     view = pred.view(tri)
-    ahead = view[41:61, 70:90]
-    assert (ahead == 0).mean() > 0.5                               # the corridor goes on, free
     assert (view[tri >= 0] == tri[tri >= 0]).all()                 # observed cells unchanged
-    assert pred.layer.state[h.rows, h.cols].tolist() == h.states.tolist()
-    assert h.created == 3 and pred.attempted.any()
+    free, occ = pred.layer.state == 0, pred.layer.state == 1
+    assert free.sum() > 1000 and occ.sum() > 20                    # floor and walls (~4500 and ~100 cells)
+    assert (gt[free] == 0).mean() > 0.95 and (gt[occ] == 1).mean() > 0.8    # 99 % / 96 % right
+    assert pred.attempted.any()
 
 
 def test_wrong_resolution_is_refused():
@@ -66,14 +89,14 @@ def test_unknown_method_and_missing_torch(monkeypatch):
         require_torch()
 
 
-def test_predictions_are_deterministic():
-    tri, spec = _corridor(60)
+def test_predictions_are_deterministic(office_snapshot):
+    tri, spec, _ = office_snapshot
     states = []
     for _ in range(2):
         pred = StructurePredictor(spec, PredictorConfig(method="learned"))
         pred.step(tri)
         states.append(pred.layer.state.copy())
-    assert np.array_equal(*states)
+    assert np.array_equal(*states) and (states[0] >= 0).any()
 
 
 def test_crop_moves_towards_the_unknown():
