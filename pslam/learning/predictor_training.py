@@ -16,7 +16,8 @@ occupancy raster on the same cells (``1`` wall, ``0`` free).
 gen:0-4``); :func:`train_predictor` refuses them. Of the seeds given, the last
 ``max(1, n // 10)`` are the validation split (threshold choice); the rest train.
 
-**Training** (:func:`train_model`): Adam, cross-entropy over the three classes on the labelled
+**Training** (:func:`train_model`): Adam, cross-entropy over the three classes (the occupied class
+weighted by ``occ_weight``: wall cells are rare among the unknown ones) on the labelled
 cells, batches augmented by a random one of the 8 rotations / mirrorings of the square (the same
 world turned or mirrored), one CPU thread, seeded (``np.random.Generator`` + ``torch.manual_seed``):
 the same seeds give the same weights. **Thresholds** (:func:`choose_thresholds`): on the

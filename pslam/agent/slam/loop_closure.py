@@ -112,7 +112,7 @@ class Submap:
     def drop_tables(self) -> None:
         self._tables = None
         if self.surfels is not None:
-            self.surfels.drop_tree()
+            self.surfels.drop_grid()
 
 
 def build_submap(first: int, last: int, poses: np.ndarray, points: list, config: LoopClosureConfig,

@@ -112,7 +112,7 @@ class SurfelCloud:
             self._grid = (lo.astype(np.float64), float(cell), w, h, start, order)
         return self._grid
 
-    def drop_tree(self) -> None:
+    def drop_grid(self) -> None:
         """Drop the bucket grid (rebuilt on the next use)."""
         self._grid = None
 
