@@ -130,7 +130,7 @@ def build_submap(first: int, last: int, poses: np.ndarray, points: list, config:
     cloud = None
     if surfels is not None:
         cloud = SurfelCloud(*gather_surfels(rel, surfels[first:last + 1], config.resolution))
-    return Submap(first, last, pts, rel, centre, radius, cloud, _mid=mid)
+    return Submap(first, last, pts, rel, centre, radius, cloud)
 
 
 def gather_surfels(rel: np.ndarray, surfels: list, voxel: float) -> tuple[np.ndarray, np.ndarray]:

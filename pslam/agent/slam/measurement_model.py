@@ -56,11 +56,10 @@ class LikelihoodField:
         self.config = config or MeasurementConfig()
 
     def log_likelihood(self, grid, pose, points: np.ndarray) -> tuple[float, int]:
-        s = grid.store
-        x, y, th = (float(v) for v in pose)
-        return scan_log_likelihood(grid.table, s.pool_f, s.shift, s.origin_x, s.origin_y,
-                                   s.resolution, 1.0 / s.field_line_peak, points, x, y, th,
-                                   self.config.z_hit, self.config.z_rand)
+        """``(log p(z | x, m), endpoints near an obstacle)`` of endpoints ``points`` (sensor frame)
+        at sensor pose ``pose`` against one grid."""
+        ll, good = self.log_likelihood_many([grid], np.asarray(pose, np.float64).reshape(1, 3), points)
+        return float(ll[0]), int(good[0])
 
     def log_likelihood_many(self, grids, poses, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`log_likelihood` of one scan at ``poses[i]`` ``(n, 3)`` against ``grids[i]`` (one
