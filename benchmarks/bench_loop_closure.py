@@ -9,18 +9,22 @@ For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.dat
 backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
 after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotation over 1 m pairs
 (:func:`pslam.eval.metrics.trajectory_scores`; the constant-timestamp logs are matched by order),
-ms per scan (wall clock and this process's CPU time: the machine may be shared, CPU ms is the
-fairer speed figure; the revisit score below is computed after the timed run), wall seconds of
+ms per scan (wall clock, and CPU time of this process and of the back end's worker process, which
+runs beside the filter (:mod:`pslam.agent.slam.backend_worker`); the machine may be shared; the
+revisit score below is computed after the timed run), wall seconds of
 the run, for ``graph`` the closures accepted, and the revisit consistency (mean / 90th percentile,
 mm; :class:`pslam.eval.consistency.LogRevisits`) of the run and of the reference, which the
 references cannot be scored against by ATE (docs/slam.md, "What the references can tell"). The map of
 each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
-the table to ``OUT/results.json``. The numba kernels are compiled by a short warm-up first.
+the table to ``OUT/results.json``. The numba kernels are compiled and loaded by a warm-up first (300
+scans of the first log, both back ends' kernels, in this process so that the worker processes
+forked later have them too).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import time
 from pathlib import Path
 
@@ -34,14 +38,20 @@ def map_png(grid, path: Path) -> None:
     cv2.imwrite(str(path), np.flipud((255 * (1.0 - p)).clip(0, 255).astype(np.uint8)))
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and of its finished children (the back end's worker)."""
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
 def run_case(log, ref, revisits, backend: str, seed: int, particles: int) -> tuple[dict, object]:
     from pslam.agent.slam.rbpf import RBPFConfig
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
-    c0, t0 = time.process_time(), time.perf_counter()
+    c0, t0 = _cpu_s(), time.perf_counter()
     r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    cpu, wall = _cpu_s() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
     est, rc = revisits.score(r.timestamps, r.poses), revisits.reference
     row = {"revisit_mean_mm": 1000 * est.mean_m, "revisit_p90_mm": 1000 * est.p90_m,
@@ -54,6 +64,7 @@ def run_case(log, ref, revisits, backend: str, seed: int, particles: int) -> tup
 
 
 def main(argv=None) -> int:
+    from pslam.agent.slam.graph_backend import BackendConfig
     from pslam.agent.slam.rbpf import RBPFConfig
     from pslam.eval.consistency import LogRevisits
     from pslam.eval.runs import run_log
@@ -87,7 +98,8 @@ def main(argv=None) -> int:
         ref = read_tum(carmen / f"{name}-ref.tum")
         revisits = LogRevisits(log, ref)                # the reference is scored once per log
         if not warm:                                   # JIT warm-up of both back ends' kernels
-            run_log(log, RBPFConfig(n_particles=2), max_scans=60, backend="graph")
+            run_log(log, RBPFConfig(n_particles=2), max_scans=300, backend="graph",
+                    backend_config=BackendConfig(background=False))
             warm = True
         for backend in a.backends.split(","):
             for seed in seeds:

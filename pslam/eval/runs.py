@@ -95,7 +95,6 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
     check_log_memory(scans, config or RBPFConfig())
     slam = RBPF(config, seed=seed)
     graph = None
-    online_graph = []
     if backend == "graph":
         from pslam.agent.slam.graph_backend import GraphBackend
         graph = GraphBackend(backend_config, slam.config.grid)
@@ -112,7 +111,6 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
         slam.process(s.pose, ranges, a, s.max_range, s.timestamp)
         if graph is not None:
             graph.add_scan(slam, ranges, a, s.max_range, s.timestamp)
-            online_graph.append(graph.graph.poses[-1].copy())
         if progress is not None:
             progress(1)
     if graph is not None:
@@ -124,8 +122,7 @@ def run_log(log, config: RBPFConfig | None = None, seed: int = 0, max_scans: int
         _, online = slam.online_trajectory()
         return RunResult(slam, ts, poses, online, odo, dt, len(scans))
     ts, poses = graph.trajectory()
-    online = np.array(online_graph).reshape(-1, 3)
-    return RunResult(GraphSlamView(slam, graph), ts, poses, online, odo, dt, len(scans),
+    return RunResult(GraphSlamView(slam, graph), ts, poses, graph.online_poses(), odo, dt, len(scans),
                      {"backend": graph.stats()})
 
 
@@ -255,7 +252,7 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
                        info["pose"], config=AgentConfig(particles=config.n_particles, rbpf=config, prediction=False),
                        rng=np.random.default_rng(seed), texture=texture)
     slam = agent.rbpf
-    graph, online_graph = None, []
+    graph = None
     if backend == "graph":
         from pslam.agent.slam.graph_backend import GraphBackend
         if backend_config is None and sensor_model:
@@ -273,7 +270,6 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
         if graph is not None:
             graph.add_scan(slam, obs["lidar_ranges"], angles, range_max, slam.timestamps[-1],
                            keyframe=step.updated)
-            online_graph.append(graph.current_pose())
         t_slam += time.perf_counter() - t0
         truth.append(np.asarray(info["pose"], np.float64).copy())
         odom.append(pose_odo.copy())
@@ -296,7 +292,7 @@ def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int =
         graph.finish(slam)
         t_slam += time.perf_counter() - t0
         ts, poses = graph.trajectory()
-        online = np.array(online_graph).reshape(-1, 3)
+        online = graph.online_poses()
         view = GraphSlamView(slam, graph)
         extra["backend"] = graph.stats()
     occ, spec = env.world.occupancy_raster(slam.config.grid.resolution)

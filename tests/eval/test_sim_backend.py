@@ -30,12 +30,20 @@ def test_sim_graph_run_returns_the_corrected_trajectory(graph_run):
     assert r.slam.best_map.occupied().any()
 
 
-def test_sim_graph_run_is_deterministic(graph_run):
+def test_sim_graph_run_is_deterministic_with_or_without_the_worker_thread(graph_run):
+    """The back end's work runs in a worker thread by default (``BackendConfig.background``); run
+    in the caller's thread instead, the same seed gives the same episode, bit for bit (scans that
+    are not keyframes included)."""
+    from dataclasses import replace
+
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.runs import run_sim
-    again = run_sim("office", RBPFConfig(n_particles=5), seed=0, max_steps=700, backend="graph", texture=False)
+    from pslam.eval.runs import run_sim, sim_backend_config
+    assert sim_backend_config().background
+    again = run_sim("office", RBPFConfig(n_particles=5), seed=0, max_steps=700, backend="graph", texture=False,
+                    backend_config=replace(sim_backend_config(), background=False))
     assert np.array_equal(again.poses, graph_run.poses)
-    assert again.extra["backend"]["closures"] == graph_run.extra["backend"]["closures"]
+    assert np.array_equal(again.online_poses, graph_run.online_poses)
+    assert again.extra["backend"] == graph_run.extra["backend"] | {"timing_s": again.extra["backend"]["timing_s"]}
 
 
 def test_sim_backend_rejects_unknown_name():

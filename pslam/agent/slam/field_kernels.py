@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def evaluate_scan(table, pool_f, shift, origin_x, origin_y, res, inv_peak, pts, x, y, th,
                   z_hit, z_rand, want_grad, H, g):
     """Score endpoints ``pts`` (sensor frame) at pose (x, y, th) against one grid's field.
@@ -143,7 +143,7 @@ def evaluate_scan(table, pool_f, shift, origin_x, origin_y, res, inv_peak, pts, 
     return cost, ll, n_good
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def scan_log_likelihood(table, pool_f, shift, origin_x, origin_y, res, inv_peak, pts, x, y, th,
                         z_hit, z_rand):
     """``(sum_i log(z_hit F(T z_i) + z_rand), number of endpoints with F > 0.3)``."""
@@ -154,7 +154,7 @@ def scan_log_likelihood(table, pool_f, shift, origin_x, origin_y, res, inv_peak,
     return ll, n_good
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve3(A, b, out):
     a00, a01, a02 = A[0, 0], A[0, 1], A[0, 2]
     a11, a12, a22 = A[1, 1], A[1, 2], A[2, 2]
@@ -173,7 +173,7 @@ def _solve3(A, b, out):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, mu, P, H, g):
     """E = scan_w * sum (1 - F)^2 + (x - mu)^T P (x - mu), with its Gauss-Newton H = scan_w J^T J + P
     and g = scan_w J^T r + P (x - mu) (half-gradient)."""
@@ -195,7 +195,7 @@ def _total(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, scan_w, m
     return scan_w * cost + prior, n_good
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_iter, scan_w, mu, P,
              H_out, xy_tol=1e-3, rel_tol=1e-4):
     """Levenberg-Marquardt minimisation of ``scan_w * sum (1 - F)^2 + (x - mu)^T P (x - mu)`` from
@@ -249,7 +249,7 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
     return x, y, th, cost, n_good, n_iter
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_search(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, xy, xy_step, ang,
                 ang_step, z_hit, z_rand):
     """Best (x, y, th) on a grid of shifts / rotations around the given pose (max log-likelihood)."""
@@ -273,7 +273,7 @@ def grid_search(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, xy, 
     return bx, by, bth
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lm_match_many(tables, pool_f, shift, ox, oy, res, inv_peak, pts, starts, max_iter, scan_w, mus, Ps,
                   H_out, xy_tol, rel_tol):
     """:func:`lm_match` of one scan against ``n`` grids of one store (``tables`` ``(n, th, tw)``),
@@ -294,7 +294,7 @@ def lm_match_many(tables, pool_f, shift, ox, oy, res, inv_peak, pts, starts, max
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def scan_log_likelihood_many(tables, pool_f, shift, origin_x, origin_y, res, inv_peak, pts, poses, z_hit, z_rand):
     """:func:`scan_log_likelihood` of one scan at ``poses[i]`` against grid ``i`` (``tables``
     ``(n, th, tw)``): ``(log_likelihoods (n,), n_good (n,))``."""

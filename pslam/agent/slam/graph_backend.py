@@ -39,6 +39,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from pslam.agent.slam.backend_worker import BackendWorker, can_fork
 from pslam.agent.slam.loop_closure import (
     LoopClosureConfig,
     build_submap,
@@ -64,7 +65,13 @@ class BackendConfig:
     the matcher's pose refined off its lattice with the fit's own information
     (``refine``, :mod:`pslam.agent.slam.scan_refinement`), on top of the isotropic ``loop_sd_xy`` /
     ``loop_sd_theta`` (one grid cell and ~two angular steps of the matcher), anchored at the
-    submap node nearest to the query (``nearest_anchor``, :meth:`GraphBackend._add_loop`)."""
+    submap node nearest to the query (``nearest_anchor``, :meth:`GraphBackend._add_loop`).
+
+    ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
+    search, optimisation) in a child process beside the filter
+    (:mod:`pslam.agent.slam.backend_worker`; in line where the process cannot fork). The result is
+    the same as in line, bit for bit (``tests/eval/test_sim_backend.py``,
+    ``tests/agent/slam/test_loop_closure.py``)."""
 
     closure: LoopClosureConfig = field(default_factory=LoopClosureConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
@@ -93,10 +100,14 @@ class BackendConfig:
     verify_same_submap: bool = True
     optimize_every: int = 10
     cache_submaps: int = 24
+    background: bool = True
 
 
 class GraphBackend:
     """Consumes (RBPF after a step, the step's scan); see the module docstring."""
+
+    #: What :meth:`add_scan` keeps in the caller's process (read from the filter).
+    _CALLER_FIELDS = ("_worker", "_n_keys", "_key_step")
 
     def __init__(self, config: BackendConfig | None = None, grid: GridConfig | None = None):
         self.config = config or BackendConfig()
@@ -124,6 +135,9 @@ class GraphBackend:
         self._key_scan: list[int] = []       # scan index of each node
         self._scan_node: list[int] = []      # node of each scan and the scan's offset from it
         self._scan_offset: list[np.ndarray] = []
+        self._online: list[np.ndarray] = []  # current_pose() after each scan
+        self._n_keys = 0                     # keyframes seen (the worker may not have added them yet)
+        self._worker = None                  # BackendWorker (config.background), started by add_scan
 
     # ------------------------------------------------------------------ input
     def add_scan(self, slam, ranges, angles, max_range: float, timestamp: float | None = None,
@@ -137,38 +151,58 @@ class GraphBackend:
         :meth:`trajectory` still has a pose for every scan while the graph's node spacing, and
         with it the submaps, queries and sequential information, stays that of the filter's
         updates (every scan on the CARMEN logs; every ~0.1 m in the simulator)."""
-        t0 = time.perf_counter()
-        c = self.config
+        # what is read from the filter is read now; the rest may run in the worker thread
         b = slam.best_index
         node = int(slam.nodes[b])
-        pose_now = slam.poses[b]
+        pose_now = np.array(slam.poses[b], np.float64)
+        ts = None if timestamp is None else float(timestamp)
+        first = self._n_keys == 0
+        anc = -1 if first else self._ancestor(slam, node, self._key_step)
+        z = relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3)
+        if first or keyframe:
+            self._n_keys += 1
+            self._key_step = int(slam.tree.step[node])
+            fn, args = self._add_node, (pose_now if first else None, z, np.array(ranges, np.float64),
+                                        np.asarray(angles, np.float64), float(max_range), ts)
+        else:
+            fn, args = self._add_offset, (z, ts)
+        if self._worker is None and self.config.background and first and can_fork():
+            self._worker = BackendWorker(self)
+        if self._worker is None:
+            fn(*args)
+        else:
+            self._worker.submit(fn.__name__, args)
+
+    def _add_offset(self, z, timestamp) -> None:
+        """A scan that is not a keyframe: its offset ``z`` from the last node."""
+        self.timestamps.append(float(len(self.timestamps) if timestamp is None else timestamp))
+        self._scan_node.append(self.graph.n_nodes - 1)
+        self._scan_offset.append(z)
+        self._online.append(self._current_pose())
+
+    def _add_node(self, pose0, z, r, a, max_range, timestamp) -> None:
+        """A keyframe: a node at ``pose0`` (the first) or at the last node composed with the
+        filter's increment ``z``; then close a submap, search for closures, optimise, and record
+        the online pose. Reads and writes only the back end's own state (never the filter's), so
+        it may run beside the filter's next steps."""
+        t0 = time.perf_counter()
+        c = self.config
         g = self.graph
         self.timestamps.append(float(len(self.timestamps) if timestamp is None else timestamp))
-        if g.n_nodes and not keyframe:
-            anc = self._ancestor(slam, node, self._key_step)
-            self._scan_node.append(g.n_nodes - 1)
-            self._scan_offset.append(relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3))
-            self.timing["other"] += time.perf_counter() - t0
-            return
-        r = np.asarray(ranges, np.float64)
-        a = np.asarray(angles, np.float64)
         ok = (r > self.grid_config.min_range) & (r < max_range) & (r < c.closure.max_range) & np.isfinite(r)
         pts = np.stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])], 1)
         self.points.append(voxel_filter(pts, c.closure.resolution))
         if c.refine:
             sp, sn = beam_surfels(r, a, ok, c.refinement)
             self.surfels.append(gather_surfels(np.zeros((1, 3)), [(sp, sn)], c.closure.resolution))
-        self.scans.append((np.asarray(ranges, np.float32), a, float(max_range)))
-        if g.n_nodes == 0:
-            g.add_node(pose_now)
+        self.scans.append((r.astype(np.float32), a, max_range))
+        if pose0 is not None:
+            g.add_node(pose0)
             self.travel.append(0.0)
         else:
-            anc = self._ancestor(slam, node, self._key_step)
-            z = relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3)
             k = g.add_node(compose(g.poses[-1], z))
             g.add_edge(k - 1, k, z, self._seq_information(z), SEQUENTIAL)
             self.travel.append(self.travel[-1] + float(np.hypot(z[0], z[1])))
-        self._key_step = int(slam.tree.step[node])
         self._key_scan.append(len(self.timestamps) - 1)
         self._scan_node.append(g.n_nodes - 1)
         self._scan_offset.append(np.zeros(3))
@@ -181,7 +215,40 @@ class GraphBackend:
             self.timing["search"] += time.perf_counter() - t1
         self._since_opt += 1
         if self._pending and self._since_opt >= c.optimize_every:
-            self.optimize()
+            self._optimize()
+        self._online.append(self._current_pose())
+
+    def join(self) -> None:
+        """Take over the worker process's state once it has done every scan given so far
+        (``BackendConfig.background``; ``RuntimeError`` if its work failed). Every public method
+        but :meth:`add_scan` calls it first."""
+        if self._worker is not None:
+            state = self._worker.state()
+            for own in self._CALLER_FIELDS:    # kept by the caller, never by the worker
+                state.pop(own, None)
+            self.__dict__.update(state)
+
+    def close(self) -> None:
+        """:meth:`join` and end the worker process (idempotent); the back end works in line from here."""
+        if self._worker is not None:
+            try:
+                self.join()
+            finally:
+                self._worker.stop()
+                self._worker = None
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_worker"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._worker = None
+
+    def online_poses(self) -> np.ndarray:
+        """``(N, 3)``: the back end's estimate of each scan's pose as it was right after that scan
+        (map frame, m / rad)."""
+        self.join()
+        return np.asarray(self._online, np.float64).reshape(-1, 3)
 
     @staticmethod
     def _ancestor(slam, node: int, step: int) -> int:
@@ -194,6 +261,10 @@ class GraphBackend:
 
     def current_pose(self) -> np.ndarray:
         """The back end's estimate of the latest scan's pose (map frame, m / rad)."""
+        self.join()
+        return self._current_pose()
+
+    def _current_pose(self) -> np.ndarray:
         return compose(self.graph.poses[self._scan_node[-1]], self._scan_offset[-1])
 
     def _seq_information(self, z: np.ndarray) -> np.ndarray:
@@ -353,6 +424,10 @@ class GraphBackend:
     def optimize(self) -> dict:
         """Optimise the graph, drop loop edges left as outliers (then re-optimise), re-render
         submaps whose nodes moved against their anchor by more than a cell."""
+        self.join()
+        return self._optimize()
+
+    def _optimize(self) -> dict:
         t0 = time.perf_counter()
         out = self.graph.optimize()
         bad = self.graph.outliers()
@@ -377,7 +452,8 @@ class GraphBackend:
 
     def finish(self, slam) -> None:
         """Re-base the sequential edges (and the non-keyframe scans' offsets) on the final best
-        particle's path and re-optimise."""
+        particle's path and re-optimise; ends the worker process."""
+        self.close()
         _, path = slam.trajectory()
         self.graph.config = replace(self.graph.config, max_iterations=40)
         g = self.graph
@@ -391,12 +467,13 @@ class GraphBackend:
                 g._info[e] = self._seq_information(z[g._i[e]])
         node = np.asarray(self._scan_node, np.int64)
         self._scan_offset = list(relative_pose(path[key[node]], path))
-        self.optimize()
+        self._optimize()
 
     # ------------------------------------------------------------------ output
     def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """``(timestamps, poses)`` of every scan (map frame): the optimised node, composed with the
         scan's offset from it for a non-keyframe scan."""
+        self.join()
         node = np.asarray(self._scan_node, np.int64)
         off = np.asarray(self._scan_offset, np.float64).reshape(-1, 3)
         return np.asarray(self.timestamps, np.float64), compose(self.graph.poses[node], off)
@@ -404,12 +481,14 @@ class GraphBackend:
     def render_map(self) -> OccupancyGrid:
         """An occupancy grid of every keyframe scan (those the filter mapped) integrated at its
         optimised pose."""
+        self.join()
         grid = MapStore(self.grid_config).new_grid()
         for pose, (r, a, mr) in zip(self.graph.poses, self.scans):
             grid.integrate_scan(pose, r.astype(np.float64), a, mr)
         return grid
 
     def stats(self) -> dict:
+        self.join()
         return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
                 "closures": self.n_closures, "refined": self.n_refined, "loop_edges": int(len(self.graph.loop_edges())),
                 "rejected": dict(self.n_rejected),

@@ -16,7 +16,7 @@ from numba import njit
 # written out in full; helpers are only called on slow paths (copy-on-write, kernel stamps).
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount, free_stack, free_top):
     """Tile index at table[tr, tc] that this grid may write (allocating / copying); -1 if the pool
     is exhausted."""
@@ -48,7 +48,7 @@ def _writable(table, tr, tc, pool_lo, pool_f, pool_h, refcount, free_stack, free
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stamp(table, row, col, sign, qx, qy, ktab, shift, height, width, pool_lo, pool_f, pool_h,
            refcount, free_stack, free_top):
     """Add (sign > 0) or remove the field kernel centred ``(qx, qy)`` sixteenths of a cell from
@@ -89,7 +89,7 @@ def _stamp(table, row, col, sign, qx, qy, ktab, shift, height, width, pool_lo, p
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, free_top, ktab,
                           shift, origin_x, origin_y, res, px, py, pth, ranges, angles,
                           max_range, min_range, usable_range, lo_free, lo_occ, lo_min, lo_max,
@@ -211,7 +211,7 @@ def integrate_scan_kernel(table, pool_lo, pool_f, pool_h, refcount, free_stack, 
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def read_cells_kernel(table, pool, shift, rows, cols, out):
     """Gather ``pool`` values at cells (rows, cols); missing tiles / outside give 0."""
     mask = (1 << shift) - 1

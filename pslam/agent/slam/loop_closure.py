@@ -109,6 +109,10 @@ class Submap:
             self._tables = (lo - (1 << config.levels) * res, _pyramid(grid, config.levels))
         return self._tables
 
+    def __getstate__(self) -> dict:
+        """Pickled without the rendered tables (they are rendered again on demand)."""
+        return {**self.__dict__, "_tables": None}
+
     def drop_tables(self) -> None:
         self._tables = None
         if self.surfels is not None:
@@ -247,7 +251,7 @@ def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, win
     return MatchResult(pose, float(score), nan, True, "ok")
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _score(grid, rows, cols, a, dr, dc):
     h, w = grid.shape
     tot = 0.0
@@ -260,7 +264,7 @@ def _score(grid, rows, cols, a, dr, dc):
     return tot / n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bnb(pyramid, rows, cols, size, min_score, ex_a0, ex_r0, ex_c0, ex_cells, ex_angles):
     """Depth-first branch and bound; returns ``(score, angle index, dr, dc)`` of the best leaf with
     score > ``min_score`` (score -1 when none). Leaves within ``ex_cells`` / ``ex_angles`` of

@@ -199,7 +199,7 @@ class EncoderGyroOdometry:
 _FAST_SAMPLES = 128
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sum_as_numpy(a):
     """``a.sum()`` for ``len(a) <= 128`` with numpy's floating-point result: sequential below 8
     terms, else numpy's pairwise base case (eight interleaved partial sums, combined in a tree,
@@ -223,7 +223,7 @@ def _sum_as_numpy(a):
     return res
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _integrate(pose, left, right, g, dt):
     """:meth:`EncoderGyroOdometry.step`'s integration (its numpy path's operations in its order)."""
     k = g.shape[0]

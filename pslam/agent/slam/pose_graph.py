@@ -323,7 +323,7 @@ def _blocks(ii, jj, col):
     return edge[keep], a[keep], c[keep], ca[keep], cc[keep]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _assemble_kernel(edge, a, c, ca, cc, A, B, W, e, slots, data, b):
     """``data[slots] += J_a^T W J_c`` for the blocks of :func:`_blocks` (row-major; slot -1: below
     the diagonal, not stored), and ``b += J_a^T W e`` once per free node of every edge (its

@@ -112,6 +112,10 @@ class SurfelCloud:
             self._grid = (lo.astype(np.float64), float(cell), w, h, start, order)
         return self._grid
 
+    def __getstate__(self) -> dict:
+        """Pickled without the bucket grid (built again on demand)."""
+        return {**self.__dict__, "_grid": None}
+
     def drop_grid(self) -> None:
         """Drop the bucket grid (rebuilt on the next use)."""
         self._grid = None
@@ -162,7 +166,7 @@ def refine(cloud: SurfelCloud, points: np.ndarray, normals: np.ndarray, pose, co
     return Refined(x, H, m, "ok")
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _icp(q, qn, sp, sn, lo, cell, gw, gh, gstart, order, x, H, iterations, max_pair, min_dot, huber, min_pairs):
     """Gauss–Newton point-to-line ICP of :func:`refine`, in place on ``x`` (pose) and ``H``. Each
     query surfel pairs with the nearest compatible (normals' dot ≥ ``min_dot``) of its 4 nearest

@@ -77,6 +77,11 @@ def test_graph_backend_on_real_log(carmen_dir):
     assert sc.ate_m < 0.3
     grid = r.slam.best_map
     assert grid.occupied().any()
+    # the back end's worker process changes nothing
+    from pslam.agent.slam.graph_backend import BackendConfig
+    fg = run_log(log, RBPFConfig(n_particles=4), seed=0, backend="graph",
+                 backend_config=BackendConfig(background=False))
+    assert np.array_equal(fg.poses, r.poses) and np.array_equal(fg.online_poses, r.online_poses)
 
 
 def test_backend_rejects_unknown_name():
