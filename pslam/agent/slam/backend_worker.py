@@ -7,9 +7,9 @@ process that holds its own copy of the back end and applies the calls in order, 
 its global SLAM beside the local SLAM. The filter waits for it only while the pipe is full;
 :meth:`BackendWorker.state` brings the child's back end state back (the caller's back end takes it
 over), so the result is the same as doing the work in line, bit for bit. A threaded version of the
-same design (one worker thread; the numba kernels release the GIL) gained little: the two halves' Python code took turns
-on the GIL (intel, 30 particles, 2 cores, four alternated runs: 13.2-15.6 ms/scan against
-14.2-17.9 in line, with 2-4 ms/scan more CPU time).
+same design (one worker thread; the numba kernels release the GIL) gained little: the two halves'
+Python code took turns on the GIL (intel, 30 particles, 2 cores, four alternated runs: 13.2-15.6
+ms/scan against 14.2-17.9 in line, with 2-4 ms/scan more CPU time).
 
 A child process needs ``fork`` (Linux, macOS), a caller that may have children (not a daemonic
 ``multiprocessing`` worker) and one whose threads do not make forking unsafe (not a Ray worker):
