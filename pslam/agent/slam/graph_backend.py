@@ -423,8 +423,9 @@ class GraphBackend:
     # ------------------------------------------------------------------ optimisation
     def optimize(self) -> dict:
         """Optimise the graph, drop loop edges left as outliers (then re-optimise), re-render
-        submaps whose nodes moved against their anchor by more than a cell."""
-        self.join()
+        submaps whose nodes moved against their anchor by more than a cell. Called from outside,
+        it ends the worker process first (the back end works in line from here)."""
+        self.close()
         return self._optimize()
 
     def _optimize(self) -> dict:

@@ -41,3 +41,13 @@ def test_a_dead_worker_is_reported():
     with pytest.raises(RuntimeError, match="exited unexpectedly"):
         gb.stats()
     gb._worker = None
+
+
+def test_optimize_from_outside_ends_the_worker():
+    """``optimize()`` changes the back end, so it cannot run on a copy while the worker goes on
+    with another: the back end takes the worker's state over and works in line from there."""
+    gb = GraphBackend()
+    gb._worker = BackendWorker(gb)
+    gb._worker.submit("_add_node", (np.zeros(3), np.zeros(3), np.full(8, 2.0), np.linspace(-1, 1, 8), 30.0, 0.0))
+    gb.optimize()
+    assert gb._worker is None and gb.graph.n_nodes == 1
