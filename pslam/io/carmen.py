@@ -228,6 +228,7 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
         raise CarmenFormatError(f"{path}: no such file")
     log = CarmenLog(path)
     flaser_max = None
+    lineno, cut = 0, None
     try:
         fh = _open_text(path)
         with fh:
@@ -270,7 +271,7 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
     except GZIP_ERRORS as e:
         if not log.scans:
             raise CarmenFormatError(f"{path}: cannot read: {e}") from None
-        log.malformed.append((-1, f"read error after {len(log.scans)} scans: {e}"))
+        cut = f"{path}: the file is cut short after line {lineno} ({e}); the {len(log.scans)} scans before it are used"
     if not log.scans:
         bad = [m for m in log.malformed if m[1].split(":")[0] in LASER_MESSAGES]
         why = "no laser messages (FLASER/ROBOTLASER1/RAWLASER) " + (
@@ -284,6 +285,8 @@ def read_carmen(path: str | Path, *, flaser_angle_increment: float | None = None
     if max_range is None:
         _check_declared_max(log)
     _sort_by_time(log)
+    if cut is not None:
+        warnings.warn(cut, CarmenLogWarning, stacklevel=2)
     if log.malformed:
         nums = [str(n) for n, _ in log.malformed]
         shown = ", ".join(nums[:20]) + (", ..." if len(nums) > 20 else "")

@@ -127,6 +127,20 @@ def test_carmen_binary_and_corrupt_gzip_are_one_error_naming_the_file(tmp_path, 
         assert f.name in _one_error_line(capsys)
 
 
+def test_a_gzip_cut_short_keeps_its_scans_with_one_warning_naming_the_line(tmp_path):
+    """A log whose download stopped early: the scans before the cut are used, one warning says where."""
+    from pslam.io.carmen import CarmenLogWarning
+    good = _synthetic_log(tmp_path / "g.log", n=400)
+    raw = gzip.compress(good.read_bytes())
+    cut = tmp_path / "cut.log.gz"
+    cut.write_bytes(raw[:len(raw) // 2])
+    with pytest.warns(CarmenLogWarning, match=r"cut.log.gz: the file is cut short after line \d+ .*the \d+ scans "
+                                              r"before it are used") as rec:
+        log = read_carmen(cut)
+    assert 0 < len(log.scans) < 400 and not log.malformed
+    assert len([w for w in rec if issubclass(w.category, CarmenLogWarning)]) == 1
+
+
 # ------------------------------------------------------------------------------------- TUM
 
 def _tum(tmp_path, quat, name="q.tum"):
