@@ -23,6 +23,12 @@ Metrics (:func:`score`), all on the prediction raster:
   predicted at the end: precision per class, recall and IoU per class over the cells that the
   predictor could have predicted (predictable unknown cells inside a processed target window), and
   accuracy;
+* **chance** (``metrics["hit"]["chance"]``) — the mix of the cells the predictor could have
+  predicted (``attempted``: predictable unknown cells inside a processed target window) that the
+  final map knows: the occupied and free shares. A predictor that called every such cell free would
+  score the free share as its free precision, so precision minus chance is what a predictor knows
+  beyond the building's mix (measured: the network's floor is 0.7-5 points above it on every
+  source, docs/learned_predictor.md);
 * **hypothesis hit rate** — confirmed / (confirmed + retired);
 * **predicted area** (m²) and the share of the final map (observed ∪ predicted) first known by
   prediction.
@@ -86,6 +92,14 @@ class HitRecorder:
         self.ever_predicted |= layer_state >= 0
 
 
+def chance(attempted, final_tri) -> dict:
+    """The occupied / free shares of the ``attempted`` cells that ``final_tri`` knows (module
+    docstring), with their counts."""
+    known = np.asarray(attempted, bool) & (final_tri >= 0)
+    n, k = int(known.sum()), int((known & (final_tri == 1)).sum())
+    return {"cells": n, "occupied_cells": k, "occupied": fraction(k, n), "free": fraction(n - k, n)}
+
+
 def score(first_pred, final_tri, final_pred, attempted, spec: GridSpec, layer, gt_occ=None,
           gt_known=None, ever_predicted=None) -> dict:
     """All metrics of the module docstring as a nested dict (fractions in [0, 1], areas in m²).
@@ -118,6 +132,7 @@ def score(first_pred, final_tri, final_pred, attempted, spec: GridSpec, layer, g
                    "accuracy": fraction(strict_occ["correct"] + strict_free["correct"], n_obs)},
         "tolerance1": {"occupied": tol_occ, "free": tol_free,
                        "accuracy": fraction(tol_occ["correct"] + tol_free["correct"], n_obs)},
+        "chance": chance(attempted, final_tri),
     }
     # every prediction: standing when first observed, or still standing at the end
     P = np.where(first_pred >= 0, first_pred, np.where(final_tri < 0, final_pred, -1))

@@ -1,5 +1,7 @@
 """Markdown tables of the prediction hit rates (:func:`pslam.eval.hitrate.score` metrics):
-:func:`table_header` / :func:`table_row` (percentages, cell counts in brackets) and :func:`pooled`
+:func:`table_header` / :func:`table_row` (percentages, cell counts in brackets; *chance*: the
+occupied / free shares of the cells the predictor could have predicted, to read the precisions
+against) and :func:`pooled`
 (several runs' metrics micro-averaged into one row)."""
 from __future__ import annotations
 
@@ -35,6 +37,8 @@ def pooled(metrics: list[dict]) -> dict:
         n = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
         gt[mode] = {"occupied": o, "free": f, "accuracy": fraction(o["tp"] + f["tp"], n)}
     hit["observed_predicted_cells"] = sum(m["hit"]["observed_predicted_cells"] for m in metrics)
+    n, k = total(["hit", "chance", "cells"]), total(["hit", "chance", "occupied_cells"])
+    hit["chance"] = {"cells": n, "occupied_cells": k, "occupied": fraction(k, n), "free": fraction(n - k, n)}
     gt["predicted_cells"] = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
     hy = {k: sum(m["hypotheses"][k] for m in metrics) for k in ("total", "active", "confirmed", "retired")}
     res = hy["confirmed"] + hy["retired"]
@@ -53,15 +57,16 @@ def _get(d, path):
 
 
 def table_header() -> str:
-    return ("| run | occ prec | free prec | accuracy | occ prec tol1 | accuracy tol1 | GT occ prec / rec / IoU "
-            "| GT free prec / rec | hyp conf/ret (rate) | predicted m² | share |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|")
+    return ("| run | occ prec | free prec | chance occ / free | accuracy | occ prec tol1 | accuracy tol1 "
+            "| GT occ prec / rec / IoU | GT free prec / rec | hyp conf/ret (rate) | predicted m² | share |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def table_row(name: str, m: dict) -> str:
     h, g, y, a = m["hit"], m["ground_truth"], m["hypotheses"], m["area"]
     return (f"| {name} | {_f(h['strict']['occupied']['precision'])} ({h['strict']['occupied']['cells']}) "
             f"| {_f(h['strict']['free']['precision'])} ({h['strict']['free']['cells']}) "
+            f"| {_f(h['chance']['occupied'])} / {_f(h['chance']['free'])} "
             f"| {_f(h['strict']['accuracy'])} | {_f(h['tolerance1']['occupied']['precision'])} "
             f"| {_f(h['tolerance1']['accuracy'])} "
             f"| {_f(g['strict']['occupied']['precision'])} / {_f(g['strict']['occupied']['recall'])} / "

@@ -34,11 +34,24 @@ def test_score_strict_and_tolerance():
     g = m["ground_truth"]["strict"]
     assert g["occupied"]["tp"] == 4 and g["occupied"]["fp"] == 4 and g["occupied"]["fn"] == 6
     assert m["area"]["predicted_m2"] == pytest.approx(16 * 0.01)
+    # chance: every cell was attempted; the final map is 10 wall cells of 100
+    assert m["hit"]["chance"] == {"cells": 100, "occupied_cells": 10, "occupied": 0.1, "free": 0.9}
     row = table_row("x", m)
-    assert row.startswith("| x |") and " 50.0 (8)" in row
+    assert row.startswith("| x |") and " 50.0 (8)" in row and " 10.0 /  90.0 " in row
     p = pooled([m, m])
     assert p["hit"]["strict"]["occupied"]["cells"] == 16
     assert p["hit"]["strict"]["occupied"]["precision"] == 0.5
+    assert p["hit"]["chance"]["cells"] == 200 and p["hit"]["chance"]["occupied"] == 0.1
+
+
+def test_chance_counts_only_attempted_cells_the_final_map_knows():
+    from pslam.eval.hitrate import chance
+    final = np.full((4, 4), -1, np.int8)
+    final[0, :] = 1
+    final[1, :] = 0
+    attempted = np.zeros((4, 4), bool)
+    attempted[0, :2] = attempted[1, :] = attempted[3, :] = True     # row 3 never observed
+    assert chance(attempted, final) == {"cells": 6, "occupied_cells": 2, "occupied": 2 / 6, "free": 4 / 6}
 
 
 def test_recorder_keeps_prediction_at_first_observation():
