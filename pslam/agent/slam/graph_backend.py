@@ -151,7 +151,7 @@ class GraphBackend:
         :meth:`trajectory` still has a pose for every scan while the graph's node spacing, and
         with it the submaps, queries and sequential information, stays that of the filter's
         updates (every scan on the CARMEN logs; every ~0.1 m in the simulator)."""
-        # what is read from the filter is read now; the rest may run in the worker thread
+        # what is read from the filter is read now; the rest may run in the worker process
         b = slam.best_index
         node = int(slam.nodes[b])
         pose_now = np.array(slam.poses[b], np.float64)
@@ -260,7 +260,9 @@ class GraphBackend:
         return i
 
     def current_pose(self) -> np.ndarray:
-        """The back end's estimate of the latest scan's pose (map frame, m / rad)."""
+        """The back end's estimate of the latest scan's pose (map frame, m / rad). With the worker
+        process this waits for it and copies its state over, so a caller that wants the estimate
+        after every scan reads :meth:`online_poses` at the end instead."""
         self.join()
         return self._current_pose()
 
