@@ -11,7 +11,8 @@ same design (one worker thread; the numba kernels release the GIL) gained little
 Python code took turns on the GIL (intel, 30 particles, 2 cores, four alternated runs: 13.2-15.6
 ms/scan against 14.2-17.9 in line, with 2-4 ms/scan more CPU time).
 
-A child process needs ``fork`` (Linux, macOS), a caller that may have children (not a daemonic
+A child process needs Linux's ``fork`` (macOS has it but forking there can crash system
+libraries, which is why Python spawns by default there), a caller that may have children (not a daemonic
 ``multiprocessing`` worker) and one whose threads do not make forking unsafe (not a Ray worker):
 :func:`can_fork` says; otherwise the back end works in line.
 """
@@ -23,10 +24,9 @@ import traceback
 
 
 def can_fork() -> bool:
-    """Whether this process can fork a back-end worker: ``fork`` is available, the process is not
-    a daemonic ``multiprocessing`` worker, and Ray (whose worker threads a fork would copy in an
-    unknown state) is not running in it."""
-    if "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
+    """Whether this process can fork a back-end worker: Linux, not a daemonic ``multiprocessing``
+    worker, and Ray (whose worker threads a fork would copy in an unknown state) not running in it."""
+    if not sys.platform.startswith("linux") or mp.current_process().daemon:
         return False
     ray = sys.modules.get("ray")
     return not (ray is not None and getattr(ray, "is_initialized", lambda: False)())
