@@ -11,10 +11,10 @@ same design (one worker thread; the numba kernels release the GIL) gained little
 Python code took turns on the GIL (intel, 30 particles, 2 cores, four alternated runs: 13.2-15.6
 ms/scan against 14.2-17.9 in line, with 2-4 ms/scan more CPU time).
 
-A child process needs Linux's ``fork`` (macOS has it but forking there can crash system
-libraries, which is why Python spawns by default there), a caller that may have children (not a daemonic
-``multiprocessing`` worker) and one whose threads do not make forking unsafe (not a Ray worker):
-:func:`can_fork` says; otherwise the back end works in line.
+A child process needs Linux's ``fork`` (macOS has it, but forking there can crash system
+libraries, which is why Python spawns by default there), a caller that may have children (not a
+daemonic ``multiprocessing`` worker) and one whose threads do not make forking unsafe (not a Ray
+worker): :func:`can_fork` says; otherwise the back end works in line.
 """
 from __future__ import annotations
 
