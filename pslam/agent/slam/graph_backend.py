@@ -67,6 +67,9 @@ class BackendConfig:
     ``loop_sd_theta`` (one grid cell and ~two angular steps of the matcher), anchored at the
     submap node nearest to the query (``nearest_anchor``, :meth:`GraphBackend._add_loop`).
 
+    ``corridor_closures``: an ambiguous match along a corridor becomes a closure across it
+    (:meth:`GraphBackend._along_corridor`; ``corridor_ratio``, ``corridor_align_deg``).
+
     ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
     search, optimisation) in a child process beside the filter
     (:mod:`pslam.agent.slam.backend_worker`; in line where the process cannot fork). The result is
@@ -98,6 +101,9 @@ class BackendConfig:
     agree_theta: float = 0.03
     max_candidates: int = 3
     verify_same_submap: bool = True
+    corridor_closures: bool = True
+    corridor_ratio: float = 0.05
+    corridor_align_deg: float = 20.0
     optimize_every: int = 10
     cache_submaps: int = 24
     background: bool = True
@@ -123,12 +129,13 @@ class GraphBackend:
         self._since_opt = 0
         self._pending = 0
         self._last_closure = None            # travel at the node of the last accepted closure
-        self._tentative: list = []           # (node, submap, pose, correction, information) awaiting a second
+        self._tentative: list = []           # (node, submap, pose, correction, information, corridor?) held
         self.n_closures = 0
         self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0,
                            "unverified": 0, "refinement": 0}
         self.n_searches = 0
         self.n_refined = 0
+        self.n_corridor = 0
         self.timing = {"search": 0.0, "optimize": 0.0, "other": 0.0}
         self._cached: list = []
         self._key_step = -1                  # filter step of the last node
@@ -340,18 +347,26 @@ class GraphBackend:
             guess = relative_pose(P[sm.first], P[k])
             r = match(sm, q, guess, wxy, wth, cc)
             self._touch(sm)
-            if not r.accepted:
+            if not r.accepted and r.reason == "ambiguous" and c.corridor_closures:
+                pose, info = self._along_corridor(sm, surf, r, guess)
+                if pose is None:
+                    self.n_rejected["ambiguous"] += 1
+                    continue
+                self.n_corridor += 1
+            elif not r.accepted:
                 self.n_rejected[r.reason] += 1
                 continue
-            pose, info = self._refined(sm, surf, r.pose)
+            else:
+                pose, info = self._refined(sm, surf, r.pose)
             if pose is None:
                 self.n_rejected["refinement"] += 1
                 continue
             shift = relative_pose(guess, pose)
-            if np.hypot(shift[0], shift[1]) <= c.verify_xy and abs(shift[2]) <= c.verify_theta:
+            small = np.hypot(shift[0], shift[1]) <= c.verify_xy and abs(shift[2]) <= c.verify_theta
+            if small and r.accepted:
                 self._add_loop(k, sm, pose, info)
             else:
-                self._verify(k, sm, pose, info)
+                self._verify(k, sm, pose, info, corridor=not r.accepted)
             break
 
     def _refined(self, sm, surf, pose) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -368,6 +383,43 @@ class GraphBackend:
         self.n_refined += 1
         return rf.pose, rf.information(c.refinement, iso)
 
+    def _along_corridor(self, sm, surf, r, guess) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """An ambiguous match in a corridor: ``(pose, information)`` that constrain only what the
+        corridor fixes, or ``(None, None)``. The refinement's fit must be degenerate (the smallest
+        eigenvalue of its translation block under ``corridor_ratio`` of the largest) along the line
+        from the best to the second peak (within ``corridor_align_deg``); then the pose keeps the
+        guess's position along that axis and the information along it is removed (in the edge's
+        frame), so the closure fixes the heading and the position across the corridor only. It is
+        held (:meth:`_verify`) until a regular closure implies the same correction; two corridor
+        closures do not confirm each other. Infinite corridor, seeds 0 / 1 / 2, aligned ATE m and
+        revisit p90 mm: 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without, 0.342 / 0.663 /
+        0.883 and 58.7 / 56.6 / 79.4 with; the other logs and the simulator within 0.005 m
+        (docs/slam.md). Entered at once, or confirmed by each other, they bent it (1.76 / 2.16 m at
+        seeds 1 / 2)."""
+        c = self.config
+        if r.second_pose is None or not c.refine or sm.surfels is None:
+            return None, None
+        d = r.second_pose[:2] - r.pose[:2]
+        n = float(np.hypot(d[0], d[1]))
+        if n < 1e-9:
+            return None, None
+        rf = refine(sm.surfels, surf[0], surf[1], r.pose, c.refinement)
+        if rf.pose is None:
+            return None, None
+        w, v = np.linalg.eigh(rf.H[:2, :2])
+        axis = v[:, 0]
+        if w[0] > c.corridor_ratio * w[1] or abs(float(axis @ d)) / n < np.cos(np.radians(c.corridor_align_deg)):
+            return None, None
+        pose = rf.pose.copy()
+        pose[:2] += float((np.asarray(guess[:2]) - pose[:2]) @ axis) * axis
+        iso = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
+        info = rf.information(c.refinement, iso)
+        cth, sth = np.cos(pose[2]), np.sin(pose[2])
+        u = np.array([cth * axis[0] + sth * axis[1], -sth * axis[0] + cth * axis[1], 0.0])   # edge frame
+        P = np.eye(3) - np.outer(u, u)
+        self.n_refined += 1
+        return pose, P @ info @ P
+
     def _add_loop(self, k: int, sm, pose_in_submap, info) -> None:
         """A loop edge to node ``k`` from the submap node nearest to it (``nearest_anchor``) or from
         the submap's anchor: ``pose_in_submap`` re-expressed against that node's pose in the
@@ -383,7 +435,7 @@ class GraphBackend:
         self._pending += 1
         self._last_closure = self.travel[k]
 
-    def _verify(self, k: int, sm, pose_in_submap, info) -> None:
+    def _verify(self, k: int, sm, pose_in_submap, info, corridor: bool = False) -> None:
         """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
         until a second one within ``verify_nodes`` nodes implies the same correction of the map
         frame (``agree_xy`` m / ``agree_theta`` rad at the current pose); then both enter the
@@ -403,6 +455,8 @@ class GraphBackend:
         for t in self._tentative:
             if t[1] is sm and (not c.verify_same_submap or t[0] >= first):
                 continue
+            if corridor and t[5]:                  # two corridor closures do not confirm each other
+                continue
             a = compose(t[3], P[k])
             b = compose(corr, P[k])
             d = relative_pose(a, b)
@@ -411,7 +465,7 @@ class GraphBackend:
                 self._add_loop(k, sm, pose_in_submap, info)
                 self._tentative = []
                 return
-        self._tentative.append((k, sm, pose_in_submap, corr, info))
+        self._tentative.append((k, sm, pose_in_submap, corr, info, corridor))
         self.n_rejected["unverified"] += 1
 
     def _touch(self, sm) -> None:
@@ -493,7 +547,8 @@ class GraphBackend:
     def stats(self) -> dict:
         self.join()
         return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
-                "closures": self.n_closures, "refined": self.n_refined, "loop_edges": int(len(self.graph.loop_edges())),
+                "closures": self.n_closures, "refined": self.n_refined, "corridor": self.n_corridor,
+                "loop_edges": int(len(self.graph.loop_edges())),
                 "rejected": dict(self.n_rejected),
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
 

@@ -204,13 +204,14 @@ def voxel_first(points: np.ndarray, size: float, sub=None) -> np.ndarray:
 @dataclass
 class MatchResult:
     """Best pose of the query in the submap (anchor) frame, its score, the second peak's score
-    (``nan`` when none reached ``max_ambiguity * score``) and whether it passed the tests."""
+    (``nan`` when none reached ``max_ambiguity * score``) and pose, and whether it passed the tests."""
 
     pose: np.ndarray
     score: float
     second: float
     accepted: bool
     reason: str
+    second_pose: np.ndarray | None = None
 
 
 def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, window_theta: float,
@@ -247,7 +248,9 @@ def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, win
     second = _bnb(pyr, rows, cols, 2 * wc + 1, config.max_ambiguity * score, int(a), int(dr), int(dc),
                   ex_c, ex_a)
     if second[0] >= 0:
-        return MatchResult(pose, float(score), float(second[0]), False, "ambiguous")
+        _, a2, dr2, dc2 = second
+        pose2 = np.array([guess[0] + (dc2 - wc) * res, guess[1] + (dr2 - wc) * res, angles[int(a2)]])
+        return MatchResult(pose, float(score), float(second[0]), False, "ambiguous", pose2)
     return MatchResult(pose, float(score), nan, True, "ok")
 
 

@@ -141,3 +141,30 @@ def test_a_large_correction_is_confirmed_by_a_later_disjoint_query_to_the_same_s
     assert gb.n_closures == 0
     gb._verify(30, sm, closure(30), info)           # disjoint and agreeing
     assert gb.n_closures == (2 if same_submap else 0)
+
+
+def test_an_ambiguous_match_along_a_plain_corridor_fixes_only_heading_and_the_cross_position():
+    """In a featureless corridor the match is ambiguous along it; the closure keeps the guess's
+    position along the axis and carries no information along it, but corrects the position across
+    the corridor and the heading (``BackendConfig.corridor_closures``)."""
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+
+    world = SegmentWorld([(-5.0, 0.0, 60.0, 0.0), (-5.0, 2.0, 60.0, 2.0)])
+    gb = GraphBackend(BackendConfig(background=False))
+    for k in range(60):                               # nodes every 0.4 m along the corridor's axis
+        pose = np.array([0.4 * k, 1.0, 0.0])
+        r = world.raycast(pose, ANGLES, 30.0)
+        gb._add_node(pose if k == 0 else None, np.array([0.4, 0.0, 0.0]), r, ANGLES, 30.0, float(k))
+    sm = gb.submaps[0]
+    k = 12
+    q, surf = gb._query(k)
+    truth = relative_pose(gb.graph.poses[sm.first], gb.graph.poses[k])
+    guess = truth + np.array([0.7, 0.12, 0.012])      # 0.7 m along, 0.12 m across, 0.7 deg
+    r = match(sm, q, guess, 1.5, 0.05, gb.config.closure)
+    assert not r.accepted and r.reason == "ambiguous"
+    pose, info = gb._along_corridor(sm, surf, r, guess)
+    assert pose is not None
+    assert abs(pose[0] - guess[0]) < 1e-6            # along the axis: the guess's
+    assert abs(pose[1] - truth[1]) < 0.02 and abs(pose[2] - truth[2]) < 0.003
+    assert abs(info[0, 0]) < 1e-6 * info[1, 1]       # no information along the axis (heading 0)
+    assert info[1, 1] > 100 and info[2, 2] > 100
