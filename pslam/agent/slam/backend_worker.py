@@ -9,7 +9,7 @@ its global SLAM beside the local SLAM. The filter waits for it only while the pi
 over), so the result is the same as doing the work in line, bit for bit. A threaded version of the
 same design (one worker thread; the numba kernels release the GIL) gained little: the two halves'
 Python code took turns on the GIL (intel, 30 particles, 2 cores, four alternated runs: 13.2-15.6
-ms/scan against 14.2-17.9 in line, with 2-4 ms/scan more CPU time).
+ms/scan against 14.2-17.9 in line, and 3-5 ms/scan more CPU time in three of them).
 
 A child process needs Linux's ``fork`` (macOS has it, but forking there can crash system
 libraries, which is why Python spawns by default there), a caller that may have children (not a
