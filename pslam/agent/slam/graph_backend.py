@@ -389,11 +389,12 @@ class GraphBackend:
         eigenvalue of its translation block under ``corridor_ratio`` of the largest) along the line
         from the best to the second peak (within ``corridor_align_deg``); then the pose keeps the
         guess's position along that axis and the information along it is removed (in the edge's
-        frame), so the closure fixes the heading and the position across the corridor only. It is
-        held (:meth:`_verify`) until a regular closure implies the same correction; two corridor
+        frame), so the closure fixes the heading and the position across the corridor only; the
+        fit may slide along the axis, not across it, beyond the refinement's cell. It is held
+        (:meth:`_verify`) until a regular closure implies the same correction; two corridor
         closures do not confirm each other. Infinite corridor, seeds 0 / 1 / 2, aligned ATE m and
-        revisit p90 mm: 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without, 0.342 / 0.663 /
-        0.883 and 58.7 / 56.6 / 79.4 with; the other logs and the simulator within 0.005 m
+        revisit p90 mm: 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without, 0.364 / 0.663 /
+        0.883 and 57.3 / 56.6 / 79.4 with; the other logs and the simulator within 0.005 m
         (docs/slam.md). Entered at once, or confirmed by each other, they bent it (1.76 / 2.16 m at
         seeds 1 / 2)."""
         c = self.config
@@ -404,13 +405,17 @@ class GraphBackend:
         if n < 1e-9:
             return None, None
         rf = refine(sm.surfels, surf[0], surf[1], r.pose, c.refinement)
-        if rf.pose is None:
+        if rf.fitted is None:
             return None, None
         w, v = np.linalg.eigh(rf.H[:2, :2])
         axis = v[:, 0]
         if w[0] > c.corridor_ratio * w[1] or abs(float(axis @ d)) / n < np.cos(np.radians(c.corridor_align_deg)):
             return None, None
-        pose = rf.pose.copy()
+        shift = rf.fitted - r.pose                  # only the part the corridor fixes must stay in the cell
+        across = shift[:2] - float(shift[:2] @ axis) * axis
+        if np.hypot(*across) > c.refinement.max_shift_xy or abs(shift[2]) > c.refinement.max_shift_theta:
+            return None, None
+        pose = rf.fitted.copy()
         pose[:2] += float((np.asarray(guess[:2]) - pose[:2]) @ axis) * axis
         iso = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
         info = rf.information(c.refinement, iso)

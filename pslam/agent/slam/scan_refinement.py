@@ -124,12 +124,14 @@ class SurfelCloud:
 @dataclass
 class Refined:
     """The refined pose (anchor frame), its Gauss–Newton matrix ``H`` (unscaled, ``(3, 3)``) and the
-    number of correspondences; ``pose`` None when the fit failed or left the matcher's cell."""
+    number of correspondences; ``pose`` None when the fit failed or left the matcher's cell
+    (``fitted``: where the fit went, also when it left the cell)."""
 
     pose: np.ndarray | None
     H: np.ndarray | None
     pairs: int
     reason: str
+    fitted: np.ndarray | None = None
 
     def information(self, config: RefineConfig, floor: np.ndarray) -> np.ndarray:
         """Loop-edge information: ``H`` scaled as the module docstring says, plus ``floor``, for the
@@ -137,7 +139,8 @@ class Refined:
         translation error in the frame of the edge's measurement, i.e. of the query node, which
         does not change when the edge is re-anchored): ``H`` is for additive perturbations in the
         anchor's frame, so its translation block is rotated by ``-theta`` of the refined pose."""
-        c, s = math.cos(self.pose[2]), math.sin(self.pose[2])
+        th = (self.pose if self.pose is not None else self.fitted)[2]
+        c, s = math.cos(th), math.sin(th)
         C = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         return floor + C @ self.H @ C.T * (config.n_eff / (max(self.pairs, 1) * config.point_sd ** 2))
 
@@ -162,8 +165,8 @@ def refine(cloud: SurfelCloud, points: np.ndarray, normals: np.ndarray, pose, co
         return Refined(None, None, m, "singular")
     shift = x - start
     if math.hypot(shift[0], shift[1]) > config.max_shift_xy or abs(shift[2]) > config.max_shift_theta:
-        return Refined(None, H, m, "left the cell")
-    return Refined(x, H, m, "ok")
+        return Refined(None, H, m, "left the cell", x)
+    return Refined(x, H, m, "ok", x)
 
 
 @njit(cache=True, nogil=True)
