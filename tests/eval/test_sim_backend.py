@@ -30,9 +30,9 @@ def test_sim_graph_run_returns_the_corrected_trajectory(graph_run):
     assert r.slam.best_map.occupied().any()
 
 
-def test_sim_graph_run_is_deterministic_with_or_without_the_worker_thread(graph_run):
-    """The back end's work runs in a worker thread by default (``BackendConfig.background``); run
-    in the caller's thread instead, the same seed gives the same episode, bit for bit (scans that
+def test_sim_graph_run_is_deterministic_with_or_without_the_worker_process(graph_run):
+    """The back end's work runs in a worker process by default (``BackendConfig.background``); run
+    in the caller's process instead, the same seed gives the same episode, bit for bit (scans that
     are not keyframes included)."""
     from dataclasses import replace
 
@@ -43,7 +43,8 @@ def test_sim_graph_run_is_deterministic_with_or_without_the_worker_thread(graph_
                     backend_config=replace(sim_backend_config(), background=False))
     assert np.array_equal(again.poses, graph_run.poses)
     assert np.array_equal(again.online_poses, graph_run.online_poses)
-    assert again.extra["backend"] == graph_run.extra["backend"] | {"timing_s": again.extra["backend"]["timing_s"]}
+    same = {k: again.extra["backend"][k] for k in ("timing_s", "worker")}
+    assert again.extra["backend"] == graph_run.extra["backend"] | same
 
 
 def test_sim_backend_rejects_unknown_name():

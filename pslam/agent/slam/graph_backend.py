@@ -113,7 +113,7 @@ class GraphBackend:
     """Consumes (RBPF after a step, the step's scan); see the module docstring."""
 
     #: What :meth:`add_scan` keeps in the caller's process (read from the filter).
-    _CALLER_FIELDS = ("_worker", "_n_keys", "_key_step")
+    _CALLER_FIELDS = ("_worker", "_n_keys", "_key_step", "worker")
 
     def __init__(self, config: BackendConfig | None = None, grid: GridConfig | None = None):
         self.config = config or BackendConfig()
@@ -145,6 +145,7 @@ class GraphBackend:
         self._online: list[np.ndarray] = []  # current_pose() after each scan
         self._n_keys = 0                     # keyframes seen (the worker may not have added them yet)
         self._worker = None                  # BackendWorker (config.background), started by add_scan
+        self.worker = "in line"              # where the work ran: "in line" or "process"
 
     # ------------------------------------------------------------------ input
     def add_scan(self, slam, ranges, angles, max_range: float, timestamp: float | None = None,
@@ -175,6 +176,7 @@ class GraphBackend:
             fn, args = self._add_offset, (z, ts)
         if self._worker is None and self.config.background and first and can_fork():
             self._worker = BackendWorker(self)
+            self.worker = "process"
         if self._worker is None:
             fn(*args)
         else:
@@ -554,7 +556,7 @@ class GraphBackend:
         return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
                 "closures": self.n_closures, "refined": self.n_refined, "corridor": self.n_corridor,
                 "loop_edges": int(len(self.graph.loop_edges())),
-                "rejected": dict(self.n_rejected),
+                "rejected": dict(self.n_rejected), "worker": self.worker,
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}
 
 

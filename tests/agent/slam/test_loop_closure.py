@@ -82,6 +82,9 @@ def test_graph_backend_on_real_log(carmen_dir):
     fg = run_log(log, RBPFConfig(n_particles=4), seed=0, backend="graph",
                  backend_config=BackendConfig(background=False))
     assert np.array_equal(fg.poses, r.poses) and np.array_equal(fg.online_poses, r.online_poses)
+    from pslam.agent.slam.backend_worker import can_fork
+    assert r.extra["backend"]["worker"] == ("process" if can_fork() else "in line")
+    assert fg.extra["backend"]["worker"] == "in line"
 
 
 def test_backend_rejects_unknown_name():
