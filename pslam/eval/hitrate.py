@@ -53,7 +53,7 @@ import numpy as np
 from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import downsample_tristate
-from pslam.eval.metrics import fraction, precision_counts, prf_masks
+from pslam.eval.metrics import chance_counts, fraction, precision_counts, prf_masks
 from pslam.eval.prediction_runs import RunData
 from pslam.sim.options import dataclass_from
 
@@ -96,8 +96,7 @@ def chance(attempted, final_tri) -> dict:
     """The occupied / free shares of the ``attempted`` cells that ``final_tri`` knows (module
     docstring), with their counts."""
     known = np.asarray(attempted, bool) & (final_tri >= 0)
-    n, k = int(known.sum()), int((known & (final_tri == 1)).sum())
-    return {"cells": n, "occupied_cells": k, "occupied": fraction(k, n), "free": fraction(n - k, n)}
+    return chance_counts(int(known.sum()), int((known & (final_tri == 1)).sum()))
 
 
 def score(first_pred, final_tri, final_pred, attempted, spec: GridSpec, layer, gt_occ=None,

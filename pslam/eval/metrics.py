@@ -45,6 +45,13 @@ def fraction(num, den) -> float:
     return num / den if den else float("nan")
 
 
+def chance_counts(cells: int, occupied: int) -> dict:
+    """``{"cells", "occupied_cells", "occupied", "free"}``: of ``cells`` known cells, ``occupied``
+    are walls (shares as fractions)."""
+    return {"cells": cells, "occupied_cells": occupied, "occupied": fraction(occupied, cells),
+            "free": fraction(cells - occupied, cells)}
+
+
 def precision_counts(cells: int, correct: int) -> dict:
     """``{"cells", "correct", "precision"}``: of ``cells`` predictions, ``correct`` were right."""
     return {"cells": cells, "correct": correct, "precision": fraction(correct, cells)}

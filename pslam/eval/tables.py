@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from pslam.eval.metrics import fraction, precision_counts, prf_counts
+from pslam.eval.metrics import chance_counts, fraction, precision_counts, prf_counts
 
 
 def _f(v, pct=True) -> str:
@@ -37,8 +37,7 @@ def pooled(metrics: list[dict]) -> dict:
         n = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
         gt[mode] = {"occupied": o, "free": f, "accuracy": fraction(o["tp"] + f["tp"], n)}
     hit["observed_predicted_cells"] = sum(m["hit"]["observed_predicted_cells"] for m in metrics)
-    n, k = total(["hit", "chance", "cells"]), total(["hit", "chance", "occupied_cells"])
-    hit["chance"] = {"cells": n, "occupied_cells": k, "occupied": fraction(k, n), "free": fraction(n - k, n)}
+    hit["chance"] = chance_counts(total(["hit", "chance", "cells"]), total(["hit", "chance", "occupied_cells"]))
     gt["predicted_cells"] = sum(m["ground_truth"]["predicted_cells"] for m in metrics)
     hy = {k: sum(m["hypotheses"][k] for m in metrics) for k in ("total", "active", "confirmed", "retired")}
     res = hy["confirmed"] + hy["retired"]

@@ -69,9 +69,7 @@ class BackendWorker:
         try:
             self._conn.send((method, args))
         except (BrokenPipeError, ConnectionResetError):
-            err = self._died()
-            self.stop()
-            raise err from None
+            raise self._died() from None
 
     def state(self) -> dict:
         """The child's back end state once every queued call is done (``RuntimeError`` with the
@@ -80,9 +78,7 @@ class BackendWorker:
             self._conn.send(("state",))
             status, payload = self._conn.recv()
         except (EOFError, BrokenPipeError, ConnectionResetError):
-            err = self._died()
-            self.stop()
-            raise err from None
+            raise self._died() from None
         if status == "error":
             self.stop()
             raise RuntimeError(f"the loop-closing back end failed in its worker process:\n{payload}")
@@ -104,6 +100,8 @@ class BackendWorker:
         self._proc = None
 
     def _died(self) -> RuntimeError:
+        """The error for a child that is gone (after cleaning up after it)."""
         self._proc.join(timeout=1)
         code = self._proc.exitcode
+        self.stop()
         return RuntimeError(f"the loop-closing back end's worker process exited unexpectedly (exit code {code})")

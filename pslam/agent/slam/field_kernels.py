@@ -155,7 +155,9 @@ def scan_log_likelihood(table, pool_f, shift, origin_x, origin_y, res, inv_peak,
 
 
 @njit(cache=True, nogil=True)
-def _solve3(A, b, out):
+def solve_sym3(A, b, out):
+    """``out = A^-1 b`` for a symmetric 3 x 3 ``A`` (its upper triangle is read) by the adjugate;
+    False (``out`` untouched) when ``A`` is singular."""
     a00, a01, a02 = A[0, 0], A[0, 1], A[0, 2]
     a11, a12, a22 = A[1, 1], A[1, 2], A[2, 2]
     det = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) + a02 * (a01 * a12 - a11 * a02)
@@ -219,7 +221,7 @@ def lm_match(table, pool_f, shift, ox, oy, res, inv_peak, pts, x, y, th, max_ite
             for b in range(3):
                 A[a, b] = H[a, b]
             A[a, a] += lam * H[a, a] + 1e-9
-        if not _solve3(A, g, d):
+        if not solve_sym3(A, g, d):
             break
         nx = x - d[0]
         ny = y - d[1]

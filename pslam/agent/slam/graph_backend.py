@@ -371,12 +371,18 @@ class GraphBackend:
                 self._verify(k, sm, pose, info, corridor=not r.accepted)
             break
 
+    def _loop_floor(self) -> np.ndarray:
+        """The isotropic information every loop edge has on top of its fit's (``loop_sd_xy`` /
+        ``loop_sd_theta``)."""
+        c = self.config
+        return np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
+
     def _refined(self, sm, surf, pose) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The matcher's ``pose`` refined off its lattice (:mod:`pslam.agent.slam.scan_refinement`)
         with the information of the fit (``(None, None)``: the refinement failed, the closure is
         rejected), or without ``refine`` as it is with the isotropic loop information."""
         c = self.config
-        iso = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
+        iso = self._loop_floor()
         if not c.refine or sm.surfels is None:
             return pose, iso
         rf = refine(sm.surfels, surf[0], surf[1], pose, c.refinement)
@@ -419,8 +425,7 @@ class GraphBackend:
             return None, None
         pose = rf.fitted.copy()
         pose[:2] += float((np.asarray(guess[:2]) - pose[:2]) @ axis) * axis
-        iso = np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
-        info = rf.information(c.refinement, iso)
+        info = rf.information(c.refinement, self._loop_floor())
         cth, sth = np.cos(pose[2]), np.sin(pose[2])
         u = np.array([cth * axis[0] + sth * axis[1], -sth * axis[0] + cth * axis[1], 0.0])   # edge frame
         P = np.eye(3) - np.outer(u, u)

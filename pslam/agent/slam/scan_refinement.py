@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from pslam.agent.slam.field_kernels import solve_sym3
+
 
 @dataclass(frozen=True)
 class RefineConfig:
@@ -123,24 +125,27 @@ class SurfelCloud:
 
 @dataclass
 class Refined:
-    """The refined pose (anchor frame), its Gauss–Newton matrix ``H`` (unscaled, ``(3, 3)``) and the
-    number of correspondences; ``pose`` None when the fit failed or left the matcher's cell
-    (``fitted``: where the fit went, also when it left the cell)."""
+    """Where the fit went (``fitted``, anchor frame; None when it failed), its Gauss–Newton matrix
+    ``H`` (unscaled, ``(3, 3)``), the number of correspondences and the outcome (``reason``: ``ok``,
+    ``left the cell``, ``few surfels``, ``few pairs``, ``singular``)."""
 
-    pose: np.ndarray | None
+    fitted: np.ndarray | None
     H: np.ndarray | None
     pairs: int
     reason: str
-    fitted: np.ndarray | None = None
+
+    @property
+    def pose(self) -> np.ndarray | None:
+        """The refined pose, None unless the fit converged within the matcher's cell."""
+        return self.fitted if self.reason == "ok" else None
 
     def information(self, config: RefineConfig, floor: np.ndarray) -> np.ndarray:
         """Loop-edge information: ``H`` scaled as the module docstring says, plus ``floor``, for the
         error the pose graph uses (:class:`~pslam.agent.slam.pose_graph.PoseGraph` edges: the
         translation error in the frame of the edge's measurement, i.e. of the query node, which
         does not change when the edge is re-anchored): ``H`` is for additive perturbations in the
-        anchor's frame, so its translation block is rotated by ``-theta`` of the refined pose."""
-        th = (self.pose if self.pose is not None else self.fitted)[2]
-        c, s = math.cos(th), math.sin(th)
+        anchor's frame, so its translation block is rotated by ``-theta`` of the fitted pose."""
+        c, s = math.cos(self.fitted[2]), math.sin(self.fitted[2])
         C = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         return floor + C @ self.H @ C.T * (config.n_eff / (max(self.pairs, 1) * config.point_sd ** 2))
 
@@ -165,8 +170,8 @@ def refine(cloud: SurfelCloud, points: np.ndarray, normals: np.ndarray, pose, co
         return Refined(None, None, m, "singular")
     shift = x - start
     if math.hypot(shift[0], shift[1]) > config.max_shift_xy or abs(shift[2]) > config.max_shift_theta:
-        return Refined(None, H, m, "left the cell", x)
-    return Refined(x, H, m, "ok", x)
+        return Refined(x, H, m, "left the cell")
+    return Refined(x, H, m, "ok")
 
 
 @njit(cache=True, nogil=True)
@@ -181,6 +186,9 @@ def _icp(q, qn, sp, sn, lo, cell, gw, gh, gstart, order, x, H, iterations, max_p
     ki = np.empty(4, np.int64)
     pair = np.empty(nq, np.int64)
     tq = np.empty((nq, 2))
+    A = np.zeros((3, 3))
+    g = np.empty(3)
+    dx = np.empty(3)
     bound2 = max_pair * max_pair
     for _ in range(iterations):
         c, s = math.cos(x[2]), math.sin(x[2])
@@ -251,13 +259,12 @@ def _icp(q, qn, sp, sn, lo, cell, gw, gh, gstart, order, x, H, iterations, max_p
         H[0, 0], H[0, 1], H[0, 2] = h00, h01, h02
         H[1, 0], H[1, 1], H[1, 2] = h01, h11, h12
         H[2, 0], H[2, 1], H[2, 2] = h02, h12, h22
-        a00, a11, a22 = h00 + 1e-9, h11 + 1e-9, h22 + 1e-9
-        det = a00 * (a11 * a22 - h12 * h12) - h01 * (h01 * a22 - h12 * h02) + h02 * (h01 * h12 - a11 * h02)
-        if abs(det) < 1e-300:
+        A[0, 0], A[0, 1], A[0, 2] = h00 + 1e-9, h01, h02
+        A[1, 1], A[1, 2], A[2, 2] = h11 + 1e-9, h12, h22 + 1e-9
+        g[0], g[1], g[2] = g0, g1, g2
+        if not solve_sym3(A, g, dx):
             return 2, m
-        d0 = ((a11 * a22 - h12 * h12) * g0 + (h02 * h12 - h01 * a22) * g1 + (h01 * h12 - h02 * a11) * g2) / det
-        d1 = ((h02 * h12 - h01 * a22) * g0 + (a00 * a22 - h02 * h02) * g1 + (h02 * h01 - a00 * h12) * g2) / det
-        d2 = ((h01 * h12 - h02 * a11) * g0 + (h02 * h01 - a00 * h12) * g1 + (a00 * a11 - h01 * h01) * g2) / det
+        d0, d1, d2 = dx[0], dx[1], dx[2]
         x[0] -= d0
         x[1] -= d1
         x[2] -= d2
