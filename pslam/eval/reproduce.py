@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from pslam.io.json_out import to_json
@@ -54,7 +55,6 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     frame for ``run.mp4`` (0: no video); ``command`` is the command line named in ``metrics.md``.
     Returns the metrics (also in ``metrics.json``) with ``"table"``: the lines of ``metrics.md``.
     """
-    import cv2
     import gymnasium as gym
 
     import pslam  # noqa: F401  (registers the environments)
@@ -116,15 +116,7 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     m["experiment"] = experiment
     m["world"] = base.sim.world.name
     m["lidar_range_m"] = float(base.sim.lidar_config.range_max)
-    unreachable = (base.truth == 0) & ~base.reachable
-    wing_pred = unreachable & (observed < 0) & (predicted >= 0)
-    m["unreachable_floor_m2"] = round(float(unreachable.sum() * spec.cell_area), 2)
-    m["unreachable_floor_predicted_m2"] = round(float(wing_pred.sum() * spec.cell_area), 2)
-    m["unreachable_prediction_accuracy"] = (
-        round(float((predicted[wing_pred] == base.truth[wing_pred]).mean()), 4) if wing_pred.any() else None)
-    # cells outside the building (connected to the raster's border without crossing a wall)
-    outside_pred = (base.truth < 0) & (observed < 0) & (predicted >= 0)
-    m["predicted_outside_m2"] = round(float(outside_pred.sum() * spec.cell_area), 2)
+    m.update(unreachable_scores(base.truth, base.reachable, observed, predicted, spec.cell_area))
     rows = [
         ("steps", m["steps"]), ("travel (m)", m["travel_m"]),
         ("coverage of reachable floor, combined / observed",
@@ -140,6 +132,9 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
         ("unreachable floor predicted (m² of m²), share right", f"{m['unreachable_floor_predicted_m2']} of "
          f"{m['unreachable_floor_m2']}, " + ("n/a" if m["unreachable_prediction_accuracy"] is None
                                              else f"{m['unreachable_prediction_accuracy']:.3f}")),
+        ("unreachable footprint (floor and walls) predicted: share right, walls among it (m²)",
+         ("n/a" if m["unreachable_prediction_precision"] is None
+          else f"{m['unreachable_prediction_precision']:.3f}") + f", {m['unreachable_walls_predicted_m2']}"),
         ("predicted beyond the building's outer walls (m²)", m["predicted_outside_m2"]),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
@@ -152,3 +147,35 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
     m["table"] = md
     m["video"] = bool(res.frames)
     return m
+
+
+def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) -> dict:
+    """How the space the robot cannot enter (the office's barred wing) was predicted, on the
+    combined map's raster: ``truth`` (int8 tri-state of the world, -1 outside the building),
+    ``reachable`` (bool), ``observed`` / ``predicted`` (int8, -1 unknown / none); areas in m².
+
+    * ``unreachable_floor_m2`` / ``unreachable_floor_predicted_m2``: the unreachable floor, and the
+      part of it predicted while unobserved; ``unreachable_prediction_accuracy``: the share of
+      that part predicted *free* — floor cells alone, so a flood of predicted floor through the
+      unseen walls scores 1.0;
+    * ``unreachable_prediction_precision``: the share right of every cell predicted while
+      unobserved on the unreachable footprint, its walls included (wall cells within two cells
+      of unreachable floor); ``unreachable_walls_predicted_m2``: the wall cells among them;
+    * ``predicted_outside_m2``: predicted cells outside the building (``truth`` -1).
+    """
+    floor = (truth == 0) & ~np.asarray(reachable, bool)
+    unseen = (observed < 0) & (predicted >= 0)
+    walls = truth == 1
+    near = cv2.dilate(floor.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    on_floor = floor & unseen
+    footprint = (floor | (near & walls)) & unseen
+
+    def share(mask):
+        return round(float((predicted[mask] == truth[mask]).mean()), 4) if mask.any() else None
+
+    return {"unreachable_floor_m2": round(float(floor.sum() * cell_area), 2),
+            "unreachable_floor_predicted_m2": round(float(on_floor.sum() * cell_area), 2),
+            "unreachable_prediction_accuracy": share(on_floor),
+            "unreachable_prediction_precision": share(footprint),
+            "unreachable_walls_predicted_m2": round(float((footprint & walls).sum() * cell_area), 2),
+            "predicted_outside_m2": round(float(((truth < 0) & unseen).sum() * cell_area), 2)}
