@@ -68,7 +68,9 @@ class BackendConfig:
     submap node nearest to the query (``nearest_anchor``, :meth:`GraphBackend._add_loop`).
 
     ``corridor_closures``: an ambiguous match along a corridor becomes a closure across it
-    (:meth:`GraphBackend._along_corridor`; ``corridor_ratio``, ``corridor_align_deg``).
+    (:meth:`GraphBackend._along_corridor`; ``corridor_ratio``, ``corridor_align_deg``);
+    ``corridor_direct``: one whose correction of the estimate is within ``agree_xy`` /
+    ``agree_theta`` enters the graph at once, a larger one is held (:meth:`GraphBackend._verify`).
 
     ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
     search, optimisation) in a child process beside the filter
@@ -104,6 +106,7 @@ class BackendConfig:
     corridor_closures: bool = True
     corridor_ratio: float = 0.05
     corridor_align_deg: float = 20.0
+    corridor_direct: bool = True
     optimize_every: int = 10
     cache_submaps: int = 24
     background: bool = True
@@ -364,8 +367,12 @@ class GraphBackend:
                 self.n_rejected["refinement"] += 1
                 continue
             shift = relative_pose(guess, pose)
-            small = np.hypot(shift[0], shift[1]) <= c.verify_xy and abs(shift[2]) <= c.verify_theta
-            if small and r.accepted:
+            xy, th = np.hypot(shift[0], shift[1]), abs(shift[2])
+            if r.accepted:
+                direct = xy <= c.verify_xy and th <= c.verify_theta
+            else:      # a corridor closure: at once only where it agrees with the estimate
+                direct = c.corridor_direct and xy <= c.agree_xy and th <= c.agree_theta
+            if direct:
                 self._add_loop(k, sm, pose, info)
             else:
                 self._verify(k, sm, pose, info, corridor=not r.accepted)
@@ -398,13 +405,16 @@ class GraphBackend:
         from the best to the second peak (within ``corridor_align_deg``); then the pose keeps the
         guess's position along that axis and the information along it is removed (in the edge's
         frame), so the closure fixes the heading and the position across the corridor only; the
-        fit may slide along the axis, not across it, beyond the refinement's cell. It is held
-        (:meth:`_verify`) until a regular closure implies the same correction; two corridor
+        fit may slide along the axis, not across it, beyond the refinement's cell. A closure whose
+        correction (across the axis and in heading: along it the guess is kept) is within
+        ``agree_xy`` / ``agree_theta`` of the estimate enters at once (``corridor_direct``), as
+        a regular closure within ``verify_xy`` / ``verify_theta`` does; a larger one is held
+        (:meth:`_verify`) until a regular closure implies the same correction, and two corridor
         closures do not confirm each other. Infinite corridor, seeds 0 / 1 / 2, aligned ATE m and
-        revisit p90 mm: 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without, 0.364 / 0.663 /
-        0.883 and 57.3 / 56.6 / 79.4 with; the other logs and the simulator within 0.005 m
-        (docs/slam.md). Entered at once, or confirmed by each other, they bent it (1.76 / 2.16 m at
-        seeds 1 / 2)."""
+        revisit p90 mm (the reference 56.0): 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without
+        corridor closures, 0.364 / 0.663 / 0.883 and 57.3 / 56.6 / 79.4 all held, 0.320 / 0.616 /
+        1.004 and 54.6 / 57.1 / 56.8 with ``corridor_direct`` (docs/slam.md). All entered at once,
+        or confirmed by each other, they bent it (1.76 / 2.16 m at seeds 1 / 2)."""
         c = self.config
         if r.second_pose is None or not c.refine or sm.surfels is None:
             return None, None

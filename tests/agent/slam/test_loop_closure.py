@@ -171,3 +171,44 @@ def test_an_ambiguous_match_along_a_plain_corridor_fixes_only_heading_and_the_cr
     assert abs(pose[1] - truth[1]) < 0.02 and abs(pose[2] - truth[2]) < 0.003
     assert abs(info[0, 0]) < 1e-6 * info[1, 1]       # no information along the axis (heading 0)
     assert info[1, 1] > 100 and info[2, 2] > 100
+
+
+def _out_and_back(direct: bool, turn_error: float):
+    """A back end run along a plain corridor, 14 m out and back, the filter's turn at the far end
+    off by ``turn_error`` rad (so the way back is rotated about the turn point); closures only
+    against the outbound submaps, ambiguous along the corridor."""
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+    from pslam.core.geometry import compose
+
+    world = SegmentWorld([(-5.0, 0.0, 60.0, 0.0), (-5.0, 2.0, 60.0, 2.0)])
+    gb = GraphBackend(BackendConfig(background=False, corridor_direct=direct))
+    out = [np.array([0.4 * k, 1.0, 0.0]) for k in range(36)]
+    back = [np.array([14.0 - 0.4 * k, 1.0, np.pi]) for k in range(1, 33)]
+    poses = out + back
+    for k, pose in enumerate(poses):
+        r = world.raycast(pose, ANGLES, 30.0)
+        z = None if k == 0 else relative_pose(poses[k - 1], pose)
+        if k == len(out):
+            z = compose(z, np.array([0.0, 0.0, turn_error]))
+        gb._add_node(pose if k == 0 else None, z, r, ANGLES, 30.0, float(k))
+    return gb
+
+
+@pytest.mark.parametrize("direct", [True, False])
+def test_a_corridor_closure_that_agrees_with_the_estimate_enters_at_once(direct):
+    """``BackendConfig.corridor_direct``: a corridor closure whose correction is within
+    ``agree_xy`` / ``agree_theta`` enters the graph at once; otherwise it is held, and two corridor
+    closures never confirm each other, so on a plain corridor nothing enters."""
+    gb = _out_and_back(direct, 0.01)
+    assert gb.n_corridor > 0
+    assert (gb.n_closures > 0) == direct
+    assert gb.n_rejected["unverified"] == (0 if direct else gb.n_corridor)
+    gb._optimize()
+    last = gb.graph.poses[-1]                       # truth (1.2, 1.0, pi); the filter's: 0.12 m, 0.01 rad off
+    err = (abs(last[1] - 1.0), abs(np.angle(np.exp(1j * (last[2] - np.pi)))))
+    assert (err[0] < 0.02 and err[1] < 0.002) if direct else (err[0] > 0.1 and err[1] > 0.008)
+
+
+def test_a_corridor_closure_with_a_large_correction_is_held():
+    gb = _out_and_back(True, 0.05)                   # 2.9 deg: beyond agree_theta
+    assert gb.n_corridor > 0 and gb.n_closures == 0
