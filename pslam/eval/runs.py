@@ -190,10 +190,16 @@ def sim_backend_config():
     the simulator's sensors the filter is ~8x tighter (RPE ~3 mm / 0.09 deg per metre) and a node
     is a filter update, every ~0.08 m. Per node:
 
-    * **sequential sds** from the simulator's measured RPE, inflated 2x as the log defaults are:
-      ~2 mm and ~1 mrad per 0.08 m node (``seq_sd_xy`` 1 mm + 12 mm/m, ``seq_sd_theta`` 0.5 mrad
-      + 8 mrad/m + 0.01 rad/rad); with the log sds (5 cm / 0.4 deg per node) the loop edges bend
-      the path between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
+    * **sequential sds** from the simulator's measured RPE: the position's inflated 2x as the log
+      defaults are, ~2 mm per 0.08 m node (``seq_sd_xy`` 1 mm + 12 mm/m); the heading's as
+      measured, ~0.6 mrad per node (``seq_sd_theta`` 0.25 mrad + 4 mrad/m + 0.01 rad/rad: a random
+      walk of ~0.11 deg per metre, the filter's own heading error there, mean |error| 0.09 deg per
+      metre on office seed 2). Inflated 2x too (0.5 mrad + 8 mrad/m), the loop edges bent the
+      heading locally: rotation RPE 0.085 / 0.085 / 0.104 deg on office seeds 0-2 against the
+      filter's 0.092 on seed 2, and over eleven runs (office seeds 0-4, gen:5-10 seed 0) mean
+      rotation RPE 0.097 deg and ATE 0.0266 m, against 0.090 deg and 0.0261 m as now
+      (docs/slam.md). With the log sds (5 cm / 0.4 deg per node) the loop edges bend the path
+      between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
     * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends.
 
     Loop edges as on the logs: refined closures with the fit's information over the isotropic
@@ -204,7 +210,7 @@ def sim_backend_config():
     from pslam.agent.slam.graph_backend import BackendConfig
 
     return replace(BackendConfig(), query_nodes=40, seq_sd_xy=0.001, seq_sd_xy_per_m=0.012,
-                   seq_sd_theta=5e-4, seq_sd_theta_per_m=0.008, seq_sd_theta_per_rad=0.01)
+                   seq_sd_theta=2.5e-4, seq_sd_theta_per_m=0.004, seq_sd_theta_per_rad=0.01)
 
 
 def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,
