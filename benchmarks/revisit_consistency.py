@@ -2,7 +2,8 @@
 """Which trajectory do the laser data prefer where the robot came back: the reference, or ours?
 
     python benchmarks/revisit_consistency.py [--logs edmonton,belgioioso] [--seed 0] [--particles 30]
-                                             [--estimate LOG=PATH.tum ...] [--out out/revisit_consistency.json]
+                                             [--estimate LOG=PATH.tum ...] [--chunks MM]
+                                             [--out out/revisit_consistency.json]
 
 The ``*-ref.tum`` references are GMapping's corrections of the same scans, not ground truth, so an
 aligned ATE against them holds both trajectories' errors. For each ``*-noisy`` log this scores, on
@@ -19,6 +20,11 @@ median and 90th percentile in mm, lower is better), these trajectories:
 
 Each row also gives its aligned ATE against the reference (m). The table goes to stdout and, with
 every figure, to ``--out`` (JSON, written atomically). Data sets: :func:`pslam.io.datasets.datasets_dir`.
+
+``--chunks MM`` also lists *where* the estimate lines up worse than the reference: every 10 m
+stretch of travel (:meth:`pslam.eval.consistency.LogRevisits.chunks`) whose mean is more than MM mm
+above the reference's there, with its scan numbers and the reference's position (how the infinite
+corridor's seed-2 shortfall was found, docs/slam.md); printed only, not in the JSON.
 """
 from __future__ import annotations
 
@@ -62,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--particles", type=int, default=30)
     ap.add_argument("--estimate", action="append", default=[], metavar="LOG=PATH",
                     help="score this TUM trajectory as the log's estimate instead of running SLAM")
+    ap.add_argument("--chunks", type=float, default=None, metavar="MM",
+                    help="list the stretches where the estimate's mean is more than MM mm above the reference's")
     ap.add_argument("--out", default="out/revisit_consistency.json")
     a = ap.parse_args(argv)
     base = datasets_dir()
@@ -93,6 +101,12 @@ def main(argv=None) -> int:
                  "reference + 0.1 deg/scan heading noise": (t_ref, perturbed(R, 0.1)),
                  "reference, translations x 1.005": (t_ref, perturbed(R, scale=1.005))}
         scores = {"reference": lr.reference, **{what: lr.score(*case, what) for what, case in cases.items()}}
+        if a.chunks is not None:
+            for first, last, (x, y), e, rc in lr.chunks(t_est, est, label):
+                if e.points and 1000 * (e.mean_m - rc.mean_m) > a.chunks:
+                    print(f"  {name} scans {first}-{last} at ({x:.1f}, {y:.1f}) m: mean / p90 "
+                          f"{1000 * e.mean_m:.1f} / {1000 * e.p90_m:.1f} mm, reference {1000 * rc.mean_m:.1f} / "
+                          f"{1000 * rc.p90_m:.1f} ({e.points} endpoints)", flush=True)
         cases["reference"] = (t_ref, R)
         for what, c in scores.items():
             ate = trajectory_scores(*cases[what], ref.timestamps, ref.poses).ate_aligned_m

@@ -79,22 +79,24 @@ def scan_endpoints(poses, scans, config: ConsistencyConfig = ConsistencyConfig()
     return out
 
 
-def revisit_consistency(poses, scans, travel, config: ConsistencyConfig = ConsistencyConfig()) -> Consistency:
-    """Score ``poses`` (one per scan) on ``scans`` (``(ranges, angles)`` each); ``travel`` the
-    cumulative travel (m) of each scan that defines which scans are revisits (take it from one
-    trajectory for all the trajectories compared). See the module docstring."""
-    c = config
+def _check(poses, scans, travel) -> np.ndarray:
     travel = np.asarray(travel, np.float64)
     if len(travel) != len(scans) or len(np.asarray(poses).reshape(-1, 3)) != len(scans):
         raise ValueError(f"need one pose and one travel value per scan: {len(scans)} scans, "
                          f"{len(np.asarray(poses).reshape(-1, 3))} poses, {len(travel)} travel values")
     if np.any(np.diff(travel) < 0):
         raise ValueError("travel must not decrease")
+    return travel
+
+
+def _chunks(poses, scans, travel, c: ConsistencyConfig):
+    """Per chunk of ``chunk_m`` travel (from the first scan ``gap_m`` in): ``(first, end, distances,
+    revisit_points)``: scans ``first:end``, the capped distances of their endpoints that found
+    earlier neighbours, and how many endpoints they have."""
     pts = scan_endpoints(poses, scans, c)
     counts = np.array([len(p) for p in pts])
     allp = np.concatenate(pts) if counts.sum() else np.zeros((0, 2))
     start = np.concatenate([[0], np.cumsum(counts)])
-    dists, revisit_points = [], 0
     i = int(np.searchsorted(travel, travel[0] + c.gap_m))
     while i < len(scans):
         j = int(np.searchsorted(travel, travel[i] + c.chunk_m))
@@ -102,17 +104,39 @@ def revisit_consistency(poses, scans, travel, config: ConsistencyConfig = Consis
         # earlier endpoints: every scan at least gap_m before the chunk's first scan
         n_old = int(np.searchsorted(travel, travel[i] - c.gap_m, side="right"))
         q = allp[start[i]:start[j]]
-        revisit_points += len(q)
+        d = np.zeros(0)
         if n_old and len(q):
             tree = cKDTree(allp[:start[n_old]])
-            d, idx = tree.query(q, k=c.k, distance_upper_bound=c.radius)
-            dists.append(_line_distances(q, allp, d, idx, tree.n, c))
+            dd, idx = tree.query(q, k=c.k, distance_upper_bound=c.radius)
+            d = _line_distances(q, allp, dd, idx, tree.n, c)
+        yield i, j, d, len(q)
         i = j
-    d = np.concatenate(dists) if dists else np.zeros(0)
+
+
+def _summary(d: np.ndarray, revisit_points: int) -> Consistency:
     if not len(d):
         return Consistency(float("nan"), float("nan"), float("nan"), 0, 0.0)
     return Consistency(float(np.median(d)), float(d.mean()), float(np.percentile(d, 90)), int(len(d)),
                        len(d) / max(revisit_points, 1))
+
+
+def revisit_consistency(poses, scans, travel, config: ConsistencyConfig = ConsistencyConfig()) -> Consistency:
+    """Score ``poses`` (one per scan) on ``scans`` (``(ranges, angles)`` each); ``travel`` the
+    cumulative travel (m) of each scan that defines which scans are revisits (take it from one
+    trajectory for all the trajectories compared). See the module docstring."""
+    travel = _check(poses, scans, travel)
+    parts = list(_chunks(poses, scans, travel, config))
+    d = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
+    return _summary(d, sum(p[3] for p in parts))
+
+
+def revisit_chunks(poses, scans, travel, config: ConsistencyConfig = ConsistencyConfig()) -> list[tuple]:
+    """:func:`revisit_consistency` per stretch of ``chunk_m`` travel, to find *where* a trajectory
+    fails to line up: ``[(first_scan, end_scan, Consistency)]`` (scans ``first:end``; a chunk whose
+    endpoints found no earlier neighbours scores ``nan``). Together the chunks hold the
+    whole score's endpoints."""
+    travel = _check(poses, scans, travel)
+    return [(i, j, _summary(d, n)) for i, j, d, n in _chunks(poses, scans, travel, config)]
 
 
 def _line_distances(q, allp, d, idx, n, c: ConsistencyConfig) -> np.ndarray:
@@ -161,6 +185,18 @@ class LogRevisits:
     def score(self, t_est, est, name: str = "estimate") -> Consistency:
         """:func:`revisit_consistency` of the trajectory ``(t_est, est)``, which must have a pose
         for every matched scan (``ValueError`` naming it if not)."""
+        return revisit_consistency(self._matched(t_est, est, name), self.scans, self.travel, self.config)
+
+    def chunks(self, t_est, est, name: str = "estimate") -> list[tuple]:
+        """:func:`revisit_chunks` of the trajectory and of the reference, side by side:
+        ``[(first_scan, last_scan, (x, y) of the reference there, estimate, reference)]``, scan
+        numbers of the log (``first`` to ``last`` inclusive), two :class:`Consistency` each."""
+        est_c = revisit_chunks(self._matched(t_est, est, name), self.scans, self.travel, self.config)
+        ref_c = revisit_chunks(self.ref_poses, self.scans, self.travel, self.config)
+        return [(int(self.scan_index[i]), int(self.scan_index[j - 1]), tuple(self.ref_poses[i, :2]), e, r)
+                for (i, j, e), (_, _, r) in zip(est_c, ref_c)]
+
+    def _matched(self, t_est, est, name: str) -> np.ndarray:
         from pslam.eval.metrics import match_poses
 
         je, js, _ = match_poses(t_est, self.timestamps)
@@ -169,7 +205,7 @@ class LogRevisits:
                              f"with the reference")
         P = np.empty_like(self.ref_poses)
         P[js] = np.asarray(est, np.float64).reshape(-1, 3)[je]
-        return revisit_consistency(P, self.scans, self.travel, self.config)
+        return P
 
 
 def score_on_log(log, ref, trajectories: dict, config: ConsistencyConfig = ConsistencyConfig()) -> dict:

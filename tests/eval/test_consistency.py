@@ -83,3 +83,23 @@ def test_on_a_real_log_the_reference_lines_up_and_dead_reckoning_does_not(carmen
     assert s["odometry"].median_m > 5 * s["reference"].median_m
     with pytest.raises(ValueError, match=r"short: poses for 297 of the 298 scans matched"):
         score_on_log(log, ref, {"short": (ts[:-1], odo[:-1])})
+
+
+def test_the_chunks_hold_the_whole_score_and_show_where_it_fails():
+    from pslam.eval.consistency import revisit_chunks
+    poses, travel = _two_laps()
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    scans = [(_box_ranges(p, angles), angles) for p in poses]
+    bent = poses.copy()
+    k0 = int(np.searchsorted(travel, 28.0))               # 2 m of the second lap shifted 8 cm
+    k1 = int(np.searchsorted(travel, 30.0))
+    bent[k0:k1, 1] += 0.08
+    config = ConsistencyConfig(chunk_m=2.0)
+    whole = revisit_consistency(bent, scans, travel, config)
+    parts = revisit_chunks(bent, scans, travel, config)
+    assert sum(c.points for _, _, c in parts) == whole.points
+    assert np.nansum([c.mean_m * c.points for _, _, c in parts]) == pytest.approx(whole.mean_m * whole.points)
+    # the chunks that hold the shifted scans see the shift (on the walls it moves across); the rest do not
+    hit = [c for i, j, c in parts if i < k1 and j > k0]
+    assert hit and all(c.p90_m > 0.07 and c.mean_m > 0.01 for c in hit)
+    assert max(c.mean_m for i, j, c in parts if j <= k0 or i >= k1) < 0.005
