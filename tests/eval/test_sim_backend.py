@@ -51,3 +51,20 @@ def test_sim_backend_rejects_unknown_name():
     from pslam.eval.runs import run_sim
     with pytest.raises(ValueError):
         run_sim("office", backend="nope")
+
+
+def test_a_lagged_back_end_makes_the_same_nodes_later(graph_run):
+    """``BackendConfig.lag_nodes``: the same keyframes become nodes, each from the filter's lineage
+    some keyframes later, so the result differs; it still has a pose per scan, and the worker
+    process gives the same result as the caller's."""
+    from dataclasses import replace
+
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.runs import run_sim, sim_backend_config
+    runs = [run_sim("office", RBPFConfig(n_particles=5), seed=0, max_steps=700, backend="graph", texture=False,
+                    backend_config=replace(sim_backend_config(), lag_nodes=15, background=bg)) for bg in (True, False)]
+    lagged, inline = runs
+    assert lagged.poses.shape == graph_run.poses.shape == lagged.online_poses.shape
+    assert lagged.extra["backend"]["nodes"] == graph_run.extra["backend"]["nodes"]
+    assert not np.array_equal(lagged.poses, graph_run.poses)
+    assert np.array_equal(inline.poses, lagged.poses) and np.array_equal(inline.online_poses, lagged.online_poses)

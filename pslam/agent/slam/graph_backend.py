@@ -72,6 +72,14 @@ class BackendConfig:
     ``corridor_direct``: one whose correction of the estimate is within ``agree_xy`` /
     ``agree_theta`` enters the graph at once, a larger one is held (:meth:`GraphBackend._verify`).
 
+    ``lag_nodes``: make each node that many keyframes late, its increment read off the best
+    particle's lineage then (fixed-lag smoothing of the filter's online increments, which jump
+    between lineages); 0, the default, makes it at once. Measured in docs/slam.md ("A lead for the
+    next release"): with 40, the simulator's mean ATE over eleven runs fell from 0.0261 to 0.0244 m
+    and gen:8 from 0.074 to 0.019, but office seed 1 rose to 0.042 and belgioioso's revisit score
+    got worse, so it is off. With a lag, :meth:`GraphBackend.online_poses` holds the estimate when
+    the scan entered the graph, ``lag_nodes`` keyframes later.
+
     ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
     search, optimisation) in a child process beside the filter
     (:mod:`pslam.agent.slam.backend_worker`; in line where the process cannot fork). The result is
@@ -110,13 +118,14 @@ class BackendConfig:
     optimize_every: int = 10
     cache_submaps: int = 24
     background: bool = True
+    lag_nodes: int = 0
 
 
 class GraphBackend:
     """Consumes (RBPF after a step, the step's scan); see the module docstring."""
 
     #: What :meth:`add_scan` keeps in the caller's process (read from the filter).
-    _CALLER_FIELDS = ("_worker", "_n_keys", "_key_step", "worker")
+    _CALLER_FIELDS = ("_worker", "_n_keys", "_key_step", "worker", "_queue", "_arrived_key_step")
 
     def __init__(self, config: BackendConfig | None = None, grid: GridConfig | None = None):
         self.config = config or BackendConfig()
@@ -147,6 +156,8 @@ class GraphBackend:
         self._scan_offset: list[np.ndarray] = []
         self._online: list[np.ndarray] = []  # current_pose() after each scan
         self._n_keys = 0                     # keyframes seen (the worker may not have added them yet)
+        self._queue: list = []               # scans not yet sent to the graph (lag_nodes)
+        self._arrived_key_step = -1          # filter step of the last keyframe seen
         self._worker = None                  # BackendWorker (config.background), started by add_scan
         self.worker = "in line"              # where the work ran: "in line" or "process"
 
@@ -168,22 +179,43 @@ class GraphBackend:
         pose_now = np.array(slam.poses[b], np.float64)
         ts = None if timestamp is None else float(timestamp)
         first = self._n_keys == 0
-        anc = -1 if first else self._ancestor(slam, node, self._key_step)
-        z = relative_pose(slam.tree.pose[anc], pose_now) if anc >= 0 else np.zeros(3)
         if first or keyframe:
             self._n_keys += 1
-            self._key_step = int(slam.tree.step[node])
-            fn, args = self._add_node, (pose_now if first else None, z, np.array(ranges, np.float64),
-                                        np.asarray(angles, np.float64), float(max_range), ts)
-        else:
-            fn, args = self._add_offset, (z, ts)
+            step = int(slam.tree.step[node])
+            self._queue.append(("node", step, np.array(ranges, np.float64), np.asarray(angles, np.float64),
+                                float(max_range), ts))
+            self._arrived_key_step = step
+        else:      # the offset from the last keyframe that arrived, on the best particle's lineage
+            anc = self._lineage(slam, node, self._arrived_key_step)
+            self._queue.append(("offset", relative_pose(slam.tree.pose[anc], pose_now), ts))
         if self._worker is None and self.config.background and first and can_fork():
             self._worker = BackendWorker(self)
             self.worker = "process"
-        if self._worker is None:
-            fn(*args)
-        else:
-            self._worker.submit(fn.__name__, args)
+        self._emit(slam, self.config.lag_nodes)
+
+    def _emit(self, slam, lag: int) -> None:
+        """Send the pending scans to the graph until at most ``lag`` keyframes wait (the offsets of
+        a node that was sent go at once): a node's increment is read off the best particle's
+        lineage *now* (its ancestors at the two keyframes' steps), so with a lag it comes from a
+        lineage that has mostly merged with the filter's final path."""
+        node = int(slam.nodes[slam.best_index])
+        waiting = sum(e[0] == "node" for e in self._queue)
+        while self._queue and (self._queue[0][0] == "offset" or waiting > lag):
+            e = self._queue.pop(0)
+            if e[0] == "node":
+                waiting -= 1
+                pose = np.array(slam.tree.pose[self._lineage(slam, node, e[1])], np.float64)
+                first = self._key_step < 0
+                z = np.zeros(3) if first else relative_pose(
+                    slam.tree.pose[self._lineage(slam, node, self._key_step)], pose)
+                self._key_step = e[1]
+                fn, args = self._add_node, (pose if first else None, z, *e[2:])
+            else:
+                fn, args = self._add_offset, e[1:]
+            if self._worker is None:
+                fn(*args)
+            else:
+                self._worker.submit(fn.__name__, args)
 
     def _add_offset(self, z, timestamp) -> None:
         """A scan that is not a keyframe: its offset ``z`` from the last node."""
@@ -258,16 +290,17 @@ class GraphBackend:
 
     def online_poses(self) -> np.ndarray:
         """``(N, 3)``: the back end's estimate of each scan's pose as it was right after that scan
-        (map frame, m / rad)."""
+        entered the graph (map frame, m / rad): at once, or ``lag_nodes`` keyframes later."""
         self.join()
         return np.asarray(self._online, np.float64).reshape(-1, 3)
 
     @staticmethod
-    def _ancestor(slam, node: int, step: int) -> int:
-        """The trajectory-tree ancestor of ``node`` at filter step ``step`` (-1 if none)."""
+    def _lineage(slam, node: int, step: int) -> int:
+        """The trajectory-tree node of ``node``'s lineage at filter step ``step``: ``node`` itself
+        or its latest ancestor not after ``step``."""
         tree = slam.tree
-        i = int(tree.parent[node])
-        while i >= 0 and tree.step[i] > step:
+        i = int(node)
+        while tree.step[i] > step and tree.parent[i] >= 0:
             i = int(tree.parent[i])
         return i
 
@@ -532,6 +565,7 @@ class GraphBackend:
     def finish(self, slam) -> None:
         """Re-base the sequential edges (and the non-keyframe scans' offsets) on the final best
         particle's path and re-optimise; ends the worker process."""
+        self._emit(slam, 0)
         self.close()
         _, path = slam.trajectory()
         self.graph.config = replace(self.graph.config, max_iterations=40)
