@@ -8,7 +8,8 @@ back end is the *global SLAM*: after each filter step, :meth:`GraphBackend.add_s
    logs; every ~0.1 m / 0.05 rad with the simulator's gating; other scans ride on the last node,
    see :meth:`GraphBackend.add_scan`), linked to the previous node by a **sequential edge**: the increment
    of the best particle's *own lineage* (its pose against its parent in the trajectory tree, so a
-   switch of the best particle never enters as a jump), with information from the RBPF's measured
+   switch of the best particle never enters as a jump; with ``lag_nodes`` the node is made that
+   many keyframes later, from the lineage of the best particle then), with information from the RBPF's measured
    relative error (sd ``seq_sd_xy + seq_sd_xy_per_m * d`` m, ``seq_sd_theta + seq_sd_theta_per_m
    * d + seq_sd_theta_per_rad * |dtheta|`` rad for a step of ``d`` m);
 2. groups nodes into **submaps** (:mod:`pslam.agent.slam.loop_closure`);
@@ -78,7 +79,9 @@ class BackendConfig:
     next release"): with 40, the simulator's mean ATE over eleven runs fell from 0.0261 to 0.0244 m
     and gen:8 from 0.074 to 0.019, but office seed 1 rose to 0.042 and belgioioso's revisit score
     got worse, so it is off. With a lag, :meth:`GraphBackend.online_poses` holds the estimate when
-    the scan entered the graph, ``lag_nodes`` keyframes later.
+    the scan entered the graph, ``lag_nodes`` keyframes later, and during a run the graph
+    (:meth:`GraphBackend.current_pose`, :meth:`GraphBackend.trajectory`) ends that many keyframes
+    back; :meth:`GraphBackend.finish` adds the rest.
 
     ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
     search, optimisation) in a child process beside the filter
