@@ -9,9 +9,9 @@ back end is the *global SLAM*: after each filter step, :meth:`GraphBackend.add_s
    see :meth:`GraphBackend.add_scan`), linked to the previous node by a **sequential edge**: the increment
    of the best particle's *own lineage* (its pose against its parent in the trajectory tree, so a
    switch of the best particle never enters as a jump; with ``lag_nodes`` the node is made that
-   many keyframes later, from the lineage of the best particle then), with information from the RBPF's measured
-   relative error (sd ``seq_sd_xy + seq_sd_xy_per_m * d`` m, ``seq_sd_theta + seq_sd_theta_per_m
-   * d + seq_sd_theta_per_rad * |dtheta|`` rad for a step of ``d`` m);
+   many keyframes later, from the lineage of the best particle then), with information from the
+   RBPF's measured relative error (sd ``seq_sd_xy + seq_sd_xy_per_m * d`` m, ``seq_sd_theta +
+   seq_sd_theta_per_m * d + seq_sd_theta_per_rad * |dtheta|`` rad for a step of ``d`` m);
 2. groups nodes into **submaps** (:mod:`pslam.agent.slam.loop_closure`);
 3. every ``search_every`` nodes, matches a **query** (the endpoints of the last ``query_travel`` m
    of scans, in the current node's frame) against older submaps that are spatially plausible
@@ -179,7 +179,6 @@ class GraphBackend:
         # what is read from the filter is read now; the rest may run in the worker process
         b = slam.best_index
         node = int(slam.nodes[b])
-        pose_now = np.array(slam.poses[b], np.float64)
         ts = None if timestamp is None else float(timestamp)
         first = self._n_keys == 0
         if first or keyframe:
@@ -190,7 +189,7 @@ class GraphBackend:
             self._arrived_key_step = step
         else:      # the offset from the last keyframe that arrived, on the best particle's lineage
             anc = self._lineage(slam, node, self._arrived_key_step)
-            self._queue.append(("offset", relative_pose(slam.tree.pose[anc], pose_now), ts))
+            self._queue.append(("offset", relative_pose(slam.tree.pose[anc], np.array(slam.poses[b], np.float64)), ts))
         if self._worker is None and self.config.background and first and can_fork():
             self._worker = BackendWorker(self)
             self.worker = "process"
@@ -207,10 +206,11 @@ class GraphBackend:
             e = self._queue.pop(0)
             if e[0] == "node":
                 waiting -= 1
-                pose = np.array(slam.tree.pose[self._lineage(slam, node, e[1])], np.float64)
+                at = self._lineage(slam, node, e[1])          # the lineage at this keyframe, then
+                pose = np.array(slam.tree.pose[at], np.float64)  # further back to the previous node's
                 first = self._key_step < 0
                 z = np.zeros(3) if first else relative_pose(
-                    slam.tree.pose[self._lineage(slam, node, self._key_step)], pose)
+                    slam.tree.pose[self._lineage(slam, at, self._key_step)], pose)
                 self._key_step = e[1]
                 fn, args = self._add_node, (pose if first else None, z, *e[2:])
             else:
