@@ -72,6 +72,10 @@ class BackendConfig:
     (:meth:`GraphBackend._along_corridor`; ``corridor_ratio``, ``corridor_align_deg``);
     ``corridor_direct``: one whose correction of the estimate is within ``agree_xy`` /
     ``agree_theta`` enters the graph at once, a larger one is held (:meth:`GraphBackend._verify`).
+    ``verify_candidates``: a held closure does not end its search; the search's next candidates
+    that map the place on another pass (at most ``max_candidates`` in all) are matched too, and
+    one that implies the same correction confirms it at once (at the end of a log there may be no
+    later query); one that does not is dropped.
 
     ``lag_nodes``: make each node that many keyframes late, its increment read off the best
     particle's lineage then (fixed-lag smoothing of the filter's online increments, which jump
@@ -114,6 +118,7 @@ class BackendConfig:
     agree_theta: float = 0.03
     max_candidates: int = 3
     verify_same_submap: bool = True
+    verify_candidates: bool = True
     corridor_closures: bool = True
     corridor_ratio: float = 0.05
     corridor_align_deg: float = 20.0
@@ -383,7 +388,10 @@ class GraphBackend:
             return
         cands.sort(key=lambda t: t[0])
         q, surf = self._query(k)
+        held = None                          # the submap of a closure this search held
         for _, sm, wxy, wth in cands[:c.max_candidates]:
+            if held is not None and not self._apart(held, sm):
+                continue
             self.n_searches += 1
             guess = relative_pose(P[sm.first], P[k])
             r = match(sm, q, guess, wxy, wth, cc)
@@ -408,11 +416,13 @@ class GraphBackend:
                 direct = xy <= c.verify_xy and th <= c.verify_theta
             else:      # a corridor closure: at once only where it agrees with the estimate
                 direct = c.corridor_direct and xy <= c.agree_xy and th <= c.agree_theta
-            if direct:
+            if held is None and direct:
                 self._add_loop(k, sm, pose, info)
-            else:
-                self._verify(k, sm, pose, info, corridor=not r.accepted)
-            break
+                break
+            if self._verify(k, sm, pose, info, corridor=not r.accepted, hold=held is None) \
+                    or not c.verify_candidates:
+                break
+            held = sm
 
     def _loop_floor(self) -> np.ndarray:
         """The isotropic information every loop edge has on top of its fit's (``loop_sd_xy`` /
@@ -493,7 +503,7 @@ class GraphBackend:
         self._pending += 1
         self._last_closure = self.travel[k]
 
-    def _verify(self, k: int, sm, pose_in_submap, info, corridor: bool = False) -> None:
+    def _verify(self, k: int, sm, pose_in_submap, info, corridor: bool = False, hold: bool = True) -> bool:
         """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
         until a second one within ``verify_nodes`` nodes implies the same correction of the map
         frame (``agree_xy`` m / ``agree_theta`` rad at the current pose); then both enter the
@@ -502,7 +512,10 @@ class GraphBackend:
         one old submap at a time, and the previous rule held every closure to it (infinite
         corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m under
         that rule, 0.354 / 0.633 / 1.073 with this one; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
-        seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110)."""
+        seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110). The second one may come from
+        the same search, to a submap of another pass (``verify_candidates``, :meth:`_apart`); such
+        a closure only confirms (``hold=False``: it is not held itself). Returns whether the
+        closure entered the graph."""
         c = self.config
         P = self.graph.poses
         corrected = compose(P[sm.first], pose_in_submap)
@@ -522,9 +535,18 @@ class GraphBackend:
                 self._add_loop(t[0], t[1], t[2], t[4])
                 self._add_loop(k, sm, pose_in_submap, info)
                 self._tentative = []
-                return
-        self._tentative.append((k, sm, pose_in_submap, corr, info, corridor))
+                return True
+        if hold:
+            self._tentative.append((k, sm, pose_in_submap, corr, info, corridor))
         self.n_rejected["unverified"] += 1
+        return False
+
+    def _apart(self, a, b) -> bool:
+        """Whether submaps ``a`` and ``b`` are at least ``min_loop_travel`` of travel apart
+        (maps of the place from two passes; neighbours on one pass are one map, and a query that
+        fits one of them wrongly fits the other the same way)."""
+        t = self.travel
+        return max(t[a.first] - t[b.last], t[b.first] - t[a.last]) >= self.config.min_loop_travel
 
     def _touch(self, sm) -> None:
         """Keep at most ``cache_submaps`` rendered submap grids (least recently used dropped)."""

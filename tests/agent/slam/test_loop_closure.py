@@ -146,6 +146,43 @@ def test_a_large_correction_is_confirmed_by_a_later_disjoint_query_to_the_same_s
     assert gb.n_closures == (2 if same_submap else 0)
 
 
+@pytest.mark.parametrize("candidates, second, confirmed", [(True, 20, True), (False, 20, False),
+                                                         (True, 6, False)])
+def test_a_large_correction_is_confirmed_by_another_pass_in_the_same_search(candidates, second, confirmed,
+                                                                          monkeypatch):
+    """A held closure is checked against the search's next candidate at once
+    (``BackendConfig.verify_candidates``; at the end of a log there may be no later query), if
+    that submap maps the place on another pass (>= ``min_loop_travel`` apart), not on the same;
+    a disagreeing one would be dropped, not held."""
+    from types import SimpleNamespace
+
+    import pslam.agent.slam.graph_backend as gbm
+    from pslam.agent.slam.loop_closure import MatchResult
+    from pslam.core.geometry import compose, relative_pose
+    gb = gbm.GraphBackend(gbm.BackendConfig(verify_candidates=candidates, background=False))
+    for i in range(40):
+        gb.graph.add_node(np.array([float(i), 0.0, 0.0]))
+        gb.travel.append(float(i))
+    correction = np.array([0.4, 0.2, 0.07])       # 4 deg: beyond verify_theta, held alone
+    # two old submaps over the place of node 39 (anchors 0 and `second`), one too recent
+    gb.submaps = [SimpleNamespace(first=a, last=a + 5, centre=np.array([39.0, 0.0]), radius=5.0,
+                                  rel=np.zeros((1, 3)), drop_tables=lambda: None) for a in (0, second, 30)]
+    calls = []
+
+    def fake_match(sm, q, guess, wxy, wth, cc):
+        calls.append(sm.first)
+        pose = relative_pose(gb.graph.poses[sm.first], compose(correction, gb.graph.poses[39]))
+        return MatchResult(pose, 0.9, float("nan"), True, "ok")
+
+    monkeypatch.setattr(gbm, "match", fake_match)
+    monkeypatch.setattr(gb, "_query", lambda k: (np.zeros((1, 2)), None))
+    monkeypatch.setattr(gb, "_refined", lambda sm, surf, pose: (pose, np.eye(3)))
+    gb._search(39)
+    assert calls == ([0, second] if confirmed else [0])      # a neighbour on the same pass: not tried
+    assert gb.n_closures == (2 if confirmed else 0)
+    assert len(gb._tentative) == (0 if confirmed else 1)
+
+
 def test_an_ambiguous_match_along_a_plain_corridor_fixes_only_heading_and_the_cross_position():
     """In a featureless corridor the match is ambiguous along it; the closure keeps the guess's
     position along the axis and carries no information along it, but corrects the position across
