@@ -41,17 +41,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from pslam.agent.slam.backend_worker import BackendWorker, can_fork
+from pslam.agent.slam.closure_search import ClosureSearch
 from pslam.agent.slam.loop_closure import (
     LoopClosureConfig,
     build_submap,
     gather_surfels,
-    match,
-    transform,
     voxel_filter,
 )
 from pslam.agent.slam.occupancy_grid import GridConfig, MapStore, OccupancyGrid
-from pslam.agent.slam.pose_graph import LOOP, SEQUENTIAL, GraphConfig, PoseGraph
-from pslam.agent.slam.scan_refinement import RefineConfig, beam_surfels, refine
+from pslam.agent.slam.pose_graph import SEQUENTIAL, GraphConfig, PoseGraph
+from pslam.agent.slam.scan_refinement import RefineConfig, beam_surfels
 from pslam.core.geometry import compose, relative_pose
 
 
@@ -129,7 +128,7 @@ class BackendConfig:
     lag_nodes: int = 0
 
 
-class GraphBackend:
+class GraphBackend(ClosureSearch):
     """Consumes (RBPF after a step, the step's scan); see the module docstring."""
 
     #: What :meth:`add_scan` keeps in the caller's process (read from the filter).
@@ -335,226 +334,8 @@ class GraphBackend:
             self.submaps.append(build_submap(self._open, k, self.graph.poses, self.points, cc, self._surfels()))
             self._open = k + 1
 
-    # ------------------------------------------------------------------ closures
-    def _window(self, k: int, sm) -> tuple[float, float]:
-        """Search half-widths (m, rad) from the travel along the graph between submap and node."""
-        cc = self.config.closure
-        s_now, s_sm = self.travel[k], self.travel[sm.last]
-        d = s_now - s_sm
-        if self._last_closure is not None:
-            # after a closure the optimised graph is consistent to about the drift of
-            # ``settled_travel`` m; the pose's own drift grows from there
-            d = min(d, s_now - self._last_closure + self.config.settled_travel)
-        wxy = min(cc.window_xy_max, cc.window_xy_min + cc.drift_xy * d)
-        wth = min(cc.window_theta_max, cc.window_theta_min + cc.drift_theta * d)
-        return wxy, wth
-
     def _surfels(self) -> list | None:
         return self.surfels if self.config.refine else None
-
-    def query_first(self, k: int) -> int:
-        """The first node of node ``k``'s query: the last ``query_travel`` m, at most ``query_nodes``."""
-        c = self.config
-        first = k
-        while first > 0 and k - first < c.query_nodes and self.travel[k] - self.travel[first - 1] <= c.query_travel:
-            first -= 1
-        return first
-
-    def _query(self, k: int) -> tuple[np.ndarray, tuple | None]:
-        """Endpoints of the last ``query_travel`` m of nodes, in node k's frame, and (with
-        ``refine``) the same nodes' surfels ``(points, normals)``."""
-        c = self.config
-        first = self.query_first(k)
-        P = self.graph.poses
-        rel = relative_pose(P[k], P[first:k + 1])
-        pts = np.concatenate([transform(rel[i - first], self.points[i]) for i in range(first, k + 1)])
-        surf = None
-        if c.refine:
-            surf = gather_surfels(rel, self.surfels[first:k + 1], c.closure.resolution)
-        return voxel_filter(pts, c.query_voxel), surf
-
-    def _search(self, k: int) -> None:
-        c, cc = self.config, self.config.closure
-        P = self.graph.poses
-        cands = []
-        for sm in self.submaps:
-            if self.travel[k] - self.travel[sm.last] < c.min_loop_travel:
-                continue
-            wxy, wth = self._window(k, sm)
-            dist = float(np.hypot(*(sm.centre - P[k, :2])))
-            if dist < sm.radius + wxy:
-                cands.append((dist, sm, wxy, wth))
-        if not cands:
-            return
-        cands.sort(key=lambda t: t[0])
-        q, surf = self._query(k)
-        held = None                          # the submap of a closure this search held
-        for _, sm, wxy, wth in cands[:c.max_candidates]:
-            if held is not None and not self._apart(held, sm):
-                continue
-            self.n_searches += 1
-            guess = relative_pose(P[sm.first], P[k])
-            r = match(sm, q, guess, wxy, wth, cc)
-            self._touch(sm)
-            if not r.accepted and r.reason == "ambiguous" and c.corridor_closures:
-                pose, info = self._along_corridor(sm, surf, r, guess)
-                if pose is None:
-                    self.n_rejected["ambiguous"] += 1
-                    continue
-                self.n_corridor += 1
-            elif not r.accepted:
-                self.n_rejected[r.reason] += 1
-                continue
-            else:
-                pose, info = self._refined(sm, surf, r.pose)
-            if pose is None:
-                self.n_rejected["refinement"] += 1
-                continue
-            shift = relative_pose(guess, pose)
-            xy, th = np.hypot(shift[0], shift[1]), abs(shift[2])
-            if r.accepted:
-                direct = xy <= c.verify_xy and th <= c.verify_theta
-            else:      # a corridor closure: at once only where it agrees with the estimate
-                direct = c.corridor_direct and xy <= c.agree_xy and th <= c.agree_theta
-            if held is None and direct:
-                self._add_loop(k, sm, pose, info)
-                break
-            if self._verify(k, sm, pose, info, corridor=not r.accepted, hold=held is None) \
-                    or not c.verify_candidates:
-                break
-            held = sm
-
-    def _loop_floor(self) -> np.ndarray:
-        """The isotropic information every loop edge has on top of its fit's (``loop_sd_xy`` /
-        ``loop_sd_theta``)."""
-        c = self.config
-        return np.diag([1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_xy ** 2, 1 / c.loop_sd_theta ** 2])
-
-    def _refined(self, sm, surf, pose) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """The matcher's ``pose`` refined off its lattice (:mod:`pslam.agent.slam.scan_refinement`)
-        with the information of the fit (``(None, None)``: the refinement failed, the closure is
-        rejected), or without ``refine`` as it is with the isotropic loop information."""
-        c = self.config
-        iso = self._loop_floor()
-        if not c.refine or sm.surfels is None:
-            return pose, iso
-        rf = refine(sm.surfels, surf[0], surf[1], pose, c.refinement)
-        if rf.pose is None:
-            return None, None
-        self.n_refined += 1
-        return rf.pose, rf.information(c.refinement, iso)
-
-    def _along_corridor(self, sm, surf, r, guess) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """An ambiguous match in a corridor: ``(pose, information)`` that constrain only what the
-        corridor fixes, or ``(None, None)``. The refinement's fit must be degenerate (the smallest
-        eigenvalue of its translation block under ``corridor_ratio`` of the largest) along the line
-        from the best to the second peak (within ``corridor_align_deg``); then the pose keeps the
-        guess's position along that axis and the information along it is removed (in the edge's
-        frame), so the closure fixes the heading and the position across the corridor only; the
-        fit may slide along the axis, not across it, beyond the refinement's cell. A closure whose
-        correction (across the axis and in heading: along it the guess is kept) is within
-        ``agree_xy`` / ``agree_theta`` of the estimate enters at once (``corridor_direct``), as
-        a regular closure within ``verify_xy`` / ``verify_theta`` does; a larger one is held
-        (:meth:`_verify`) until a regular closure implies the same correction, and two corridor
-        closures do not confirm each other. Infinite corridor, seeds 0 / 1 / 2, aligned ATE m and
-        revisit p90 mm (the reference 56.0): 0.354 / 0.633 / 1.073 and 59.0 / 57.7 / 83.9 without
-        corridor closures, 0.364 / 0.663 / 0.883 and 57.3 / 56.6 / 79.4 all held, 0.320 / 0.616 /
-        1.004 and 54.6 / 57.1 / 56.8 with ``corridor_direct`` (docs/slam.md). All entered at once,
-        or confirmed by each other, they bent it (1.76 / 2.16 m at seeds 1 / 2)."""
-        c = self.config
-        if r.second_pose is None or not c.refine or sm.surfels is None:
-            return None, None
-        d = r.second_pose[:2] - r.pose[:2]
-        n = float(np.hypot(d[0], d[1]))
-        if n < 1e-9:
-            return None, None
-        rf = refine(sm.surfels, surf[0], surf[1], r.pose, c.refinement)
-        if rf.fitted is None:
-            return None, None
-        w, v = np.linalg.eigh(rf.H[:2, :2])
-        axis = v[:, 0]
-        if w[0] > c.corridor_ratio * w[1] or abs(float(axis @ d)) / n < np.cos(np.radians(c.corridor_align_deg)):
-            return None, None
-        shift = rf.fitted - r.pose                  # only the part the corridor fixes must stay in the cell
-        across = shift[:2] - float(shift[:2] @ axis) * axis
-        if np.hypot(*across) > c.refinement.max_shift_xy or abs(shift[2]) > c.refinement.max_shift_theta:
-            return None, None
-        pose = rf.fitted.copy()
-        pose[:2] += float((np.asarray(guess[:2]) - pose[:2]) @ axis) * axis
-        info = rf.information(c.refinement, self._loop_floor())
-        cth, sth = np.cos(pose[2]), np.sin(pose[2])
-        u = np.array([cth * axis[0] + sth * axis[1], -sth * axis[0] + cth * axis[1], 0.0])   # edge frame
-        P = np.eye(3) - np.outer(u, u)
-        self.n_refined += 1
-        return pose, P @ info @ P
-
-    def _add_loop(self, k: int, sm, pose_in_submap, info) -> None:
-        """A loop edge to node ``k`` from the submap node nearest to it (``nearest_anchor``) or from
-        the submap's anchor: ``pose_in_submap`` re-expressed against that node's pose in the
-        submap as it was built, so that an error of the submap's own shape (a heading error
-        between its first and last nodes) does not reach the edge through a lever arm of metres.
-        The information is for the error in node ``k``'s frame and does not change."""
-        a, z = sm.first, pose_in_submap
-        if self.config.nearest_anchor:
-            n = int(np.argmin(np.hypot(sm.rel[:, 0] - z[0], sm.rel[:, 1] - z[1])))
-            a, z = sm.first + n, relative_pose(sm.rel[n], z)
-        self.graph.add_edge(a, k, z, info, LOOP)
-        self.n_closures += 1
-        self._pending += 1
-        self._last_closure = self.travel[k]
-
-    def _verify(self, k: int, sm, pose_in_submap, info, corridor: bool = False, hold: bool = True) -> bool:
-        """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
-        until a second one within ``verify_nodes`` nodes implies the same correction of the map
-        frame (``agree_xy`` m / ``agree_theta`` rad at the current pose); then both enter the
-        graph. The second one is to another submap, or (``verify_same_submap``) to the same submap
-        from a query that shares no node with the first one's: on a long corridor the robot passes
-        one old submap at a time, and the previous rule held every closure to it (infinite
-        corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m under
-        that rule, 0.354 / 0.633 / 1.073 with this one; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
-        seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110). The second one may come from
-        the same search, to a submap of another pass (``verify_candidates``, :meth:`_apart`); such
-        a closure only confirms (``hold=False``: it is not held itself). Returns whether the
-        closure entered the graph."""
-        c = self.config
-        P = self.graph.poses
-        corrected = compose(P[sm.first], pose_in_submap)
-        # rigid map-frame correction C with C ⊕ P[k] = corrected, applied to the current pose
-        corr = compose(corrected, relative_pose(P[k], np.zeros(3)))
-        self._tentative = [t for t in self._tentative if k - t[0] <= c.verify_nodes]
-        first = self.query_first(k)
-        for t in self._tentative:
-            if t[1] is sm and (not c.verify_same_submap or t[0] >= first):
-                continue
-            if corridor and t[5]:                  # two corridor closures do not confirm each other
-                continue
-            a = compose(t[3], P[k])
-            b = compose(corr, P[k])
-            d = relative_pose(a, b)
-            if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
-                self._add_loop(t[0], t[1], t[2], t[4])
-                self._add_loop(k, sm, pose_in_submap, info)
-                self._tentative = []
-                return True
-        if hold:
-            self._tentative.append((k, sm, pose_in_submap, corr, info, corridor))
-        self.n_rejected["unverified"] += 1
-        return False
-
-    def _apart(self, a, b) -> bool:
-        """Whether submaps ``a`` and ``b`` are at least ``min_loop_travel`` of travel apart
-        (maps of the place from two passes; neighbours on one pass are one map, and a query that
-        fits one of them wrongly fits the other the same way)."""
-        t = self.travel
-        return max(t[a.first] - t[b.last], t[b.first] - t[a.last]) >= self.config.min_loop_travel
-
-    def _touch(self, sm) -> None:
-        """Keep at most ``cache_submaps`` rendered submap grids (least recently used dropped)."""
-        if sm in self._cached:
-            self._cached.remove(sm)
-        self._cached.append(sm)
-        while len(self._cached) > self.config.cache_submaps:
-            self._cached.pop(0).drop_tables()
 
     # ------------------------------------------------------------------ optimisation
     def optimize(self) -> dict:

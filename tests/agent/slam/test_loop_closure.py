@@ -156,6 +156,7 @@ def test_a_large_correction_is_confirmed_by_another_pass_in_the_same_search(cand
     a disagreeing one would be dropped, not held."""
     from types import SimpleNamespace
 
+    import pslam.agent.slam.closure_search as search
     import pslam.agent.slam.graph_backend as gbm
     from pslam.agent.slam.loop_closure import MatchResult
     from pslam.core.geometry import compose, relative_pose
@@ -174,7 +175,7 @@ def test_a_large_correction_is_confirmed_by_another_pass_in_the_same_search(cand
         pose = relative_pose(gb.graph.poses[sm.first], compose(correction, gb.graph.poses[39]))
         return MatchResult(pose, 0.9, float("nan"), True, "ok")
 
-    monkeypatch.setattr(gbm, "match", fake_match)
+    monkeypatch.setattr(search, "match", fake_match)
     monkeypatch.setattr(gb, "_query", lambda k: (np.zeros((1, 2)), None))
     monkeypatch.setattr(gb, "_refined", lambda sm, surf, pose: (pose, np.eye(3)))
     gb._search(39)
