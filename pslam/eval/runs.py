@@ -200,7 +200,14 @@ def sim_backend_config():
       rotation RPE 0.097 deg and ATE 0.0266 m, against 0.090 deg and 0.0261 m as now
       (docs/slam.md). With the log sds (5 cm / 0.4 deg per node) the loop edges bend the path
       between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
-    * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends.
+    * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends;
+    * **one refit round** (``refit_rounds`` 1): at the end the loop edges are refined again against
+      the submaps re-rendered at the optimised poses. A submap's many closures share the
+      distortion of the filter's online increments that drew it, and reinforced each other: over
+      the 35 runs no choice was made on (office seeds 3-14, gen:8-30 seed 0; ``python
+      benchmarks/sim_backend.py``) the mean ATE falls from 0.0334 to 0.0255 m, gen:19 / gen:12
+      from 0.116 / 0.100 to 0.082 / 0.016 m, at up to 0.002 deg more mean rotation RPE; office
+      seed 2 rises from 0.033 to 0.044 m (docs/slam.md).
 
     Loop edges as on the logs: refined closures with the fit's information over the isotropic
     0.05 m / 0.01 rad (docs/slam.md).
@@ -210,7 +217,7 @@ def sim_backend_config():
     from pslam.agent.slam.graph_backend import BackendConfig
 
     return replace(BackendConfig(), query_nodes=40, seq_sd_xy=0.001, seq_sd_xy_per_m=0.012,
-                   seq_sd_theta=2.5e-4, seq_sd_theta_per_m=0.004, seq_sd_theta_per_rad=0.01)
+                   seq_sd_theta=2.5e-4, seq_sd_theta_per_m=0.004, seq_sd_theta_per_rad=0.01, refit_rounds=1)
 
 
 def run_sim(world: str = "office", config: RBPFConfig | None = None, seed: int = 0,

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pslam.agent.slam.loop_closure import gather_surfels, match, transform, voxel_filter
+from pslam.agent.slam.loop_closure import build_submap, gather_surfels, match, transform, voxel_filter
 from pslam.agent.slam.pose_graph import LOOP
 from pslam.agent.slam.scan_refinement import refine
 from pslam.core.geometry import compose, relative_pose
@@ -106,7 +106,7 @@ class ClosureSearch:
             else:      # a corridor closure: at once only where it agrees with the estimate
                 direct = c.corridor_direct and xy <= c.agree_xy and th <= c.agree_theta
             if held is None and direct:
-                self._add_loop(k, sm, pose, info)
+                self._add_loop(k, sm, pose, info, corridor=not r.accepted)
                 break
             if self._verify(k, sm, pose, info, corridor=not r.accepted, hold=held is None) \
                     or not c.verify_candidates:
@@ -177,17 +177,20 @@ class ClosureSearch:
         self.n_refined += 1
         return pose, P @ info @ P
 
-    def _add_loop(self, k: int, sm, pose_in_submap, info) -> None:
+    def _add_loop(self, k: int, sm, pose_in_submap, info, corridor: bool = False) -> None:
         """A loop edge to node ``k`` from the submap node nearest to it (``nearest_anchor``) or from
         the submap's anchor: ``pose_in_submap`` re-expressed against that node's pose in the
         submap as it was built, so that an error of the submap's own shape (a heading error
         between its first and last nodes) does not reach the edge through a lever arm of metres.
-        The information is for the error in node ``k``'s frame and does not change."""
+        The information is for the error in node ``k``'s frame and does not change. ``corridor``:
+        a corridor closure (:meth:`_along_corridor`), recorded so that :meth:`_refit_loops` leaves it."""
         a, z = sm.first, pose_in_submap
         if self.config.nearest_anchor:
             n = int(np.argmin(np.hypot(sm.rel[:, 0] - z[0], sm.rel[:, 1] - z[1])))
             a, z = sm.first + n, relative_pose(sm.rel[n], z)
         self.graph.add_edge(a, k, z, info, LOOP)
+        if corridor:
+            self._corridor_loops.add((a, k))
         self.n_closures += 1
         self._pending += 1
         self._last_closure = self.travel[k]
@@ -221,8 +224,8 @@ class ClosureSearch:
             b = compose(corr, P[k])
             d = relative_pose(a, b)
             if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
-                self._add_loop(t[0], t[1], t[2], t[4])
-                self._add_loop(k, sm, pose_in_submap, info)
+                self._add_loop(t[0], t[1], t[2], t[4], corridor=t[5])
+                self._add_loop(k, sm, pose_in_submap, info, corridor=corridor)
                 self._tentative = []
                 return True
         if hold:
@@ -244,3 +247,44 @@ class ClosureSearch:
         self._cached.append(sm)
         while len(self._cached) > self.config.cache_submaps:
             self._cached.pop(0).drop_tables()
+
+    def _refit_loops(self, poses: np.ndarray) -> int:
+        """Refine every loop edge again (:func:`~pslam.agent.slam.scan_refinement.refine`, from the
+        edge's own pose, so within ``max_shift_xy`` / ``max_shift_theta`` of it) against its
+        submap re-rendered at ``poses`` (one per node, map frame), with its query rebuilt there
+        too, and give it the new fit's information (``BackendConfig.refit_rounds``: the optimised
+        poses, once the graph is optimised at the end). A submap's many closures were all made
+        against the submap as the filter's online increments drew it, so they share its
+        distortion; against the optimised map they no longer do. An edge whose refinement fails,
+        and a corridor closure's (its information has no component along the corridor), stay as
+        they are. Returns how many edges were refitted."""
+        c, g = self.config, self.graph
+        if not c.refine or not self.submaps:
+            return 0
+        firsts = np.array([sm.first for sm in self.submaps], np.int64)
+        rebuilt: dict = {}
+        floor = self._loop_floor()
+        done = 0
+        for e in range(g.n_edges):
+            a, k = g._i[e], g._j[e]
+            if g._kind[e] != LOOP or (a, k) in self._corridor_loops:
+                continue
+            i = int(np.searchsorted(firsts, a, side="right")) - 1
+            if i < 0 or a > self.submaps[i].last:
+                continue
+            if i not in rebuilt:
+                old = self.submaps[i]
+                rebuilt[i] = build_submap(old.first, old.last, poses, self.points, c.closure, self.surfels)
+            sm = rebuilt[i]
+            first = self.query_first(k)
+            qp, qn = gather_surfels(relative_pose(poses[k], poses[first:k + 1]), self.surfels[first:k + 1],
+                                    c.closure.resolution)
+            n = a - sm.first
+            rf = refine(sm.surfels, qp, qn, compose(sm.rel[n], g._z[e]), c.refinement)
+            if rf.pose is None:
+                continue
+            g._z[e] = relative_pose(sm.rel[n], rf.pose)
+            g._info[e] = rf.information(c.refinement, floor)
+            done += 1
+        self.n_refitted += done
+        return done

@@ -86,6 +86,12 @@ class BackendConfig:
     (:meth:`GraphBackend.current_pose`, :meth:`GraphBackend.trajectory`) ends that many keyframes
     back; :meth:`GraphBackend.finish` adds the rest.
 
+    ``refit_rounds``: at the end (:meth:`GraphBackend.finish`), optimise and then refine every loop
+    edge again against its submap re-rendered at the optimised poses
+    (:meth:`GraphBackend._refit_loops`), this many times, before the last optimisation. 0 on the
+    logs (intel's unaligned ATE 0.148 / 0.069 / 0.192 m over seeds 0-2 with one round, against
+    0.103 / 0.063 / 0.092); the simulator's :func:`~pslam.eval.runs.sim_backend_config` uses 1.
+
     ``background``: do the back end's work for each scan (the node, submap bookkeeping, loop-closure
     search, optimisation) in a child process beside the filter
     (:mod:`pslam.agent.slam.backend_worker`; in line where the process cannot fork). The result is
@@ -126,6 +132,7 @@ class BackendConfig:
     cache_submaps: int = 24
     background: bool = True
     lag_nodes: int = 0
+    refit_rounds: int = 0
 
 
 class GraphBackend(ClosureSearch):
@@ -149,11 +156,13 @@ class GraphBackend(ClosureSearch):
         self._pending = 0
         self._last_closure = None            # travel at the node of the last accepted closure
         self._tentative: list = []           # (node, submap, pose, correction, information, corridor?) held
+        self._corridor_loops: set = set()    # (anchor, node) of the loop edges from corridor closures
         self.n_closures = 0
         self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0,
                            "unverified": 0, "refinement": 0}
         self.n_searches = 0
         self.n_refined = 0
+        self.n_refitted = 0                  # loop edges refined again at the end (refit_rounds)
         self.n_corridor = 0
         self.timing = {"search": 0.0, "optimize": 0.0, "other": 0.0}
         self._cached: list = []
@@ -370,7 +379,9 @@ class GraphBackend(ClosureSearch):
 
     def finish(self, slam) -> None:
         """Re-base the sequential edges (and the non-keyframe scans' offsets) on the final best
-        particle's path and re-optimise; ends the worker process."""
+        particle's path and re-optimise, with ``refit_rounds`` rounds of optimising and refitting
+        the loop edges against the optimised map first (:meth:`_refit_loops`); ends the worker
+        process."""
         self._emit(slam, 0)
         self.close()
         _, path = slam.trajectory()
@@ -386,6 +397,9 @@ class GraphBackend(ClosureSearch):
                 g._info[e] = self._seq_information(z[g._i[e]])
         node = np.asarray(self._scan_node, np.int64)
         self._scan_offset = list(relative_pose(path[key[node]], path))
+        for _ in range(self.config.refit_rounds):
+            self._optimize()
+            self._refit_loops(self.graph.poses.copy())
         self._optimize()
 
     # ------------------------------------------------------------------ output
@@ -409,7 +423,8 @@ class GraphBackend(ClosureSearch):
     def stats(self) -> dict:
         self.join()
         return {"nodes": self.graph.n_nodes, "submaps": len(self.submaps), "searches": self.n_searches,
-                "closures": self.n_closures, "refined": self.n_refined, "corridor": self.n_corridor,
+                "closures": self.n_closures, "refined": self.n_refined, "refitted": self.n_refitted,
+                "corridor": self.n_corridor,
                 "loop_edges": int(len(self.graph.loop_edges())),
                 "rejected": dict(self.n_rejected), "worker": self.worker,
                 "timing_s": {k: round(v, 3) for k, v in self.timing.items()}}

@@ -250,3 +250,38 @@ def test_a_corridor_closure_that_agrees_with_the_estimate_enters_at_once(direct)
 def test_a_corridor_closure_with_a_large_correction_is_held():
     gb = _out_and_back(True, 0.05)                   # 2.9 deg: beyond agree_theta
     assert gb.n_corridor > 0 and gb.n_closures == 0
+
+
+def test_refitting_a_loop_edge_against_the_optimised_map_removes_its_error():
+    """``BackendConfig.refit_rounds``: a loop edge made 1 deg / 4 cm off (as against a distorted
+    submap) is refined again against its submap re-rendered at the given poses, and comes back to
+    the true relative pose; a corridor closure's edge is left as it is."""
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+    from pslam.agent.slam.pose_graph import LOOP
+    from pslam.core.geometry import wrap_angle
+
+    world = SegmentWorld.box_rooms()
+    angles = np.linspace(-np.pi, np.pi, 360, endpoint=False)
+    gb = GraphBackend(BackendConfig(background=False))
+    poses = [np.array([1.5 + 0.3 * k, 1.2, 0.0]) for k in range(14)]        # east along the south side
+    poses += [np.array([5.4, 1.2 + 0.3 * k, np.pi / 2]) for k in range(1, 8)]   # a turn north
+    poses += [np.array([5.4 - 0.3 * k, 3.3, np.pi]) for k in range(1, 13)]      # and back west
+    prev = None
+    for k, p in enumerate(poses):
+        z = np.zeros(3) if prev is None else relative_pose(prev, p)
+        gb._add_node(p if k == 0 else None, z, world.raycast(p, angles, 30.0), angles, 30.0, float(k))
+        prev = p
+    gb.submaps = [build_submap(0, 13, gb.graph.poses, gb.points, gb.config.closure, gb.surfels)]   # the way east
+    P = gb.graph.poses.copy()
+    k = len(poses) - 1
+    truth = relative_pose(P[5], P[k])
+    off = truth + np.array([0.04, -0.03, np.radians(1.0)])
+    gb.graph.add_edge(5, k, off, np.eye(3), LOOP)
+    gb.graph.add_edge(6, k, off, np.eye(3), LOOP)
+    gb._corridor_loops.add((6, k))
+    assert gb._refit_loops(P) == 1
+    e = gb.graph.n_edges - 2
+    z = gb.graph._z[e]
+    assert np.hypot(*(z[:2] - truth[:2])) < 0.01 and abs(wrap_angle(z[2] - truth[2])) < np.radians(0.1)
+    assert gb.graph._info[e][2, 2] > 1.0                                 # the new fit's information
+    assert np.array_equal(gb.graph._z[e + 1], off)                      # the corridor edge: untouched
