@@ -197,7 +197,7 @@ def sim_backend_config():
       metre on office seed 2). Inflated 2x too (0.5 mrad + 8 mrad/m), the loop edges bent the
       heading locally: rotation RPE 0.085 / 0.085 / 0.104 deg on office seeds 0-2 against the
       filter's 0.092 on seed 2, and over eleven runs (office seeds 0-4, gen:5-10 seed 0) mean
-      rotation RPE 0.097 deg and ATE 0.0266 m, against 0.090 deg and 0.0261 m as now
+      rotation RPE 0.097 deg and ATE 0.0266 m, against 0.090 deg and 0.0261 m (before the refit round)
       (docs/slam.md). With the log sds (5 cm / 0.4 deg per node) the loop edges bend the path
       between closures (office seed 0: RPE 12 mm / 0.20 deg instead of 2.8 mm / 0.085 deg);
     * **query** ``query_nodes`` 40: the last ~3 m of nodes, as ``query_travel`` intends;
