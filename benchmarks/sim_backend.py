@@ -48,44 +48,15 @@ def parse_runs(text: str) -> list[tuple[str, int]]:
 
 def parse_sets(items: list[str]) -> dict:
     """``["lag_nodes=40", "refinement.n_eff=2"]`` -> ``{"lag_nodes": 40, "refinement": {"n_eff":
-    2.0}}``, typed by the field defaults of :class:`BackendConfig` (``SECTION.KEY``: a scalar of
-    one of its sub-configs: closure, graph, refinement)."""
-    import dataclasses
-
+    2.0}}``, checked against :class:`BackendConfig` (``SECTION.KEY``: a scalar of one of its
+    sub-configs: closure, graph, refinement)."""
     from pslam.agent.slam.graph_backend import BackendConfig
+    from pslam.cli.common import CommandError, config_overrides
 
-    def scalars(obj) -> dict:
-        return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)
-                if isinstance(getattr(obj, f.name), (bool, int, float))}
-
-    base = BackendConfig()
-    top = scalars(base)
-    sections = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)
-                if dataclasses.is_dataclass(getattr(base, f.name))}
-    out: dict = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        section, dot, name = key.partition(".")
-        known = scalars(sections[section]) if dot and section in sections else ({} if dot else top)
-        field = name if dot else key
-        if not sep or field not in known:
-            raise SystemExit(f"--set {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(top))}, "
-                             f"or SECTION.KEY with SECTION one of {', '.join(sorted(sections))}")
-        default = known[field]
-        try:
-            if isinstance(default, bool):
-                if text.lower() not in ("true", "false", "1", "0"):
-                    raise ValueError(text)
-                value = text.lower() in ("true", "1")
-            else:
-                value = type(default)(text)
-        except ValueError:
-            raise SystemExit(f"--set {item!r}: {text!r} is not a {type(default).__name__}") from None
-        if dot:
-            out.setdefault(section, {})[field] = value
-        else:
-            out[key] = value
-    return out
+    try:
+        return config_overrides(BackendConfig, items, "--set", "backend")
+    except CommandError as e:
+        raise SystemExit(str(e)) from None
 
 
 def backend_config(sets: dict):

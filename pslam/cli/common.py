@@ -97,16 +97,25 @@ def predictor_overrides(items: list[str]) -> dict:
     "max_targets": 6, "registration": {"min_overlap": 40}}``, checked against
     :class:`~pslam.agent.prediction.predictor.PredictorConfig` (``SECTION.KEY`` sets a scalar of
     one of its sub-configs: features, registration, verification, corridor)."""
+    from pslam.agent.prediction.predictor import PredictorConfig
+
+    return config_overrides(PredictorConfig, items, "--predictor", "predictor")
+
+
+def config_overrides(cls, items: list[str], flag: str, where: str) -> dict:
+    """``KEY=VALUE`` / ``SECTION.KEY=VALUE`` items → overrides of dataclass ``cls`` (scalar fields
+    of bool, int, float or str; ``SECTION`` a dataclass-valued field), typed by the fields'
+    annotations and checked by building ``cls`` with them; a :class:`CommandError` naming ``flag``
+    and the item otherwise."""
     import dataclasses
 
-    from pslam.agent.prediction.predictor import PredictorConfig
     from pslam.sim.options import dataclass_from
 
-    def scalars(cls) -> dict:
-        return {f.name: f.type for f in dataclasses.fields(cls) if f.type in ("bool", "int", "float", "str")}
+    def scalars(c) -> dict:
+        return {f.name: f.type for f in dataclasses.fields(c) if f.type in ("bool", "int", "float", "str")}
 
-    top = scalars(PredictorConfig)
-    sections = {f.name: f.default_factory for f in dataclasses.fields(PredictorConfig)
+    top = scalars(cls)
+    sections = {f.name: f.default_factory for f in dataclasses.fields(cls)
                 if f.default_factory is not dataclasses.MISSING}
     out: dict = {}
     for item in items:
@@ -115,7 +124,7 @@ def predictor_overrides(items: list[str]) -> dict:
         known = scalars(sections[section]) if dot and section in sections else (top if not dot else {})
         field = name if dot else key
         if not sep or field not in known:
-            raise CommandError(f"--predictor {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(top))}, "
+            raise CommandError(f"{flag} {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(top))}, "
                                f"or SECTION.KEY with SECTION one of {', '.join(sorted(sections))}")
         kind = known[field]
         try:
@@ -126,13 +135,13 @@ def predictor_overrides(items: list[str]) -> dict:
             else:
                 value = {"int": int, "float": float, "str": str}[kind](text)
         except ValueError:
-            raise CommandError(f"--predictor {item!r}: {text!r} is not a valid {kind}") from None
+            raise CommandError(f"{flag} {item!r}: {text!r} is not a valid {kind}") from None
         if dot:
             out.setdefault(section, {})[field] = value
         else:
             out[key] = value
     try:
-        dataclass_from(PredictorConfig, out, "predictor")
+        dataclass_from(cls, out, where)
     except ValueError as e:
-        raise CommandError(f"--predictor: {e}") from None
+        raise CommandError(f"{flag}: {e}") from None
     return out
