@@ -3,7 +3,7 @@
 
     python benchmarks/bench_loop_closure.py [--logs intel,infinite-corridor] [--seeds 0,1,2]
                                             [--backends rbpf,graph] [--particles 30]
-                                            [--out out/bench_loop_closure]
+                                            [--set refit_rounds=1 ...] [--out out/bench_loop_closure]
 
 For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.datasets_dir`), each
 backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
@@ -18,7 +18,9 @@ references cannot be scored against by ATE (docs/slam.md, "What the references c
 each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
 the table to ``OUT/results.json``. The numba kernels are compiled and loaded by a warm-up first (300
 scans of the first log, both back ends' kernels, in this process so that the worker processes
-forked later have them too).
+forked later have them too). ``--set KEY=VALUE`` (``SECTION.KEY=VALUE`` for its closure, graph
+and refinement sub-configs) overrides fields of the ``graph`` back end's
+:class:`~pslam.agent.slam.graph_backend.BackendConfig`.
 """
 from __future__ import annotations
 
@@ -44,13 +46,26 @@ def _cpu_s() -> float:
     return time.process_time() + ch.ru_utime + ch.ru_stime
 
 
-def run_case(log, ref, revisits, backend: str, seed: int, particles: int) -> tuple[dict, object]:
+def backend_config(items: list[str]):
+    """:class:`BackendConfig` with the ``--set`` overrides (its defaults where none)."""
+    from pslam.agent.slam.graph_backend import BackendConfig
+    from pslam.cli.common import CommandError, config_overrides
+    from pslam.sim.options import dataclass_from
+
+    try:
+        return dataclass_from(BackendConfig, config_overrides(BackendConfig, items, "--set", "backend"), "backend")
+    except CommandError as e:
+        raise SystemExit(str(e)) from None
+
+
+def run_case(log, ref, revisits, backend: str, seed: int, particles: int, config=None) -> tuple[dict, object]:
     from pslam.agent.slam.rbpf import RBPFConfig
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
     c0, t0 = _cpu_s(), time.perf_counter()
-    r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend)
+    r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend,
+                backend_config=config if backend == "graph" else None)
     cpu, wall = _cpu_s() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
     est, rc = revisits.score(r.timestamps, r.poses), revisits.reference
@@ -77,8 +92,10 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--backends", default="rbpf,graph")
     ap.add_argument("--particles", type=int, default=30)
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="BackendConfig overrides")
     ap.add_argument("--out", default="out/bench_loop_closure")
     a = ap.parse_args(argv)
+    config = backend_config(a.set)
     base = datasets_dir()
     if base is None:
         raise SystemExit("data sets not found (see pslam.io.datasets)")
@@ -103,7 +120,7 @@ def main(argv=None) -> int:
             warm = True
         for backend in a.backends.split(","):
             for seed in seeds:
-                row, grid = run_case(log, ref, revisits, backend, seed, a.particles)
+                row, grid = run_case(log, ref, revisits, backend, seed, a.particles, config)
                 row["log"] = name
                 rows.append(row)
                 map_png(grid, out / f"{name}-{backend}-s{seed}.png")
