@@ -204,10 +204,11 @@ def sim_backend_config():
     * **one refit round** (``refit_rounds`` 1): at the end the loop edges are refined again against
       the submaps re-rendered at the optimised poses. A submap's many closures share the
       distortion of the filter's online increments that drew it, and reinforced each other: over
-      the 35 runs no choice was made on (office seeds 3-14, gen:8-30 seed 0; ``python
+      the 35 runs outside the tuning set (office seeds 3-14, gen:8-30 seed 0; ``python
       benchmarks/sim_backend.py``) the mean ATE falls from 0.0334 to 0.0255 m, gen:19 / gen:12
       from 0.116 / 0.100 to 0.082 / 0.016 m, at up to 0.002 deg more mean rotation RPE; office
-      seed 2 rises from 0.033 to 0.044 m (docs/slam.md).
+      seed 2 rises from 0.033 to 0.044 m. On gen:31-50, run after the choice: mean 0.0281 ->
+      0.0234 m, median 0.0253 -> 0.0157, but gen:50 0.054 -> 0.116 (docs/slam.md).
 
     Loop edges as on the logs: refined closures with the fit's information over the isotropic
     0.05 m / 0.01 rad (docs/slam.md).
