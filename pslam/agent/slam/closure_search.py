@@ -111,7 +111,8 @@ class ClosureSearch:
             if self._verify(k, sm, pose, info, corridor=not r.accepted, hold=held is None) \
                     or not c.verify_candidates:
                 break
-            held = held or sm
+            if held is None:
+                held = sm
 
     def _loop_floor(self) -> np.ndarray:
         """The isotropic information every loop edge has on top of its fit's (``loop_sd_xy`` /

@@ -399,7 +399,7 @@ class GraphBackend(ClosureSearch):
         self._scan_offset = list(relative_pose(path[key[node]], path))
         for _ in range(self.config.refit_rounds):
             self._optimize()
-            self._refit_loops(self.graph.poses.copy())
+            self._refit_loops(self.graph.poses)
         self._optimize()
 
     # ------------------------------------------------------------------ output
