@@ -1,10 +1,12 @@
 """Benchmark of the learned structure predictor against registration (run by hand).
 
     python benchmarks/bench_learned_predictor.py [--every 10] [--worlds office,gen:0] [--threads 1]
+        [--predictor KEY=VALUE ...]
 
 For each world (exact sensors, true poses, 0.05 m map coarsened to 0.1 m) and each
 ``PredictorConfig.method`` (registration, learned, both): prediction cost per call (mean, p95)
-and amortised per scan, against the issue's budget of 20 ms/scan, with the network's share
+and amortised per scan (``--predictor``: further ``PredictorConfig`` overrides, as for
+``pslam eval hitrate``), against the issue's budget of 20 ms/scan, with the network's share
 (``predictor_learned``). torch runs on ``--threads`` CPU threads. Timings are wall-clock on
 whatever machine runs it.
 """
@@ -13,10 +15,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+from dataclasses import replace
 
 from pslam.agent.prediction.predictor import PredictorConfig
+from pslam.cli.common import CommandError, predictor_overrides
 from pslam.eval.hitrate import EvalConfig, evaluate_run
 from pslam.eval.sources import expand_sources, load_source
+from pslam.sim.options import dataclass_from
 
 
 def main(argv=None) -> int:
@@ -24,7 +29,13 @@ def main(argv=None) -> int:
     ap.add_argument("--every", type=int, default=10, help="scans between predictor calls (default 10)")
     ap.add_argument("--worlds", default="office,gen:0", help="comma list of sources (default office,gen:0)")
     ap.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    ap.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="further PredictorConfig overrides, e.g. gap_walls_m=1 learned_walls=false")
     args = ap.parse_args(argv)
+    try:
+        base = dataclass_from(PredictorConfig, predictor_overrides(args.predictor), "predictor")
+    except (CommandError, ValueError) as e:
+        raise SystemExit(f"bench_learned_predictor: {e}") from None
     import torch
 
     torch.set_num_threads(args.threads)
@@ -34,7 +45,7 @@ def main(argv=None) -> int:
         run = load_source(src)
         for method in ("registration", "learned", "both"):
             config = EvalConfig(predict_every=args.every, offset=(1, 1) if run.world is not None else (0, 0),
-                                predictor=PredictorConfig(method=method))
+                                predictor=replace(base, method=method))
             evaluate_run(run, config)                   # warm-up: numba compilation, torch kernels
             t = evaluate_run(run, config).timing
             net = 1000 * t.get("predictor_learned", 0.0) / max(t["predictor_calls"], 1)

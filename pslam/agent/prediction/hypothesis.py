@@ -136,12 +136,13 @@ class HypothesisLayer:
     # ------------------------------------------------------------------ content
     def add(self, tri, rows, cols, states, psi: float, transform: RigidTransform, window,
             source_centre, step: int = 0, *, chained: bool = False, target=None, frontier_cells: int = 0,
-            counts=(), yields: bool = False, take_yielding: bool = False) -> Hypothesis | None:
+            counts=(), yields: bool = False, take_yielding: bool = False,
+            min_cells: int | None = None) -> Hypothesis | None:
         """Add ``h_k`` with the given cells; cells observed in ``tri`` or owned by a live hypothesis
         are dropped, except, with ``take_yielding``, cells of a hypothesis that ``yields`` (they
         change owner; the old hypothesis keeps its other cells). Returns the hypothesis, or None
-        if fewer than ``min_cells`` cells remain. ``chained`` / ``target`` / ``frontier_cells`` /
-        ``counts``: provenance (:class:`Hypothesis`)."""
+        if fewer than ``min_cells`` cells remain (default: the config's). ``chained`` / ``target`` /
+        ``frontier_cells`` / ``counts``: provenance (:class:`Hypothesis`)."""
         tri = check_tristate(tri, "map", self.shape)
         rows = np.asarray(rows, np.int64).ravel()
         cols = np.asarray(cols, np.int64).ravel()
@@ -159,7 +160,7 @@ class HypothesisLayer:
             open_cells |= self._yield_flags()[own]
         keep = (tri[rows, cols] < 0) & open_cells
         rows, cols, states = rows[keep], cols[keep], states[keep]
-        if len(rows) < self.config.min_cells:
+        if len(rows) < (self.config.min_cells if min_cells is None else max(1, int(min_cells))):
             return None
         h = Hypothesis(len(self.hypotheses), rows.astype(np.int32), cols.astype(np.int32), states,
                        float(psi), transform, tuple(int(v) for v in window),

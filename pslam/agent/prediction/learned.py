@@ -225,6 +225,8 @@ class LearnedCompleter:
             seeds[fc[ok, 0], fc[ok, 1]] = True
             fill = confine_to_space(fill, ref, crop_window(tri, win) == 0, seeds, cfg.wall_cells,
                                     self.owner.door_cells, self.owner.barrier_window(tri, win))
+        if not cfg.learned_walls:          # floor only; the walls above still bounded the confinement
+            fill &= ref == 0
         ii, jj = np.nonzero(fill)
         if len(ii) < self.owner.reg_config.min_gain:
             return None

@@ -107,6 +107,12 @@ class PredictorConfig:
     With that the generated offices keep their occupied precision (87.8 % with it, 87.6 % without;
     86.8 % before yielding), but it is off by default: the exploration envs and the learned policy
     were evaluated without it, and it predicts more outside the L-corridor (docs/learned_predictor.md).
+    ``gap_walls_m``: predict as wall the unobserved gaps of up to this length between two collinear
+    wall pieces (the outline's rule, :func:`~pslam.agent.prediction.outline.gap_barriers`, with
+    ``outline_wall_m``), one hypothesis per gap, before any target is tried; the gaps also bound the
+    confinement. 0 = off, the default. ``learned_walls``: the network predicts walls too (True, the
+    default) or floor only (its walls still bound the confinement) — on real maps its walls are
+    13-45 % right at strict cells, a rule's gap walls 40-81 % (docs/learned_predictor.md).
     """
 
     window_m: float = 6.0
@@ -132,6 +138,8 @@ class PredictorConfig:
     learned_weights: str = ""
     outline_gap_m: float = 0.0
     outline_wall_m: float = 1.0
+    gap_walls_m: float = 0.0
+    learned_walls: bool = True
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
@@ -150,8 +158,9 @@ class PredictorConfig:
             raise ValueError(f"PredictorConfig.min_shift_frac must be in [0, 2], got {self.min_shift_frac!r}")
         if self.method not in PREDICTION_METHODS:
             raise ValueError(f"PredictorConfig.method must be one of {PREDICTION_METHODS}, got {self.method!r}")
-        if not (math.isfinite(self.outline_gap_m) and self.outline_gap_m >= 0 and self.outline_wall_m > 0):
-            raise ValueError("PredictorConfig.outline_gap_m must be >= 0 and outline_wall_m > 0")
+        if not all(math.isfinite(v) and v >= 0 for v in (self.outline_gap_m, self.gap_walls_m)) \
+                or not self.outline_wall_m > 0:
+            raise ValueError("PredictorConfig.outline_gap_m and gap_walls_m must be >= 0 and outline_wall_m > 0")
         if not 0.0 <= self.learned_threshold < 1.0:
             raise ValueError(f"PredictorConfig.learned_threshold must be in [0, 1), got {self.learned_threshold!r}")
 
@@ -234,23 +243,46 @@ class StructurePredictor:
             self._walls = (img.astype(bool) & (tri == 1)).astype(np.int8)
         return self._walls
 
-    def barrier(self, tri) -> np.ndarray:
-        """Bool raster: the unobserved gaps between collinear wall pieces of ``tri`` (the building
-        outline, :mod:`pslam.agent.prediction.outline`; with ``outline_gap_m`` > 0), once per call."""
+    def barrier(self, tri, max_gap_m: float | None = None) -> np.ndarray:
+        """Bool raster: the unobserved gaps of up to ``max_gap_m`` (default: the larger of
+        ``outline_gap_m`` and ``gap_walls_m``) between collinear wall pieces of ``tri`` (the building
+        outline, :mod:`pslam.agent.prediction.outline`), once per call and length."""
+        c = self.config
+        gap = max(c.outline_gap_m, c.gap_walls_m) if max_gap_m is None else float(max_gap_m)
         if self._barrier is None:
-            c = self.config
+            self._barrier = {}
+        if gap not in self._barrier:
             if self.features is None:
                 self.features = extract_features(tri == 1, self._feature_params)
             res = self.spec.resolution
-            self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
-        return self._barrier
+            self._barrier[gap] = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, gap / res)
+        return self._barrier[gap]
 
     def barrier_window(self, tri, win) -> np.ndarray | None:
         """The :meth:`barrier` cells in window ``win`` (bool ``(h, w)``) for the confinement, or None
-        when the outline rule is off (``outline_gap_m`` 0: nothing is computed)."""
-        if self.config.outline_gap_m <= 0:
+        when neither the outline rule nor gap walls are on (nothing is computed)."""
+        if max(self.config.outline_gap_m, self.config.gap_walls_m) <= 0:
             return None
         return crop_window(self.barrier(tri), win, 0).astype(bool)
+
+    def _gap_walls(self, tri, obs, pred_unknown, step) -> list[Hypothesis]:
+        """``gap_walls_m``: the unobserved gaps between collinear wall pieces of ``tri`` predicted
+        occupied where ``obs`` is unknown, one hypothesis per 8-connected gap (its window the gap's
+        bounding box, Ψ 1, the identity transform); the gaps' predictable cells count as attempted."""
+        t0 = time.perf_counter()
+        cells = self.barrier(tri, self.config.gap_walls_m) & pred_unknown
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(cells.astype(np.uint8), connectivity=8)
+        self.attempted |= cells
+        new = []
+        for k in range(1, n):                  # gaps (a few), each read in its bounding box
+            x, y, w, h = (int(v) for v in stats[k, :4])
+            r, c = np.nonzero(labels[y:y + h, x:x + w] == k)
+            hyp = self.layer.add(obs, r + y, c + x, np.ones(len(r), np.int8), 1.0, RigidTransform(0.0, 0.0, 0.0),
+                                 (y, x, h, w), (x + w / 2.0, y + h / 2.0), step, min_cells=1)
+            if hyp is not None:
+                new.append(hyp)
+        self.timing["gap_walls"] = self.timing.get("gap_walls", 0.0) + time.perf_counter() - t0
+        return new
 
     def window_for(self, fr: Frontier, pred_unknown) -> tuple[int, int, int, int]:
         """The target window: centred on the frontier's target cell, then moved towards the
@@ -300,6 +332,9 @@ class StructurePredictor:
         tc = time.perf_counter()
         self.timing["frontiers"] += tc - tb
         new: list[Hypothesis] = []
+        if config.gap_walls_m > 0:
+            new += self._gap_walls(tri, obs, pred_unknown, step)
+            pred_unknown &= self._open_cells(continuing)
         attempts: list[TargetAttempt] = []
         n_tried = 0
         for fr in targets if config.method != "learned" else ():   # loop over frontier clusters
