@@ -30,6 +30,7 @@ import math
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from pslam.agent.prediction.features import Lines
 
@@ -39,14 +40,36 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
     """Bool raster (``tri``'s shape): the barrier cells of the unobserved gaps between collinear wall
     segments ``lines`` of tri-state map ``tri`` (module docstring); lengths in cells."""
     tri = np.asarray(tri)
-    out = np.zeros(tri.shape, np.uint8)
+    out = np.zeros(tri.shape, bool)
+    for r, c in gap_cells(tri, lines, min_wall, max_gap, angle_deg, offset):
+        out[r, c] = True
+    return out
+
+
+def gap_cells(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.0, angle_deg: float = 3.0,
+              offset: float = 1.5) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cells of :func:`gap_barriers`, one ``(rows, cols)`` pair per gap (its line cells not
+    observed occupied; two gaps may share cells), without touching the rest of the raster: the
+    candidate pairs are segments with end points within ``hypot(max_gap, offset)`` of each other
+    (a k-d tree over the end points; every gap's facing ends are that close), so the cost grows
+    with the segments near each other, not with their square."""
+    tri = np.asarray(tri)
     if len(lines) < 2 or not (lines.length >= min_wall).any():
-        return out.astype(bool)
+        return []
     p0, p1 = lines.p0, lines.p1
+    n_lines = len(lines)
+    ends = np.concatenate([p0, p1])
+    near = cKDTree(ends).query_pairs(math.hypot(max_gap, offset), output_type="ndarray")
+    if not len(near):
+        return []
+    i, j = near[:, 0] % n_lines, near[:, 1] % n_lines
+    i, j = np.minimum(i, j), np.maximum(i, j)
+    keep = i != j
+    pair = np.unique(i[keep] * n_lines + j[keep])
+    i, j = pair // n_lines, pair % n_lines
     d = (p1 - p0) / lines.length[:, None]
     n = np.stack([-d[:, 1], d[:, 0]], -1)
-    i, j = np.triu_indices(len(lines), 1)
-    cos_ij = np.abs((d[i] * d[j]).sum(1))
+    cos_ij = np.abs(d[i, 0] * d[j, 0] + d[i, 1] * d[j, 1])
     ok = (cos_ij >= math.cos(math.radians(angle_deg))) & (np.maximum(lines.length[i], lines.length[j]) >= min_wall)
     i, j = i[ok], j[ok]
     # j's end points on i's line: offsets across it, positions along it (i spans [0, L_i])
@@ -60,6 +83,7 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
     before = -hi                                    # j before i's p0 end
     gap = np.where(after > 0, after, np.where(before > 0, before, -1.0))
     ok = (o0 <= offset) & (o1 <= offset) & (gap >= 1.0) & (gap <= max_gap)
+    out = []
     for a, b, g_after in zip(i[ok], j[ok], (after > 0)[ok]):    # gaps (a few), not cells
         if g_after:                                 # i's p1 end faces j's nearer end
             ea = p1[a]
@@ -69,8 +93,10 @@ def gap_barriers(tri, lines: Lines, min_wall: float = 10.0, max_gap: float = 30.
             eb = p1[b] if ((p1[b] - p0[a]) @ d[a]) > ((p0[b] - p0[a]) @ d[a]) else p0[b]
         r, c = _line_cells(ea, eb, tri.shape)
         if len(r) and not _seen_through(tri, r, c, n[a]):    # nobody saw through it: the wall goes on
-            out[r, c] = 1
-    return out.astype(bool) & (tri != 1)
+            wall = tri[r, c] != 1
+            if wall.any():
+                out.append((r[wall], c[wall]))
+    return out
 
 
 def _line_cells(ea, eb, shape) -> tuple[np.ndarray, np.ndarray]:

@@ -44,10 +44,10 @@ import numpy as np
 
 from pslam.agent.prediction.confinement import confine_to_space
 from pslam.agent.prediction.corridor import CorridorConfig, continue_corridor, wall_chains
-from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features
+from pslam.agent.prediction.features import FeatureParams, MapFeatures, extract_features, extract_lines
 from pslam.agent.prediction.frontier import Frontier, find_frontiers, predictable_unknown, select_targets
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, VerificationConfig
-from pslam.agent.prediction.outline import gap_barriers
+from pslam.agent.prediction.outline import gap_barriers, gap_cells
 from pslam.agent.prediction.registration import RegistrationConfig, RigidTransform, register, window_centre
 from pslam.agent.prediction.similarity import cell_codes, crop_window, known_in_window, sample_transformed
 from pslam.core.geometry import GridSpec
@@ -109,8 +109,9 @@ class PredictorConfig:
     were evaluated without it, and it predicts more outside the L-corridor (docs/learned_predictor.md).
     ``gap_walls_m``: predict as wall the unobserved gaps of up to this length between two collinear
     wall pieces (the outline's rule, :func:`~pslam.agent.prediction.outline.gap_barriers`, with
-    ``outline_wall_m``), one hypothesis per gap, before any target is tried; the gaps also bound the
-    confinement. 0 = off, the default. ``learned_walls``: the network predicts walls too (True, the
+    ``outline_wall_m``), one hypothesis per gap, before any target is tried; found within the
+    ``gap_walls_window_m`` square around the robot (where a gap appears: when its second piece is
+    seen). 0 = off, the default. ``learned_walls``: the network predicts walls too (True, the
     default) or floor only (its walls still bound the confinement) — on real maps its walls are
     13-45 % right at strict cells, a rule's gap walls 40-81 % (docs/learned_predictor.md).
     """
@@ -139,6 +140,7 @@ class PredictorConfig:
     outline_gap_m: float = 0.0
     outline_wall_m: float = 1.0
     gap_walls_m: float = 0.0
+    gap_walls_window_m: float = 20.0
     learned_walls: bool = True
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
@@ -146,7 +148,7 @@ class PredictorConfig:
     corridor: CorridorConfig = field(default_factory=CorridorConfig)
 
     def __post_init__(self):
-        for name in ("window_m", "min_frontier_m", "min_unknown_m2", "min_gain_m2"):
+        for name in ("window_m", "min_frontier_m", "min_unknown_m2", "min_gain_m2", "gap_walls_window_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"PredictorConfig.{name} must be a finite value > 0, got {v!r}")
@@ -243,42 +245,54 @@ class StructurePredictor:
             self._walls = (img.astype(bool) & (tri == 1)).astype(np.int8)
         return self._walls
 
-    def barrier(self, tri, max_gap_m: float | None = None) -> np.ndarray:
-        """Bool raster: the unobserved gaps of up to ``max_gap_m`` (default: the larger of
-        ``outline_gap_m`` and ``gap_walls_m``) between collinear wall pieces of ``tri`` (the building
-        outline, :mod:`pslam.agent.prediction.outline`), once per call and length."""
-        c = self.config
-        gap = max(c.outline_gap_m, c.gap_walls_m) if max_gap_m is None else float(max_gap_m)
+    def barrier(self, tri) -> np.ndarray:
+        """Bool raster: the unobserved gaps between collinear wall pieces of ``tri`` (the building
+        outline, :mod:`pslam.agent.prediction.outline`; with ``outline_gap_m`` > 0), once per call."""
         if self._barrier is None:
-            self._barrier = {}
-        if gap not in self._barrier:
+            c = self.config
             if self.features is None:
                 self.features = extract_features(tri == 1, self._feature_params)
             res = self.spec.resolution
-            self._barrier[gap] = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, gap / res)
-        return self._barrier[gap]
+            self._barrier = gap_barriers(tri, self.features.lines, c.outline_wall_m / res, c.outline_gap_m / res)
+        return self._barrier
 
     def barrier_window(self, tri, win) -> np.ndarray | None:
         """The :meth:`barrier` cells in window ``win`` (bool ``(h, w)``) for the confinement, or None
-        when neither the outline rule nor gap walls are on (nothing is computed)."""
-        if max(self.config.outline_gap_m, self.config.gap_walls_m) <= 0:
+        when the outline rule is off (``outline_gap_m`` 0: nothing is computed)."""
+        if self.config.outline_gap_m <= 0:
             return None
         return crop_window(self.barrier(tri), win, 0).astype(bool)
 
-    def _gap_walls(self, tri, obs, pred_unknown, step) -> list[Hypothesis]:
+    def _gap_walls(self, tri, obs, robot_rc, pred_unknown, step) -> list[Hypothesis]:
         """``gap_walls_m``: the unobserved gaps between collinear wall pieces of ``tri`` predicted
-        occupied where ``obs`` is unknown, one hypothesis per 8-connected gap (its window the gap's
-        bounding box, Ψ 1, the identity transform); the gaps' predictable cells count as attempted."""
+        occupied where ``obs`` is unknown and ``pred_unknown`` holds, one hypothesis per gap (its
+        window the gap's bounding box, Ψ 1, the identity transform); those cells count as attempted.
+        Lines are extracted in the ``gap_walls_window_m`` square around the robot's cell
+        ``robot_rc`` (row, col), so the cost does not grow with the map (a gap is found when its
+        second piece is seen, near the robot); on the whole map when ``robot_rc`` is None."""
         t0 = time.perf_counter()
-        cells = self.barrier(tri, self.config.gap_walls_m) & pred_unknown
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(cells.astype(np.uint8), connectivity=8)
-        self.attempted |= cells
+        c, res = self.config, self.spec.resolution
+        H, W = tri.shape
+        if robot_rc is None:
+            r0 = c0 = 0
+            crop = tri
+        else:
+            side = int(round(c.gap_walls_window_m / res))
+            r0, c0 = int(robot_rc[0]) - side // 2, int(robot_rc[1]) - side // 2
+            crop = crop_window(tri, (r0, c0, side, side))
         new = []
-        for k in range(1, n):                  # gaps (a few), each read in its bounding box
-            x, y, w, h = (int(v) for v in stats[k, :4])
-            r, c = np.nonzero(labels[y:y + h, x:x + w] == k)
-            hyp = self.layer.add(obs, r + y, c + x, np.ones(len(r), np.int8), 1.0, RigidTransform(0.0, 0.0, 0.0),
-                                 (y, x, h, w), (x + w / 2.0, y + h / 2.0), step, min_cells=1)
+        lines = extract_lines(crop == 1, self._feature_params)
+        for r, cc in gap_cells(crop, lines, c.outline_wall_m / res, c.gap_walls_m / res):   # gaps, not cells
+            r, cc = r + r0, cc + c0
+            ok = (r >= 0) & (r < H) & (cc >= 0) & (cc < W)
+            ok[ok] = pred_unknown[r[ok], cc[ok]]
+            r, cc = r[ok], cc[ok]
+            if not len(r):
+                continue
+            self.attempted[r, cc] = True
+            win = (int(r.min()), int(cc.min()), int(np.ptp(r)) + 1, int(np.ptp(cc)) + 1)
+            hyp = self.layer.add(obs, r, cc, np.ones(len(r), np.int8), 1.0, RigidTransform(0.0, 0.0, 0.0), win,
+                                 (win[1] + win[3] / 2.0, win[0] + win[2] / 2.0), step, min_cells=1)
             if hyp is not None:
                 new.append(hyp)
         self.timing["gap_walls"] = self.timing.get("gap_walls", 0.0) + time.perf_counter() - t0
@@ -333,7 +347,7 @@ class StructurePredictor:
         self.timing["frontiers"] += tc - tb
         new: list[Hypothesis] = []
         if config.gap_walls_m > 0:
-            new += self._gap_walls(tri, obs, pred_unknown, step)
+            new += self._gap_walls(tri, obs, robot_rc, pred_unknown, step)
             pred_unknown &= self._open_cells(continuing)
         attempts: list[TargetAttempt] = []
         n_tried = 0

@@ -75,6 +75,16 @@ def test_a_partly_seen_office_is_completed_into_the_layer_mostly_right(method, o
     assert pred.attempted.any()
 
 
+def test_learned_walls_off_predicts_the_same_floor_and_no_wall(office_snapshot):
+    tri, spec, _ = office_snapshot
+    both = StructurePredictor(spec, PredictorConfig(method="learned"))
+    floor = StructurePredictor(spec, PredictorConfig(method="learned", learned_walls=False))
+    both.step(tri)
+    floor.step(tri)
+    assert (both.layer.state == 1).sum() > 20 and not (floor.layer.state == 1).any()
+    assert ((floor.layer.state == 0) == (both.layer.state == 0)).all()     # its walls still bound the floor
+
+
 def test_wrong_resolution_is_refused():
     tri, _ = _corridor()
     with pytest.raises(ValueError, match=r"0\.1 m prediction raster, got 0\.05 m"):

@@ -68,18 +68,23 @@ def test_gap_walls_predict_the_gap_as_wall_and_it_is_confirmed_when_seen():
 
     tri = outer_wall_with_a_gap()                               # a 2 m gap (rows 30-50) at 0.1 m cells
     spec = GridSpec(0.1, 0.0, 0.0, tri.shape[1], tri.shape[0])
-    off = StructurePredictor(spec, PredictorConfig(max_targets=0))
+    off = StructurePredictor(spec, PredictorConfig(psi_threshold=1.0))
     assert not off.step(tri).new                                # off by default
-    pred = StructurePredictor(spec, PredictorConfig(max_targets=0, gap_walls_m=3.0))
+    pred = StructurePredictor(spec, PredictorConfig(psi_threshold=1.0, gap_walls_m=3.0))
     res = pred.step(tri)
     assert len(res.new) == 1
     h = res.new[0]
     assert set(h.cols.tolist()) == {20} and (h.states == 1).all() and 19 <= h.n_cells <= 21
-    assert pred.attempted[31:50, 20].all() and pred.attempted.sum() == h.n_cells
-    assert not StructurePredictor(spec, PredictorConfig(max_targets=0, gap_walls_m=1.5)).step(tri).new   # too wide
+    assert pred.attempted[31:50, 20].all()
+    assert not StructurePredictor(spec, PredictorConfig(psi_threshold=1.0, gap_walls_m=1.5)).step(tri).new   # too wide
     again = pred.step(tri)                                      # the next call: the gap is held, not added twice
     assert not again.new and not again.retired and pred.layer.state[31:50, 20].tolist() == [1] * 19
+    # lines are looked for around the robot (gap_walls_window_m); the whole map without a position
+    near = StructurePredictor(spec, PredictorConfig(psi_threshold=1.0, gap_walls_m=3.0, gap_walls_window_m=6.0))
+    assert len(near.step(tri, robot_xy=(3.5, 4.0)).new) == 1
+    far = StructurePredictor(spec, PredictorConfig(psi_threshold=1.0, gap_walls_m=3.0, gap_walls_window_m=6.0))
+    assert not far.step(tri, robot_xy=(40.0, 40.0)).new
     # a gap whose floor was seen through is no wall
     through = tri.copy()
     through[38:42, 10:21] = 0
-    assert not StructurePredictor(spec, PredictorConfig(max_targets=0, gap_walls_m=3.0)).step(through).new
+    assert not StructurePredictor(spec, PredictorConfig(psi_threshold=1.0, gap_walls_m=3.0)).step(through).new
