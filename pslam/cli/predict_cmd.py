@@ -3,6 +3,7 @@
     pslam predict WORLD_OR_LOG --out DIR     map a route (or a log) with known poses, predict,
                                              write predict.png, hitrate.md, metrics.json
     pslam eval hitrate   [--worlds ...]      one hit-rate table over several worlds / seeds / logs
+                         [--compare SPEC ...] with several predictors side by side
     pslam eval threshold [--worlds ...]      the same, pooled, for several Ψ thresholds
     pslam eval exactness [--worlds ...]      registration vs brute-force search on sampled targets
 
@@ -72,6 +73,10 @@ def register(sub) -> None:
     h.add_argument("--out", default=None, help="also write table.md and metrics.json here")
     add_overwrite_option(h)
     _common(h)
+    h.add_argument("--compare", nargs="+", default=None, metavar="SPEC",
+                   help="predictors side by side on the same runs: each SPEC a comma list of KEY=VALUE "
+                        "applied on top of --predictor ('default' for none), e.g. method=registration "
+                        "method=learned method=learned,learned_walls=false,gap_walls_m=2")
     add_executor_options(h)
     h.set_defaults(handler=run_eval_hitrate)
     t = esub.add_parser("threshold", help="pooled hit rates for several Ψ thresholds")
@@ -130,29 +135,60 @@ def run_predict(args, run) -> int:
     return 0
 
 
+def _compare_specs(args) -> list[tuple[str, list[str]]]:
+    """``(label, KEY=VALUE items)`` per ``--compare`` SPEC (one unlabelled entry without it), each
+    checked on its own (a CommandError naming it) and with ``--predictor``."""
+    from pslam.agent.prediction.predictor import PredictorConfig
+    from pslam.cli.common import CommandError, config_overrides, predictor_overrides
+
+    if args.compare is None:
+        return [("", [])]
+    specs = []
+    for spec in args.compare:
+        items = [] if spec.strip() == "default" else [t.strip() for t in spec.split(",") if t.strip()]
+        if spec.strip() != "default" and not items:
+            raise CommandError(f"--compare {spec!r}: expected a comma list of KEY=VALUE or 'default'")
+        config_overrides(PredictorConfig, items, "--compare", "predictor")
+        predictor_overrides(args.predictor + items)
+        specs.append((spec.strip(), items))
+    if len({label for label, _ in specs}) < len(specs):
+        raise CommandError("--compare: each SPEC once")
+    return specs
+
+
 @writes_out("eval hitrate")
 def run_eval_hitrate(args, run) -> int:
+    """The hit-rate table of every source; with ``--compare`` one row per source and predictor
+    (grouped by source) and ``metrics.json`` keyed by SPEC, then run name."""
+    import argparse
+
     from pslam.cli.common import predictor_overrides
     from pslam.eval.tables import pooled, table_header, table_row
     from pslam.experiments.commands import hitrate_runs
     from pslam.experiments.engine import make_executor
 
-    rows, allm = [], {}
     sources = expand_sources(args.worlds)
-    gen = []
     _eval_config(args, False)                     # bad options fail before any run
+    specs = _compare_specs(args)
     options = {k: getattr(args, k) for k in ("every", "psi", "window", "include_walls", "phase", "route", "max_steps",
                                              "max_scans", "stride")}
+    rows: dict[str, list[str]] = {}               # run name -> its rows, one per SPEC
+    allm: dict = {}
+    pooled_rows = []
     with make_executor(args.workers, args.ray) as executor:
-        for src, name, metrics in hitrate_runs(sources, {**options, "predictor": predictor_overrides(args.predictor)},
-                                               executor, lambda s: _evaluate(s, args)):
-            allm[name] = metrics
-            rows.append(table_row(name, metrics))
-            if src.startswith("gen:"):
-                gen.append(metrics)
-    if len(gen) > 1:
-        rows.append(table_row(f"generated offices pooled ({len(gen)})", pooled(gen)))
-    table = table_header() + "\n" + "\n".join(rows) + "\n"
+        for label, items in specs:
+            a = argparse.Namespace(**{**vars(args), "predictor": args.predictor + items})
+            gen = []
+            for src, name, metrics in hitrate_runs(sources, {**options, "predictor": predictor_overrides(a.predictor)},
+                                                   executor, lambda s, a=a: _evaluate(s, a)):
+                (allm.setdefault(label, {}) if label else allm)[name] = metrics
+                rows.setdefault(name, []).append(table_row(f"{name} [{label}]" if label else name, metrics))
+                if src.startswith("gen:"):
+                    gen.append(metrics)
+            if len(gen) > 1:
+                what = f"generated offices pooled ({len(gen)})"
+                pooled_rows.append(table_row(f"{what} [{label}]" if label else what, pooled(gen)))
+    table = table_header() + "\n" + "\n".join([r for rs in rows.values() for r in rs] + pooled_rows) + "\n"
     print(table, end="")
     if run:
         write_outputs(run.staging, "table", table, "metrics", json_safe(allm, digits=6))

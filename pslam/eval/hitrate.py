@@ -45,7 +45,7 @@ registration vs brute force: :mod:`pslam.eval.exactness`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
@@ -268,7 +268,8 @@ def evaluate_run(run: RunData, config: EvalConfig | None = None, progress=None, 
                          "offset": list(config.offset), "predict_every": config.predict_every,
                          "window_m": config.predictor.window_m, "psi_threshold": config.predictor.psi_threshold,
                          "method": config.predictor.method,
-                         "ground_truth": "world occupancy raster" if gt_occ is not None else "final map"}
+                         "ground_truth": "world occupancy raster" if gt_occ is not None else "final map",
+                         "predictor": asdict(config.predictor)}
     metrics["run"] = {"name": run.name, "scans": len(run), **run.meta}
     return EvalResult(run.name, metrics, spec, tri, rec.first_pred, pred.layer.state.copy(), gt_occ, pred, run,
                       timing, snapshots)

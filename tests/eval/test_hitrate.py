@@ -108,3 +108,27 @@ def test_cli_bad_input(capsys):
     assert "error" in capsys.readouterr().err
     assert main(["eval", "hitrate", "--worlds", "gen:3-1"]) == 2
     assert main(["predict", "office", "--every", "0", "--max-steps", "5"]) == 2
+
+
+def test_cli_compare_puts_predictors_side_by_side(tmp_path, capsys):
+    from pslam.cli.main import main
+
+    out = tmp_path / "cmp"
+    argv = ["eval", "hitrate", "--worlds", "office", "--max-steps", "400", "--out", str(out),
+            "--compare", "default", "psi_threshold=0.6,gap_walls_m=2"]
+    assert main(argv) == 0
+    table = (out / "table.md").read_text()
+    rows = [r for r in table.splitlines() if r.startswith("| office")]
+    assert [r.split("|")[1].strip() for r in rows] == ["office [default]", "office [psi_threshold=0.6,gap_walls_m=2]"]
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m) == {"default", "psi_threshold=0.6,gap_walls_m=2"} and set(m["default"]) == {"office"}
+    assert m["default"]["office"]["config"]["predictor"]["psi_threshold"] == pytest.approx(0.8)
+    assert m["psi_threshold=0.6,gap_walls_m=2"]["office"]["config"]["predictor"]["gap_walls_m"] == 2
+    # one run alone gives the same numbers as its row
+    assert main(["eval", "hitrate", "--worlds", "office", "--max-steps", "400", "--out", str(tmp_path / "one")]) == 0
+    one = json.loads((tmp_path / "one" / "metrics.json").read_text())["office"]
+    assert one["hit"] == m["default"]["office"]["hit"]
+    capsys.readouterr()
+    for bad in (["method=nope"], ["gap_walls_m"], ["default", "default"], [","]):
+        assert main(["eval", "hitrate", "--worlds", "office", "--compare", *bad]) == 2
+        assert "--compare" in capsys.readouterr().err
