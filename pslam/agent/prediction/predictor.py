@@ -112,8 +112,8 @@ class PredictorConfig:
     ``outline_wall_m``), one hypothesis per gap, before any target is tried; found within the
     ``gap_walls_window_m`` square around the robot (where a gap appears: when its second piece is
     seen). 0 = off, the default. ``learned_walls``: the network predicts walls too (True, the
-    default) or floor only (its walls still bound the confinement) — on real maps its walls are
-    13-45 % right at strict cells, a rule's gap walls 40-81 % (docs/learned_predictor.md).
+    default) or floor only (its walls still bound the confinement) — on the five real logs its walls
+    are 13-45 % right at strict cells, gap walls of up to 2 m 86-96 % (docs/learned_predictor.md).
     """
 
     window_m: float = 6.0
