@@ -132,6 +132,11 @@ def run_predict(args, run) -> int:
     t = res.metrics["timing"]
     print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "
           f"1 call per {args.every} scans)")
+    share = res.metrics["area"].get("share_first_known_by_prediction")
+    if res.run.world is None and res.metrics["config"]["method"] == "registration" and not (share or 0) >= 0.01:
+        print("note: registration predicted under 1 % of this log's map (clutter and rough walls keep Ψ low); on "
+              "real buildings the network's floor with gap walls does more: --predictor method=learned "
+              "learned_walls=false gap_walls_m=2 (docs/learned_predictor.md)")
     return 0
 
 

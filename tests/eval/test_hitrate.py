@@ -132,3 +132,14 @@ def test_cli_compare_puts_predictors_side_by_side(tmp_path, capsys):
     for bad in (["method=nope"], ["gap_walls_m"], ["default", "default"], [","]):
         assert main(["eval", "hitrate", "--worlds", "office", "--compare", *bad]) == 2
         assert "--compare" in capsys.readouterr().err
+
+
+def test_predict_on_a_log_where_registration_finds_nothing_names_the_real_building_recipe(carmen_dir, tmp_path,
+                                                                                         capsys):
+    from pslam.cli.main import main
+
+    assert main(["predict", "edmonton", "--max-scans", "60", "--out", str(tmp_path / "p"), "--scale", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "note: registration predicted under 1 %" in out and "gap_walls_m=2" in out
+    assert main(["predict", "office", "--max-steps", "300", "--out", str(tmp_path / "o"), "--scale", "1"]) == 0
+    assert "note:" not in capsys.readouterr().out                 # a simulated world: no note
