@@ -18,7 +18,7 @@ import platform
 from dataclasses import replace
 
 from pslam.agent.prediction.predictor import PredictorConfig
-from pslam.cli.common import CommandError, predictor_overrides
+from pslam.cli.common import script_overrides
 from pslam.eval.hitrate import EvalConfig, evaluate_run
 from pslam.eval.sources import expand_sources, load_source
 from pslam.sim.options import dataclass_from
@@ -32,10 +32,8 @@ def main(argv=None) -> int:
     ap.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
                     help="further PredictorConfig overrides, e.g. gap_walls_m=1 learned_walls=false")
     args = ap.parse_args(argv)
-    try:
-        base = dataclass_from(PredictorConfig, predictor_overrides(args.predictor), "predictor")
-    except (CommandError, ValueError) as e:
-        raise SystemExit(f"bench_learned_predictor: {e}") from None
+    sets = script_overrides(PredictorConfig, args.predictor, "--predictor", "predictor")
+    base = dataclass_from(PredictorConfig, sets, "predictor")
     import torch
 
     torch.set_num_threads(args.threads)

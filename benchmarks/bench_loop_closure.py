@@ -49,13 +49,10 @@ def _cpu_s() -> float:
 def backend_config(items: list[str]):
     """:class:`BackendConfig` with the ``--set`` overrides (its defaults where none)."""
     from pslam.agent.slam.graph_backend import BackendConfig
-    from pslam.cli.common import CommandError, config_overrides
+    from pslam.cli.common import script_overrides
     from pslam.sim.options import dataclass_from
 
-    try:
-        return dataclass_from(BackendConfig, config_overrides(BackendConfig, items, "--set", "backend"), "backend")
-    except CommandError as e:
-        raise SystemExit(str(e)) from None
+    return dataclass_from(BackendConfig, script_overrides(BackendConfig, items, "--set", "backend"), "backend")
 
 
 def run_case(log, ref, revisits, backend: str, seed: int, particles: int, config=None) -> tuple[dict, object]:

@@ -51,12 +51,9 @@ def parse_sets(items: list[str]) -> dict:
     2.0}}``, checked against :class:`BackendConfig` (``SECTION.KEY``: a scalar of one of its
     sub-configs: closure, graph, refinement)."""
     from pslam.agent.slam.graph_backend import BackendConfig
-    from pslam.cli.common import CommandError, config_overrides
+    from pslam.cli.common import script_overrides
 
-    try:
-        return config_overrides(BackendConfig, items, "--set", "backend")
-    except CommandError as e:
-        raise SystemExit(str(e)) from None
+    return script_overrides(BackendConfig, items, "--set", "backend")
 
 
 def backend_config(sets: dict):

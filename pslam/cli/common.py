@@ -102,6 +102,15 @@ def predictor_overrides(items: list[str]) -> dict:
     return config_overrides(PredictorConfig, items, "--predictor", "predictor")
 
 
+def script_overrides(cls, items: list[str], flag: str, where: str) -> dict:
+    """:func:`config_overrides` for a benchmark script: the overrides, or ``SystemExit`` with the
+    one-line error."""
+    try:
+        return config_overrides(cls, items, flag, where)
+    except CommandError as e:
+        raise SystemExit(str(e)) from None
+
+
 def config_overrides(cls, items: list[str], flag: str, where: str) -> dict:
     """``KEY=VALUE`` / ``SECTION.KEY=VALUE`` items → overrides of dataclass ``cls`` (scalar fields
     of bool, int, float or str; ``SECTION`` a dataclass-valued field), typed by the fields'
