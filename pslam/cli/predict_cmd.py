@@ -140,23 +140,23 @@ def run_predict(args, run) -> int:
     return 0
 
 
-def _compare_specs(args) -> list[tuple[str, list[str]]]:
-    """``(label, KEY=VALUE items)`` per ``--compare`` SPEC (one unlabelled entry without it), each
-    checked on its own (a CommandError naming it) and with ``--predictor``."""
+def _compare_specs(args) -> list[tuple[str, list[str], dict]]:
+    """``(label, --predictor and the SPEC's KEY=VALUE items, their overrides)`` per ``--compare``
+    SPEC (one unlabelled entry, ``--predictor`` alone, without it); each SPEC checked on its own (a
+    CommandError naming it) and with ``--predictor``."""
     from pslam.agent.prediction.predictor import PredictorConfig
     from pslam.cli.common import CommandError, config_overrides, predictor_overrides
 
     if args.compare is None:
-        return [("", [])]
+        return [("", args.predictor, predictor_overrides(args.predictor))]
     specs = []
     for spec in args.compare:
         items = [] if spec.strip() == "default" else [t.strip() for t in spec.split(",") if t.strip()]
         if spec.strip() != "default" and not items:
             raise CommandError(f"--compare {spec!r}: expected a comma list of KEY=VALUE or 'default'")
         config_overrides(PredictorConfig, items, "--compare", "predictor")
-        predictor_overrides(args.predictor + items)
-        specs.append((spec.strip(), items))
-    if len({label for label, _ in specs}) < len(specs):
+        specs.append((spec.strip(), args.predictor + items, predictor_overrides(args.predictor + items)))
+    if len({label for label, _, _ in specs}) < len(specs):
         raise CommandError("--compare: each SPEC once")
     return specs
 
@@ -167,7 +167,6 @@ def run_eval_hitrate(args, run) -> int:
     (grouped by source) and ``metrics.json`` keyed by SPEC, then run name."""
     import argparse
 
-    from pslam.cli.common import predictor_overrides
     from pslam.eval.tables import pooled, table_header, table_row
     from pslam.experiments.commands import hitrate_runs
     from pslam.experiments.engine import make_executor
@@ -181,11 +180,11 @@ def run_eval_hitrate(args, run) -> int:
     allm: dict = {}
     pooled_rows = []
     with make_executor(args.workers, args.ray) as executor:
-        for label, items in specs:
-            a = argparse.Namespace(**{**vars(args), "predictor": args.predictor + items})
+        for label, items, overrides in specs:
+            a = argparse.Namespace(**{**vars(args), "predictor": items})
             gen = []
-            for src, name, metrics in hitrate_runs(sources, {**options, "predictor": predictor_overrides(a.predictor)},
-                                                   executor, lambda s, a=a: _evaluate(s, a)):
+            for src, name, metrics in hitrate_runs(sources, {**options, "predictor": overrides}, executor,
+                                                   lambda s, a=a: _evaluate(s, a)):
                 (allm.setdefault(label, {}) if label else allm)[name] = metrics
                 rows.setdefault(name, []).append(table_row(f"{name} [{label}]" if label else name, metrics))
                 if src.startswith("gen:"):
