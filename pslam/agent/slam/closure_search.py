@@ -17,6 +17,8 @@ owns; frames and units as there (map frame, m / rad; a submap's poses in its fir
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from pslam.agent.slam.loop_closure import build_submap, gather_surfels, match, transform, voxel_filter
 from pslam.agent.slam.pose_graph import LOOP
@@ -28,18 +30,50 @@ class ClosureSearch:
     """The loop-closure search of :class:`~pslam.agent.slam.graph_backend.GraphBackend` (module
     docstring); not used on its own."""
 
-    def _window(self, k: int, sm) -> tuple[float, float]:
-        """Search half-widths (m, rad) from the travel along the graph between submap and node."""
+    def _windows(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Search half-widths (m, rad), one per submap, from the travel over which node ``k``'s pose
+        may have drifted from the submap's (:meth:`_drift_travel`)."""
         cc = self.config.closure
-        s_now, s_sm = self.travel[k], self.travel[sm.last]
-        d = s_now - s_sm
-        if self._last_closure is not None:
-            # after a closure the optimised graph is consistent to about the drift of
-            # ``settled_travel`` m; the pose's own drift grows from there
-            d = min(d, s_now - self._last_closure + self.config.settled_travel)
-        wxy = min(cc.window_xy_max, cc.window_xy_min + cc.drift_xy * d)
-        wth = min(cc.window_theta_max, cc.window_theta_min + cc.drift_theta * d)
+        d = self._drift_travel(k)
+        wxy = np.minimum(cc.window_xy_max, cc.window_xy_min + cc.drift_xy * d)
+        wth = np.minimum(cc.window_theta_max, cc.window_theta_min + cc.drift_theta * d)
         return wxy, wth
+
+    def _drift_travel(self, k: int) -> np.ndarray:
+        """Per submap, the travel (m) along the graph between it and node ``k``: along the path, or
+        through loop edges, each of which counts ``settled_travel`` (an optimised closure holds its
+        two ends together to about the drift of that much travel), plus the travel from the
+        edge's ends on. A closure therefore narrows the window of the submaps near the place it
+        closed, and not of every submap: a short loop closed on the way back along a corridor
+        says nothing about the drift against the corridor's first pass, hundreds of metres back
+        (the infinite corridor with the noise tool's seed 2: the window fell from 12 to 1.6 m
+        after a closure to a submap 25 m back, and the return pass, 10-18 m off, was never
+        closed). Shortest paths by Dijkstra over the loop edges' end points, in travel."""
+        t = np.asarray(self.travel)
+        firsts = t[[sm.first for sm in self.submaps]]
+        lasts = t[[sm.last for sm in self.submaps]]
+        direct = t[k] - lasts
+        g = self.graph
+        ids = g.loop_edges()
+        if not len(ids):
+            return direct
+        a, b = t[np.asarray(g._i)[ids]], t[np.asarray(g._j)[ids]]
+        pts = np.unique(np.concatenate([a, b, t[k:k + 1]]))
+        n = len(pts)
+        ia, ib = np.searchsorted(pts, a), np.searchsorted(pts, b)
+        lo, hi = np.minimum(ia, ib), np.maximum(ia, ib)
+        loop = lo != hi
+        rows = np.concatenate([np.arange(n - 1), lo[loop]])
+        cols = np.concatenate([np.arange(1, n), hi[loop]])
+        w = np.concatenate([np.diff(pts), np.full(int(loop.sum()), max(self.config.settled_travel, 1e-6))])
+        order = np.lexsort((w, cols, rows))                 # one edge per pair: the shortest
+        rows, cols, w = rows[order], cols[order], w[order]
+        first = np.ones(len(rows), bool)
+        first[1:] = (rows[1:] != rows[:-1]) | (cols[1:] != cols[:-1])
+        graph = csr_matrix((w[first], (rows[first], cols[first])), shape=(n, n))
+        dist = dijkstra(graph, directed=False, indices=int(np.searchsorted(pts, t[k])))
+        gap = np.maximum(0.0, np.maximum(firsts[:, None] - pts[None, :], pts[None, :] - lasts[:, None]))
+        return np.minimum(direct, (dist[None, :] + gap).min(1))
 
     def query_first(self, k: int) -> int:
         """The first node of node ``k``'s query: the last ``query_travel`` m, at most ``query_nodes``."""
@@ -66,13 +100,15 @@ class ClosureSearch:
         c, cc = self.config, self.config.closure
         P = self.graph.poses
         cands = []
-        for sm in self.submaps:
+        if not self.submaps:
+            return
+        windows = zip(*self._windows(k))
+        for sm, (wxy, wth) in zip(self.submaps, windows):
             if self.travel[k] - self.travel[sm.last] < c.min_loop_travel:
                 continue
-            wxy, wth = self._window(k, sm)
             dist = float(np.hypot(*(sm.centre - P[k, :2])))
             if dist < sm.radius + wxy:
-                cands.append((dist, sm, wxy, wth))
+                cands.append((dist, sm, float(wxy), float(wth)))
         if not cands:
             return
         cands.sort(key=lambda t: t[0])
@@ -84,6 +120,11 @@ class ClosureSearch:
             self.n_searches += 1
             guess = relative_pose(P[sm.first], P[k])
             r = match(sm, q, guess, wxy, wth, cc)
+            if r.edge:           # the best pose is on the window's edge: the peak may lie beyond
+                r = match(sm, q, guess, 2 * wxy, 2 * wth, cc)
+                if r.edge:
+                    self.n_rejected["edge"] += 1
+                    continue
             self._touch(sm)
             if not r.accepted and r.reason == "ambiguous" and c.corridor_closures:
                 pose, info = self._along_corridor(sm, surf, r, guess)
@@ -194,43 +235,44 @@ class ClosureSearch:
             self._corridor_loops.add((a, k))
         self.n_closures += 1
         self._pending += 1
-        self._last_closure = self.travel[k]
 
     def _verify(self, k: int, sm, pose_in_submap, info, corridor: bool = False, hold: bool = True) -> bool:
         """A closure that moves the estimate by more than ``verify_xy`` / ``verify_theta`` is held
         until a second one within ``verify_nodes`` nodes implies the same correction of the map
         frame (``agree_xy`` m / ``agree_theta`` rad at the current pose); then both enter the
-        graph. The second one is to another submap, or (``verify_same_submap``) to the same submap
-        from a query that shares no node with the first one's: on a long corridor the robot passes
-        one old submap at a time, and the previous rule held every closure to it (infinite
+        graph. The held closure's corrected pose is carried on to node ``k`` by the graph's
+        *current* relative pose: closures entered in between may have moved both nodes (a
+        correction stored when the closure was held made two right closures of the infinite
+        corridor's return pass disagree by 10 m after a local closure in between, noise tool
+        seed 2). The second one is to another submap, or (``verify_same_submap``) to the same
+        submap from a query that shares no node with the first one's: on a long corridor the robot
+        passes one old submap at a time, and the previous rule held every closure to it (infinite
         corridor, 30 particles, aligned ATE over seeds 0 / 1 / 2: 0.378 / 1.645 / 0.841 m under
-        that rule, 0.354 / 0.633 / 1.073 with this one; intel, edmonton and office seeds 0-2 unchanged, freiburg-079
-        seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110). The second one may come from
-        the same search, to a submap of another pass (``verify_candidates``, :meth:`_apart`); such
-        a closure only confirms (``hold=False``: it is not held itself). Returns whether the
-        closure entered the graph."""
+        that rule, 0.354 / 0.633 / 1.073 with this one; intel, edmonton and office seeds 0-2
+        unchanged, freiburg-079 seed 0 0.076 -> 0.077, belgioioso seed 1 0.099 -> 0.110). The
+        second one may come from the same search, to a submap of another pass
+        (``verify_candidates``, :meth:`_apart`); such a closure only confirms (``hold=False``: it
+        is not held itself). Returns whether the closure entered the graph."""
         c = self.config
         P = self.graph.poses
         corrected = compose(P[sm.first], pose_in_submap)
-        # rigid map-frame correction C with C ⊕ P[k] = corrected, applied to the current pose
-        corr = compose(corrected, relative_pose(P[k], np.zeros(3)))
         self._tentative = [t for t in self._tentative if k - t[0] <= c.verify_nodes]
         first = self.query_first(k)
         for t in self._tentative:
             if t[1] is sm and (not c.verify_same_submap or t[0] >= first):
                 continue
-            if corridor and t[5]:                  # two corridor closures do not confirm each other
+            if corridor and t[4]:                  # two corridor closures do not confirm each other
                 continue
-            a = compose(t[3], P[k])
-            b = compose(corr, P[k])
-            d = relative_pose(a, b)
+            # the held closure's corrected pose carried on to node k along the graph as it is now
+            a = compose(compose(P[t[1].first], t[2]), relative_pose(P[t[0]], P[k]))
+            d = relative_pose(a, corrected)
             if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
-                self._add_loop(t[0], t[1], t[2], t[4], corridor=t[5])
+                self._add_loop(t[0], t[1], t[2], t[3], corridor=t[4])
                 self._add_loop(k, sm, pose_in_submap, info, corridor=corridor)
                 self._tentative = []
                 return True
         if hold:
-            self._tentative.append((k, sm, pose_in_submap, corr, info, corridor))
+            self._tentative.append((k, sm, pose_in_submap, info, corridor))
         self.n_rejected["unverified"] += 1
         return False
 

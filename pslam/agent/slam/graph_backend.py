@@ -154,11 +154,10 @@ class GraphBackend(ClosureSearch):
         self._open = 0                       # first node of the submap being filled
         self._since_opt = 0
         self._pending = 0
-        self._last_closure = None            # travel at the node of the last accepted closure
-        self._tentative: list = []           # (node, submap, pose, correction, information, corridor?) held
+        self._tentative: list = []           # (node, submap, pose, information, corridor?) held
         self._corridor_loops: set = set()    # (anchor, node) of the loop edges from corridor closures
         self.n_closures = 0
-        self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0,
+        self.n_rejected = {"score": 0, "ambiguous": 0, "few points": 0, "outlier": 0, "edge": 0,
                            "unverified": 0, "refinement": 0}
         self.n_searches = 0
         self.n_refined = 0

@@ -42,9 +42,12 @@ from pslam.core.geometry import Pose2D, compose, relative_pose
 class LoopClosureConfig:
     """Submap and search parameters (metres, radians). Defaults follow from the sensor and grid:
     ``resolution`` = the SLAM grid's 0.05 m, ``field_sigma`` two cells, the window grows with the
-    travel since the last constraint as ``window_xy = window_xy_min + drift_xy * travel`` (capped
-    at ``window_xy_max``) and likewise for the heading; the drift rates are upper bounds of the
-    RBPF's drift measured on the CARMEN logs (about 2 % of distance and 0.012 deg/m)."""
+    travel between submap and query along the graph as ``window_xy = window_xy_min + drift_xy *
+    travel`` (capped at ``window_xy_max``) and likewise for the heading
+    (:meth:`~pslam.agent.slam.closure_search.ClosureSearch._drift_travel`); the drift rates are
+    upper bounds of the RBPF's drift measured on the CARMEN logs (about 2 % of distance and
+    0.012 deg/m). A best pose on the window's edge (``MatchResult.edge``) is matched again in a
+    window twice as wide, and rejected if it is on that one's edge too."""
 
     resolution: float = 0.05
     field_sigma: float = 0.10
@@ -204,7 +207,8 @@ def voxel_first(points: np.ndarray, size: float, sub=None) -> np.ndarray:
 @dataclass
 class MatchResult:
     """Best pose of the query in the submap (anchor) frame, its score, the second peak's score
-    (``nan`` when none reached ``max_ambiguity * score``) and pose, and whether it passed the tests."""
+    (``nan`` when none reached ``max_ambiguity * score``) and pose, whether it passed the tests,
+    and whether the best pose lies on the search window's edge (the peak may lie beyond it)."""
 
     pose: np.ndarray
     score: float
@@ -212,6 +216,7 @@ class MatchResult:
     accepted: bool
     reason: str
     second_pose: np.ndarray | None = None
+    edge: bool = False
 
 
 def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, window_theta: float,
@@ -243,6 +248,7 @@ def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, win
         return MatchResult(np.asarray(guess, float), 0.0, nan, False, "score")
     score, a, dr, dc = best
     pose = np.array([guess[0] + (dc - wc) * res, guess[1] + (dr - wc) * res, angles[int(a)]])
+    edge = a in (0, 2 * na) or dr in (0, 2 * wc) or dc in (0, 2 * wc)
     ex_c = int(round(config.exclusion_xy / res))
     ex_a = int(round(config.exclusion_theta / step))
     second = _bnb(pyr, rows, cols, 2 * wc + 1, config.max_ambiguity * score, int(a), int(dr), int(dc),
@@ -250,8 +256,8 @@ def match(submap: Submap, query_points: np.ndarray, guess, window_xy: float, win
     if second[0] >= 0:
         _, a2, dr2, dc2 = second
         pose2 = np.array([guess[0] + (dc2 - wc) * res, guess[1] + (dr2 - wc) * res, angles[int(a2)]])
-        return MatchResult(pose, float(score), float(second[0]), False, "ambiguous", pose2)
-    return MatchResult(pose, float(score), nan, True, "ok")
+        return MatchResult(pose, float(score), float(second[0]), False, "ambiguous", pose2, edge)
+    return MatchResult(pose, float(score), nan, True, "ok", edge=edge)
 
 
 @njit(cache=True, nogil=True)

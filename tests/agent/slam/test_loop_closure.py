@@ -285,3 +285,88 @@ def test_refitting_a_loop_edge_against_the_optimised_map_removes_its_error():
     assert np.hypot(*(z[:2] - truth[:2])) < 0.01 and abs(wrap_angle(z[2] - truth[2])) < np.radians(0.1)
     assert gb.graph._info[e][2, 2] > 1.0                                 # the new fit's information
     assert np.array_equal(gb.graph._z[e + 1], off)                      # the corridor edge: untouched
+
+
+def test_a_best_pose_on_the_window_edge_is_flagged_and_found_in_a_wider_window():
+    """A peak just beyond the angular window shows as a best pose on its edge (``MatchResult.edge``);
+    the search then matches once more in a window twice as wide (``ClosureSearch._search``)."""
+    world = SegmentWorld.box_rooms()
+    config = LoopClosureConfig()
+    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
+    sm = _submap(world, poses, config)
+    query = np.array([3.5, 3.0, 0.4])
+    truth = relative_pose(poses[0], query)
+    guess = truth + np.array([0.0, 0.0, 0.13])
+    r = match(sm, _points(world, query), guess, 1.0, 0.12, config)
+    assert r.edge and abs(r.pose[2] - truth[2]) > 0.005
+    r = match(sm, _points(world, query), guess, 2.0, 0.24, config)
+    assert not r.edge and r.accepted and abs(r.pose[2] - truth[2]) < 0.01
+
+
+def test_search_widens_the_window_once_when_the_best_pose_is_on_its_edge(monkeypatch):
+    from types import SimpleNamespace
+
+    import pslam.agent.slam.closure_search as search
+    import pslam.agent.slam.graph_backend as gbm
+    from pslam.agent.slam.loop_closure import MatchResult
+    gb = gbm.GraphBackend(gbm.BackendConfig(background=False))
+    for i in range(40):
+        gb.graph.add_node(np.array([float(i), 0.0, 0.0]))
+        gb.travel.append(float(i))
+    gb.submaps = [SimpleNamespace(first=0, last=5, centre=np.array([39.0, 0.0]), radius=5.0,
+                                  rel=np.zeros((1, 3)), drop_tables=lambda: None)]
+    windows = []
+
+    def fake_match(sm, q, guess, wxy, wth, cc):
+        windows.append((wxy, wth))
+        return MatchResult(np.asarray(guess, float), 0.9, float("nan"), True, "ok", edge=True)
+
+    monkeypatch.setattr(search, "match", fake_match)
+    monkeypatch.setattr(gb, "_query", lambda k: (np.zeros((1, 2)), None))
+    gb._search(39)
+    assert len(windows) == 2 and np.allclose(windows[1], 2 * np.array(windows[0]))
+    assert gb.n_rejected["edge"] == 1 and gb.n_closures == 0      # still on the edge: rejected
+
+
+def test_a_closure_narrows_the_search_window_only_near_where_it_closed():
+    """The drift travel between node k and a submap runs along the path or through loop edges (each
+    counting ``settled_travel``): a short loop closed on the way back leaves the window of a
+    submap hundreds of metres back as wide as before."""
+    from types import SimpleNamespace
+
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+    from pslam.agent.slam.pose_graph import LOOP
+    gb = GraphBackend(BackendConfig(background=False, settled_travel=20.0))
+    for i in range(101):
+        gb.graph.add_node(np.array([float(i), 0.0, 0.0]))
+        gb.travel.append(float(i))
+    gb.submaps = [SimpleNamespace(first=a, last=a + 5) for a in (0, 40, 80)]
+    assert np.allclose(gb._drift_travel(100), [95, 55, 15])
+    gb.graph.add_edge(80, 95, np.zeros(3), np.eye(3), LOOP)           # a short loop, late on
+    assert np.allclose(gb._drift_travel(100), [95, 55, 15])           # (5 + 20 + 0 > 15 for submap 80)
+    gb.graph.add_edge(2, 90, np.zeros(3), np.eye(3), LOOP)            # back at the start
+    assert np.allclose(gb._drift_travel(100), [30, 55, 15])           # 10 + 20 + 0; submap 40: 68 > 55
+    w_xy, w_th = gb._windows(100)
+    cc = gb.config.closure
+    assert np.isclose(w_xy[0], cc.window_xy_min + cc.drift_xy * 30)
+
+
+def test_a_held_closure_is_confirmed_after_the_graph_moved_both_nodes():
+    """Closures entered between a held closure and its confirmation move the recent nodes; the
+    held one's corrected pose is carried on by the graph as it is now, so a right second closure
+    still agrees with it."""
+    from pslam.core.geometry import compose, relative_pose
+    gb, sm = _corridor_backend(True)
+    correction = np.array([2.0, 0.3, 0.02])
+    info = np.eye(3)
+
+    def closure(k):
+        return relative_pose(gb.graph.poses[sm.first], compose(correction, gb.graph.poses[k]))
+
+    z20, z30 = closure(20), closure(30)
+    gb._verify(20, sm, z20, info)
+    assert gb.n_closures == 0
+    moved = np.array([0.5, -0.4, 0.05])             # a re-optimisation moves nodes 15-39 together
+    gb.graph.poses[15:] = [compose(moved, p) for p in gb.graph.poses[15:]]
+    gb._verify(30, sm, z30, info)
+    assert gb.n_closures == 2
