@@ -3,9 +3,12 @@
 
     python benchmarks/bench_loop_closure.py [--logs intel,infinite-corridor] [--seeds 0,1,2]
                                             [--backends rbpf,graph] [--particles 30]
-                                            [--set refit_rounds=1 ...] [--out out/bench_loop_closure]
+                                            [--set refit_rounds=1 ...] [--noise-seed 1]
+                                            [--out out/bench_loop_closure]
 
-For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.datasets_dir`), each
+For each ``*-noisy.log.gz`` in the data-set folder (or, with ``--noise-seed S``, its corrected log
+drifted anew by ``odometry_noise.py`` with seed S: the same drift model, a realisation the back end
+was not tuned on; seed 0 is the shipped noisy log) (:func:`pslam.io.datasets.datasets_dir`), each
 backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
 after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotation over 1 m pairs
 (:func:`pslam.eval.metrics.trajectory_scores`; the constant-timestamp logs are matched by order),
@@ -27,11 +30,16 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from odometry_noise import write_noisy  # noqa: E402
 
 
 def map_png(grid, path: Path) -> None:
@@ -90,6 +98,9 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default="rbpf,graph")
     ap.add_argument("--particles", type=int, default=30)
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="BackendConfig overrides")
+    ap.add_argument("--noise-seed", type=int, default=None,
+                    help="drift each corrected log's odometry anew with this seed (odometry_noise.py) "
+                         "instead of reading its *-noisy log")
     ap.add_argument("--out", default="out/bench_loop_closure")
     a = ap.parse_args(argv)
     config = backend_config(a.set)
@@ -107,8 +118,12 @@ def main(argv=None) -> int:
           "CPU ms/scan | wall s | closures | revisit mean / p90 mm (reference) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     warm = False
+    tmp = tempfile.TemporaryDirectory()
     for name in names:
-        log = read_carmen(carmen / f"{name}-noisy.log.gz")
+        path = carmen / f"{name}-noisy.log.gz"
+        if a.noise_seed is not None:
+            path = write_noisy(carmen / f"{name}-corrected.log.gz", Path(tmp.name) / path.name, a.noise_seed)
+        log = read_carmen(path)
         ref = read_tum(carmen / f"{name}-ref.tum")
         revisits = LogRevisits(log, ref)                # the reference is scored once per log
         if not warm:                                   # JIT warm-up of both back ends' kernels
@@ -118,7 +133,7 @@ def main(argv=None) -> int:
         for backend in a.backends.split(","):
             for seed in seeds:
                 row, grid = run_case(log, ref, revisits, backend, seed, a.particles, config)
-                row["log"] = name
+                row["log"], row["noise_seed"] = name, a.noise_seed
                 rows.append(row)
                 map_png(grid, out / f"{name}-{backend}-s{seed}.png")
                 st = row["backend_stats"]
@@ -128,6 +143,7 @@ def main(argv=None) -> int:
                       f"{st['loop_edges'] if st else '-'} | {row['revisit_mean_mm']:.1f} / "
                       f"{row['revisit_p90_mm']:.1f} ({row['reference_revisit_mean_mm']:.1f} / "
                       f"{row['reference_revisit_p90_mm']:.1f}) |", flush=True)
+    tmp.cleanup()
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     return 0
 
