@@ -266,7 +266,8 @@ class ClosureSearch:
             # the held closure's corrected pose carried on to node k along the graph as it is now
             a = compose(compose(P[t[1].first], t[2]), relative_pose(P[t[0]], P[k]))
             d = relative_pose(a, corrected)
-            if np.hypot(d[0], d[1]) <= c.agree_xy and abs(d[2]) <= c.agree_theta:
+            tol = c.agree_xy + c.agree_xy_per_m * abs(self.travel[k] - self.travel[t[0]])
+            if np.hypot(d[0], d[1]) <= tol and abs(d[2]) <= c.agree_theta:
                 self._add_loop(t[0], t[1], t[2], t[3], corridor=t[4])
                 self._add_loop(k, sm, pose_in_submap, info, corridor=corridor)
                 self._tentative = []

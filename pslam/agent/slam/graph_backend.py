@@ -74,7 +74,12 @@ class BackendConfig:
     ``verify_candidates``: a held closure does not end its search; the search's next candidates
     that map the place on another pass (at most ``max_candidates`` in all) are matched too, and
     one that implies the same correction confirms it at once (at the end of a log there may be no
-    later query); one that does not is dropped.
+    later query); one that does not is dropped. Two closures agree within ``agree_xy +
+    agree_xy_per_m * travel`` m between their nodes (the filter drifts between them: on the
+    infinite corridor, noise tool seed 3, two right closures 27 m apart implied corrections
+    0.31 m apart; with 0.01/m the return pass closes, revisit p90 62.7 -> 58.7 mm against the
+    reference's 56.0; every other log and noise seed 0-4 run, and office seeds 0-4, unchanged)
+    and ``agree_theta`` rad.
 
     ``lag_nodes``: make each node that many keyframes late, its increment read off the best
     particle's lineage then (fixed-lag smoothing of the filter's online increments, which jump
@@ -120,6 +125,7 @@ class BackendConfig:
     verify_theta: float = 0.05
     verify_nodes: int = 40
     agree_xy: float = 0.3
+    agree_xy_per_m: float = 0.01
     agree_theta: float = 0.03
     max_candidates: int = 3
     verify_same_submap: bool = True

@@ -370,3 +370,26 @@ def test_a_held_closure_is_confirmed_after_the_graph_moved_both_nodes():
     gb.graph.poses[15:] = [compose(moved, p) for p in gb.graph.poses[15:]]
     gb._verify(30, sm, z30, info)
     assert gb.n_closures == 2
+
+
+@pytest.mark.parametrize("per_m, confirmed", [(0.0, False), (0.01, True)])
+def test_closures_farther_apart_may_disagree_by_the_drift_between_them(per_m, confirmed):
+    """Two closures 30 m apart whose corrections differ by 0.45 m (the filter drifted in between)
+    confirm each other with ``agree_xy_per_m`` 0.01 (0.3 + 0.3 m), not with 0."""
+    from types import SimpleNamespace
+
+    from pslam.agent.slam.graph_backend import BackendConfig, GraphBackend
+    from pslam.core.geometry import compose, relative_pose
+    gb = GraphBackend(BackendConfig(agree_xy_per_m=per_m, background=False))
+    for i in range(60):
+        gb.graph.add_node(np.array([float(i), 0.0, 0.0]))
+        gb.travel.append(float(i))
+    a, b = (SimpleNamespace(first=f, rel=np.zeros((1, 3))) for f in (0, 5))
+    correction = np.array([2.0, 0.3, 0.02])
+
+    def closure(sm, k, c=correction):
+        return relative_pose(gb.graph.poses[sm.first], compose(c, gb.graph.poses[k]))
+
+    gb._verify(20, a, closure(a, 20), np.eye(3))
+    gb._verify(50, b, closure(b, 50, correction + [0.45, 0.0, 0.0]), np.eye(3))
+    assert gb.n_closures == (2 if confirmed else 0)
