@@ -207,7 +207,8 @@ def sim_backend_config():
       the 35 runs outside the tuning set (office seeds 3-14, gen:8-30 seed 0; ``python
       benchmarks/sim_backend.py``) the mean ATE falls from 0.0334 to 0.0255 m, gen:19 / gen:12
       from 0.116 / 0.100 to 0.082 / 0.016 m, at up to 0.002 deg more mean rotation RPE; office
-      seed 2 rises from 0.033 to 0.044 m. On gen:31-50, run after the choice: mean 0.0281 ->
+      seed 2 rises from 0.033 to 0.044 m (0.034 since a match on the search window's edge is searched
+      again in a wider window). On gen:31-50, run after the choice: mean 0.0281 ->
       0.0234 m, median 0.0253 -> 0.0157, but gen:50 0.054 -> 0.116 (docs/slam.md).
 
     Loop edges as on the logs: refined closures with the fit's information over the isotropic

@@ -20,15 +20,19 @@ def _submap(world, poses, config):
     return build_submap(0, len(poses) - 1, poses, [_points(world, p) for p in poses], config)
 
 
-def test_finds_known_relative_pose():
+def _box_rooms_case():
+    """A submap of the box rooms drawn from 11 poses, and a query's points with its true pose in it."""
     world = SegmentWorld.box_rooms()
     config = LoopClosureConfig()
     poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
-    sm = _submap(world, poses, config)
     query = np.array([3.5, 3.0, 0.4])
-    truth = relative_pose(poses[0], query)
+    return _submap(world, poses, config), _points(world, query), relative_pose(poses[0], query), config
+
+
+def test_finds_known_relative_pose():
+    sm, q, truth, config = _box_rooms_case()
     guess = truth + np.array([0.6, -0.4, 0.05])
-    r = match(sm, _points(world, query), guess, 1.5, 0.12, config)
+    r = match(sm, q, guess, 1.5, 0.12, config)
     assert r.accepted, r
     assert np.hypot(*(r.pose[:2] - truth[:2])) < 0.06
     assert abs(r.pose[2] - truth[2]) < 0.01
@@ -290,16 +294,11 @@ def test_refitting_a_loop_edge_against_the_optimised_map_removes_its_error():
 def test_a_best_pose_on_the_window_edge_is_flagged_and_found_in_a_wider_window():
     """A peak just beyond the angular window shows as a best pose on its edge (``MatchResult.edge``);
     the search then matches once more in a window twice as wide (``ClosureSearch._search``)."""
-    world = SegmentWorld.box_rooms()
-    config = LoopClosureConfig()
-    poses = np.array([[2.0 + 0.3 * k, 4.0, 0.6 * k] for k in range(11)])
-    sm = _submap(world, poses, config)
-    query = np.array([3.5, 3.0, 0.4])
-    truth = relative_pose(poses[0], query)
+    sm, q, truth, config = _box_rooms_case()
     guess = truth + np.array([0.0, 0.0, 0.13])
-    r = match(sm, _points(world, query), guess, 1.0, 0.12, config)
+    r = match(sm, q, guess, 1.0, 0.12, config)
     assert r.edge and abs(r.pose[2] - truth[2]) > 0.005
-    r = match(sm, _points(world, query), guess, 2.0, 0.24, config)
+    r = match(sm, q, guess, 2.0, 0.24, config)
     assert not r.edge and r.accepted and abs(r.pose[2] - truth[2]) < 0.01
 
 
