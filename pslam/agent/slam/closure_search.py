@@ -46,9 +46,10 @@ class ClosureSearch:
         edge's ends on. A closure therefore narrows the window of the submaps near the place it
         closed, and not of every submap: a short loop closed on the way back along a corridor
         says nothing about the drift against the corridor's first pass, hundreds of metres back
-        (the infinite corridor with the noise tool's seed 2: the window fell from 12 to 1.6 m
-        after a closure to a submap 25 m back, and the return pass, 10-18 m off, was never
-        closed). Shortest paths by Dijkstra over the loop edges' end points, in travel."""
+        (the infinite corridor with the noise tool's seed 2: counted from the last closure, the
+        window against the first pass fell from 8 to 1.6 m after a closure to a submap 25 m back,
+        where the travel along the path gives the 12 m cap, and the return pass, 10-18 m off, was
+        never closed). Shortest paths by Dijkstra over the loop edges' end points, in travel."""
         t = np.asarray(self.travel)
         firsts = t[[sm.first for sm in self.submaps]]
         lasts = t[[sm.last for sm in self.submaps]]
@@ -98,10 +99,10 @@ class ClosureSearch:
 
     def _search(self, k: int) -> None:
         c, cc = self.config, self.config.closure
-        P = self.graph.poses
-        cands = []
         if not self.submaps:
             return
+        P = self.graph.poses
+        cands = []
         windows = zip(*self._windows(k))
         for sm, (wxy, wth) in zip(self.submaps, windows):
             if self.travel[k] - self.travel[sm.last] < c.min_loop_travel:
@@ -120,12 +121,12 @@ class ClosureSearch:
             self.n_searches += 1
             guess = relative_pose(P[sm.first], P[k])
             r = match(sm, q, guess, wxy, wth, cc)
+            self._touch(sm)
             if r.edge:           # the best pose is on the window's edge: the peak may lie beyond
                 r = match(sm, q, guess, 2 * wxy, 2 * wth, cc)
                 if r.edge:
                     self.n_rejected["edge"] += 1
                     continue
-            self._touch(sm)
             if not r.accepted and r.reason == "ambiguous" and c.corridor_closures:
                 pose, info = self._along_corridor(sm, surf, r, guess)
                 if pose is None:
