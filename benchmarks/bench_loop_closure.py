@@ -103,6 +103,8 @@ def main(argv=None) -> int:
                          "instead of reading its *-noisy log")
     ap.add_argument("--out", default="out/bench_loop_closure")
     a = ap.parse_args(argv)
+    if a.noise_seed is not None and a.noise_seed < 0:
+        raise SystemExit(f"--noise-seed must be >= 0, got {a.noise_seed}")
     config = backend_config(a.set)
     base = datasets_dir()
     if base is None:
@@ -110,6 +112,9 @@ def main(argv=None) -> int:
     carmen = base / "carmen"
     names = a.logs.split(",") if a.logs else sorted(p.name[:-len("-noisy.log.gz")]
                                                      for p in carmen.glob("*-noisy.log.gz"))
+    missing = [n for n in names if not (carmen / f"{n}-noisy.log.gz").is_file()]
+    if missing:
+        raise SystemExit(f"--logs: no {', '.join(f'{n}-noisy.log.gz' for n in missing)} in {carmen}")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = [int(s) for s in a.seeds.split(",")]
@@ -122,7 +127,10 @@ def main(argv=None) -> int:
     for name in names:
         path = carmen / f"{name}-noisy.log.gz"
         if a.noise_seed is not None:
-            path = write_noisy(carmen / f"{name}-corrected.log.gz", Path(tmp.name) / path.name, a.noise_seed)
+            src = carmen / f"{name}-corrected.log.gz"
+            if not src.is_file():
+                raise SystemExit(f"--noise-seed: {src} not found (the corrected log is drifted anew)")
+            path = write_noisy(src, Path(tmp.name) / path.name, a.noise_seed)
         log = read_carmen(path)
         ref = read_tum(carmen / f"{name}-ref.tum")
         revisits = LogRevisits(log, ref)                # the reference is scored once per log

@@ -85,6 +85,10 @@ def main(argv=None) -> int:
     ap.add_argument("dst")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
+    if not Path(a.src).is_file():
+        raise SystemExit(f"{a.src}: no such file")
+    if a.seed < 0:
+        raise SystemExit(f"--seed must be >= 0, got {a.seed}")
     write_noisy(a.src, a.dst, a.seed)
     return 0
 
