@@ -6,10 +6,10 @@
                                             [--set refit_rounds=1 ...] [--noise-seed 1]
                                             [--out out/bench_loop_closure]
 
-For each ``*-noisy.log.gz`` in the data-set folder (or, with ``--noise-seed S``, its corrected log
-drifted anew by ``odometry_noise.py`` with seed S: the same drift model, a realisation the back end
-was not tuned on; seed 0 is the shipped noisy log) (:func:`pslam.io.datasets.datasets_dir`), each
-backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
+For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.datasets_dir`; with
+``--noise-seed S``, its corrected log drifted anew by ``odometry_noise.py`` with seed S instead:
+the same drift model, a realisation the back end was not tuned on; seed 0 is the shipped noisy
+log), each backend (:func:`pslam.eval.runs.run_log` ``backend=``) and each seed: ATE without alignment, ATE
 after the best rigid 2-D alignment (Umeyama, no scale), RPE translation / rotation over 1 m pairs
 (:func:`pslam.eval.metrics.trajectory_scores`; the constant-timestamp logs are matched by order),
 ms per scan (wall clock, and CPU time of this process and of the back end's worker process, which
