@@ -3,7 +3,8 @@
 
     python benchmarks/bench_loop_closure.py [--logs intel,infinite-corridor] [--seeds 0,1,2]
                                             [--backends rbpf,graph] [--particles 30]
-                                            [--set refit_rounds=1 ...] [--noise-seed 1]
+                                            [--set refit_rounds=1 ...] [--rbpf KEY=VALUE ...]
+                                            [--noise-seed 1]
                                             [--out out/bench_loop_closure]
 
 For each ``*-noisy.log.gz`` in the data-set folder (:func:`pslam.io.datasets.datasets_dir`; with
@@ -23,7 +24,8 @@ the table to ``OUT/results.json``. The numba kernels are compiled and loaded by 
 scans of the first log, both back ends' kernels, in this process so that the worker processes
 forked later have them too). ``--set KEY=VALUE`` (``SECTION.KEY=VALUE`` for its closure, graph
 and refinement sub-configs) overrides fields of the ``graph`` back end's
-:class:`~pslam.agent.slam.graph_backend.BackendConfig`.
+:class:`~pslam.agent.slam.graph_backend.BackendConfig`; ``--rbpf KEY=VALUE`` those of the filter's
+:class:`~pslam.agent.slam.rbpf.RBPFConfig` (both back ends).
 """
 from __future__ import annotations
 
@@ -63,13 +65,22 @@ def backend_config(items: list[str]):
     return dataclass_from(BackendConfig, script_overrides(BackendConfig, items, "--set", "backend"), "backend")
 
 
-def run_case(log, ref, revisits, backend: str, seed: int, particles: int, config=None) -> tuple[dict, object]:
+def filter_config(items: list[str], particles: int):
+    """:class:`~pslam.agent.slam.rbpf.RBPFConfig` with ``particles`` and the ``--rbpf`` overrides."""
     from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.cli.common import script_overrides
+    from pslam.sim.options import dataclass_from
+
+    sets = script_overrides(RBPFConfig, items, "--rbpf", "rbpf")
+    return dataclass_from(RBPFConfig, {"n_particles": particles, **sets}, "rbpf")
+
+
+def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=None) -> tuple[dict, object]:
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
     c0, t0 = _cpu_s(), time.perf_counter()
-    r = run_log(log, RBPFConfig(n_particles=particles), seed=seed, backend=backend,
+    r = run_log(log, filter_cfg, seed=seed, backend=backend,
                 backend_config=config if backend == "graph" else None)
     cpu, wall = _cpu_s() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
@@ -98,6 +109,7 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", default="rbpf,graph")
     ap.add_argument("--particles", type=int, default=30)
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="BackendConfig overrides")
+    ap.add_argument("--rbpf", nargs="*", default=[], metavar="KEY=VALUE", help="RBPFConfig overrides")
     ap.add_argument("--noise-seed", type=int, default=None,
                     help="drift each corrected log's odometry anew with this seed (odometry_noise.py) "
                          "instead of reading its *-noisy log")
@@ -106,6 +118,7 @@ def main(argv=None) -> int:
     if a.noise_seed is not None and a.noise_seed < 0:
         raise SystemExit(f"--noise-seed must be >= 0, got {a.noise_seed}")
     config = backend_config(a.set)
+    filter_cfg = filter_config(a.rbpf, a.particles)
     base = datasets_dir()
     if base is None:
         raise SystemExit("data sets not found (see pslam.io.datasets)")
@@ -140,7 +153,7 @@ def main(argv=None) -> int:
             warm = True
         for backend in a.backends.split(","):
             for seed in seeds:
-                row, grid = run_case(log, ref, revisits, backend, seed, a.particles, config)
+                row, grid = run_case(log, ref, revisits, backend, seed, filter_cfg, config)
                 row["log"], row["noise_seed"] = name, a.noise_seed
                 rows.append(row)
                 map_png(grid, out / f"{name}-{backend}-s{seed}.png")

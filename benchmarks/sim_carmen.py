@@ -19,7 +19,8 @@ world, what the data sets hold (``../shared/datasets/README``), under ``--out``/
 Worlds: ``ring:S`` (``ring:A-B`` for several) is :func:`ring_world` of seed S, a building of
 nested loops (a ring of corridors around a courtyard, cut by a cross corridor, as the issue's
 "square of corridors with a cross corridor"), driven round the ring and then round both of its
-halves; ``office``, ``l_corridor`` and ``gen:N`` (the office generator's seed N) drive their tour.
+halves, and ``bigring:S`` one three times as long; ``office``, ``l_corridor`` and ``gen:N`` (the
+office generator's seed N) drive their tour.
 FLASER's fixed geometry (first reading at -90 deg, pi / n apart) is met by 180 beams over 179 deg
 and a laser frame turned 0.5 deg to the left of the robot's heading.
 """
@@ -40,18 +41,20 @@ BEAMS, FOV_DEG = 180, 179.0
 LASER_YAW = math.radians(0.5)          # beam i of the simulator at (-89.5 + i) deg = FLASER's (-90 + i) deg
 
 
-def ring_world(seed: int):
+def ring_world(seed: int, big: bool = False):
     """A building of nested loops (seeded): corridors 2 m wide (wall centre lines) round a
-    rectangular courtyard 30-44 m x 20-30 m, a cross corridor through its middle, and 1 m wide door
-    recesses 0.3-0.6 m deep every 3-6 m along every corridor wall. Routes: ``tour``: round the
-    ring, then the cross corridor and round each half (about 2.4 x the ring's length)."""
+    rectangle of 34-48 m x 24-34 m (``big``: 100-140 m x 30-50 m, a loop of 260-380 m as the
+    infinite corridor's), a cross corridor through its middle, and 1 m wide door recesses 0.3-0.6 m
+    deep every 3-6 m along every corridor wall. Routes: ``tour``: round the ring, then the cross
+    corridor and round each half (about 2.4 x the ring's length)."""
     from pslam.sim.world.builtin import CORRIDOR_COLOR, DOOR_COLOR
     from pslam.sim.world.layout import Plan, snap
     from pslam.sim.world.tours import check_routes
     from pslam.sim.world.world import Pose2D, World
 
     rng = np.random.default_rng(seed)
-    W, H, c = snap(rng.uniform(34, 48)), snap(rng.uniform(24, 34)), 2.0
+    W, H = (rng.uniform(100, 140), rng.uniform(30, 50)) if big else (rng.uniform(34, 48), rng.uniform(24, 34))
+    W, H, c = snap(W), snap(H), 2.0
     ym = snap(H / 2 - 1 + rng.uniform(-3, 3))
     plan = Plan(0.05)
     h = plan.h
@@ -107,8 +110,9 @@ def ring_world(seed: int):
                 recess((x0, u - 0.5, x1, u + 0.5), (x_wall, u - 0.5 + h), (x_wall, u + 0.5 - h))
     walls, _, ext = plan.build()
     start = Pose2D(1.0, 1.0, 0.0)
-    world = World(f"ring-{seed}", (ext[0] - 1.0, ext[1] - 1.0, ext[2] + 1.0, ext[3] + 1.0), walls,
-                  {"start": start}, "a ring of corridors round a courtyard, cut by a cross corridor")
+    bounds = (ext[0] - 1.0, ext[1] - 1.0, ext[2] + 1.0, ext[3] + 1.0)
+    world = World(f"{'bigring' if big else 'ring'}-{seed}", bounds, walls, {"start": start},
+                  "a ring of corridors round a courtyard, cut by a cross corridor")
     e, n, m = W - 1.0, H - 1.0, ym + 1.0
     world.routes = {"tour": np.array([[1, 1], [e, 1], [e, n], [1, n], [1, 1],          # the ring
                                       [1, m], [e, m], [e, n], [1, n], [1, m],          # the north half
@@ -121,15 +125,16 @@ def make_world(spec: str):
     from pslam.sim.world.builtin import BUILTIN
     from pslam.sim.world.office_generator import generate_office
 
-    if spec.startswith("ring:"):
-        return ring_world(int(spec[5:]))
+    if spec.startswith(("ring:", "bigring:")):
+        kind, _, seed = spec.partition(":")
+        return ring_world(int(seed), big=kind == "bigring")
     if spec.startswith("gen:"):
         w = generate_office(int(spec[4:]))
         w.name = f"gen-{spec[4:]}"
         return w
     if spec in BUILTIN:
         return BUILTIN[spec]()
-    raise SystemExit(f"--worlds: {spec!r} is not ring:S, gen:N or one of {', '.join(BUILTIN)}")
+    raise SystemExit(f"--worlds: {spec!r} is not ring:S, bigring:S, gen:N or one of {', '.join(BUILTIN)}")
 
 
 def drive(world, spacing: float, seed: int = 0, max_steps: int = 40000):
