@@ -1,6 +1,7 @@
 """benchmarks/sim_carmen.py: a simulated drive written as a CARMEN data set reads back with the
 true poses, and its beams, read as FLASER's fixed geometry, land on the world's walls."""
 import importlib.util
+import sys
 import warnings
 from pathlib import Path
 
@@ -11,6 +12,7 @@ _path = Path(__file__).resolve().parents[2] / "benchmarks" / "sim_carmen.py"
 _spec = importlib.util.spec_from_file_location("sim_carmen", _path)
 sim_carmen = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(sim_carmen)
+noise = sys.modules["odometry_noise"]                 # imported by sim_carmen from benchmarks/
 
 
 def _distance_to_walls(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
@@ -58,3 +60,23 @@ def test_the_ring_is_a_valid_building_of_nested_loops():
     assert sim_carmen.ring_world(3).walls[0].points.tolist() == world.walls[0].points.tolist()
     with pytest.raises(SystemExit, match="ring:S"):
         sim_carmen.make_world("nowhere")
+
+
+@pytest.mark.slow
+def test_the_back_end_closes_a_building_of_nested_loops(tmp_path):
+    """ring:7 with the data sets' drift (seed 0): the filter alone leaves 0.23 m aligned ATE
+    against the exact reference (docs/slam.md, "Simulated logs with an exact reference"), the back
+    end closes both loops; the issue's target is 0.10 m."""
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.eval.metrics import trajectory_scores
+    from pslam.eval.runs import run_log
+    from pslam.io.carmen import read_carmen
+
+    odom, scans = sim_carmen.drive(sim_carmen.make_world("ring:7"), spacing=0.5)
+    src = sim_carmen.write_log(tmp_path / "ring-corrected.log.gz", odom, scans, 80.0)
+    log = read_carmen(noise.write_noisy(src, tmp_path / "ring-noisy.log.gz", 0))
+    r = run_log(log, RBPFConfig(n_particles=30), seed=0, backend="graph")
+    truth = np.array([p for _, p, _ in scans])
+    sc = trajectory_scores(r.timestamps, r.poses, np.array([t for t, _, _ in scans]), truth)
+    assert sc.ate_aligned_m < 0.10
+    assert r.extra["backend"]["loop_edges"] > 50
