@@ -37,7 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from odometry_noise import write_noisy  # noqa: E402
 
-BEAMS, FOV_DEG = 180, 179.0
+BEAMS, FOV_DEG, RANGE_MAX = 180, 179.0, 80.0
 LASER_YAW = math.radians(0.5)          # beam i of the simulator at (-89.5 + i) deg = FLASER's (-90 + i) deg
 
 
@@ -144,7 +144,7 @@ def drive(world, spacing: float, seed: int = 0, max_steps: int = 40000):
     from pslam.eval.routes import choose_route, drive_route, route_follower
     from pslam.sim.slam_env import PSlamEnv
 
-    env = PSlamEnv(world, config={"lidar": {"num_beams": BEAMS, "fov_deg": FOV_DEG}})
+    env = PSlamEnv(world, config={"lidar": {"num_beams": BEAMS, "fov_deg": FOV_DEG, "range_max": RANGE_MAX}})
     obs, info = env.reset(seed=seed)
     _, waypoints = choose_route(env.world, None)
     follower = route_follower(env, waypoints)
@@ -195,15 +195,18 @@ def write_log(path: Path, odom, scans, range_max: float) -> Path:
 
 
 def parse_worlds(text: str) -> list[str]:
+    """``"ring:0-2,office"`` -> ``["ring:0", "ring:1", "ring:2", "office"]``."""
     out = []
     for item in text.split(","):
         item = item.strip()
         kind, sep, rest = item.partition(":")
-        if sep and "-" in rest:
-            a, b = rest.split("-", 1)
-            out += [f"{kind}:{n}" for n in range(int(a), int(b) + 1)]
-        else:
+        if not sep:
             out.append(item)
+            continue
+        a, _, b = rest.partition("-")
+        if not (a.isdigit() and (b or a).isdigit()):
+            raise SystemExit(f"--worlds {item!r}: expected {kind}:N or {kind}:A-B with whole numbers")
+        out += [f"{kind}:{n}" for n in range(int(a), int(b or a) + 1)]
     return out
 
 
@@ -226,10 +229,10 @@ def main(argv=None) -> int:
     for spec in parse_worlds(a.worlds):
         world = make_world(spec)
         odom, scans = drive(world, a.spacing, a.seed)
-        name = world.name
-        src = write_log(carmen / f"{name}-corrected.log.gz", odom, scans, 80.0)
-        write_noisy(src, carmen / f"{name}-noisy.log.gz", a.noise_seed)
+        name = world.name                 # the noisy log last: its presence means the set is whole
         write_tum(carmen / f"{name}-ref.tum", [t for t, _, _ in scans], np.array([p for _, p, _ in scans]))
+        src = write_log(carmen / f"{name}-corrected.log.gz", odom, scans, RANGE_MAX)
+        write_noisy(src, carmen / f"{name}-noisy.log.gz", a.noise_seed)
         travel = sum(math.hypot(q[1][0] - p[1][0], q[1][1] - p[1][1]) for p, q in zip(odom, odom[1:]))
         print(f"{name}: {len(scans)} scans, {travel:.0f} m, {odom[-1][0]:.0f} s -> {src.parent}/{name}-*",
               flush=True)

@@ -28,7 +28,7 @@ def test_a_drive_reads_back_as_a_carmen_log_with_the_true_poses(tmp_path):
 
     world = sim_carmen.make_world("l_corridor")
     odom, scans = sim_carmen.drive(world, spacing=1.0)
-    src = sim_carmen.write_log(tmp_path / "l-corrected.log.gz", odom, scans, 80.0)
+    src = sim_carmen.write_log(tmp_path / "l-corrected.log.gz", odom, scans, sim_carmen.RANGE_MAX)
     write_tum(tmp_path / "l-ref.tum", [t for t, _, _ in scans], np.array([p for _, p, _ in scans]))
     with warnings.catch_warnings():
         warnings.simplefilter("error")                 # a clean log: no warning from the reader
@@ -60,6 +60,9 @@ def test_the_ring_is_a_valid_building_of_nested_loops():
     assert sim_carmen.ring_world(3).walls[0].points.tolist() == world.walls[0].points.tolist()
     with pytest.raises(SystemExit, match="ring:S"):
         sim_carmen.make_world("nowhere")
+    assert sim_carmen.parse_worlds("ring:0-2,office,gen:5") == ["ring:0", "ring:1", "ring:2", "office", "gen:5"]
+    with pytest.raises(SystemExit, match="whole numbers"):
+        sim_carmen.parse_worlds("ring:x")
 
 
 @pytest.mark.slow
@@ -73,7 +76,7 @@ def test_the_back_end_closes_a_building_of_nested_loops(tmp_path):
     from pslam.io.carmen import read_carmen
 
     odom, scans = sim_carmen.drive(sim_carmen.make_world("ring:7"), spacing=0.5)
-    src = sim_carmen.write_log(tmp_path / "ring-corrected.log.gz", odom, scans, 80.0)
+    src = sim_carmen.write_log(tmp_path / "ring-corrected.log.gz", odom, scans, sim_carmen.RANGE_MAX)
     log = read_carmen(noise.write_noisy(src, tmp_path / "ring-noisy.log.gz", 0))
     r = run_log(log, RBPFConfig(n_particles=30), seed=0, backend="graph")
     truth = np.array([p for _, p, _ in scans])
