@@ -17,7 +17,8 @@ ms per scan (wall clock, and CPU time of this process and of the back end's work
 runs beside the filter (:mod:`pslam.agent.slam.backend_worker`); the machine may be shared; the
 revisit score below is computed after the timed run), wall seconds of
 the run, for ``graph`` the closures accepted, and the revisit consistency (mean / 90th percentile,
-mm; :class:`pslam.eval.consistency.LogRevisits`) of the run and of the reference, which the
+mm; :class:`pslam.eval.consistency.LogRevisits`) of the run and of the reference, with all faces of
+the walls mixed and with ``same_side`` (each wall face compared only with views from its side), which the
 references cannot be scored against by ATE (docs/slam.md, "What the references can tell"). The map of
 each run (occupancy probability, north up) is written to ``OUT/<log>-<backend>-s<seed>.png`` and
 the table to ``OUT/results.json``. The numba kernels are compiled and loaded by a warm-up first (300
@@ -76,6 +77,8 @@ def filter_config(items: list[str], particles: int):
 
 
 def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=None) -> tuple[dict, object]:
+    """One run; ``revisits``: the log's :class:`~pslam.eval.consistency.LogRevisits` with all faces
+    mixed and with ``same_side``."""
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
 
@@ -84,20 +87,22 @@ def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=Non
                 backend_config=config if backend == "graph" else None)
     cpu, wall = _cpu_s() - c0, time.perf_counter() - t0
     sc = trajectory_scores(r.timestamps, r.poses, ref.timestamps, ref.poses)
-    est, rc = revisits.score(r.timestamps, r.poses), revisits.reference
-    row = {"revisit_mean_mm": 1000 * est.mean_m, "revisit_p90_mm": 1000 * est.p90_m,
-           "reference_revisit_mean_mm": 1000 * rc.mean_m, "reference_revisit_p90_mm": 1000 * rc.p90_m,
-           "backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
-           "ate_aligned_m": sc.ate_aligned_m, "rpe_trans_m": sc.rpe_trans_m, "rpe_rot_deg": sc.rpe_rot_deg,
-           "ms_per_scan": 1000.0 * wall / r.n_scans, "cpu_ms_per_scan": 1000.0 * cpu / r.n_scans,
-           "wall_s": wall, "backend_stats": r.extra.get("backend")}
+    row = {}
+    for key, lr in zip(("revisit", "revisit_side"), revisits):
+        est, rc = lr.score(r.timestamps, r.poses), lr.reference
+        row |= {f"{key}_mean_mm": 1000 * est.mean_m, f"{key}_p90_mm": 1000 * est.p90_m,
+                f"reference_{key}_mean_mm": 1000 * rc.mean_m, f"reference_{key}_p90_mm": 1000 * rc.p90_m}
+    row |= {"backend": backend, "seed": seed, "scans": r.n_scans, "ate_m": sc.ate_m,
+            "ate_aligned_m": sc.ate_aligned_m, "rpe_trans_m": sc.rpe_trans_m, "rpe_rot_deg": sc.rpe_rot_deg,
+            "ms_per_scan": 1000.0 * wall / r.n_scans, "cpu_ms_per_scan": 1000.0 * cpu / r.n_scans,
+            "wall_s": wall, "backend_stats": r.extra.get("backend")}
     return row, r.slam.best_map
 
 
 def main(argv=None) -> int:
     from pslam.agent.slam.graph_backend import BackendConfig
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.consistency import LogRevisits
+    from pslam.eval.consistency import ConsistencyConfig, LogRevisits
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
     from pslam.io.datasets import datasets_dir
@@ -133,8 +138,8 @@ def main(argv=None) -> int:
     seeds = [int(s) for s in a.seeds.split(",")]
     rows = []
     print("| log | backend | seed | ATE m | ATE aligned m | RPE trans m | RPE rot deg | ms/scan | "
-          "CPU ms/scan | wall s | closures | revisit mean / p90 mm (reference) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "CPU ms/scan | wall s | closures | revisit mean / p90 mm (reference) | same side (reference) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     warm = False
     tmp = tempfile.TemporaryDirectory()
     for name in names:
@@ -146,7 +151,7 @@ def main(argv=None) -> int:
             path = write_noisy(src, Path(tmp.name) / path.name, a.noise_seed)
         log = read_carmen(path)
         ref = read_tum(carmen / f"{name}-ref.tum")
-        revisits = LogRevisits(log, ref)                # the reference is scored once per log
+        revisits = (LogRevisits(log, ref), LogRevisits(log, ref, ConsistencyConfig(same_side=True)))
         if not warm:                                   # JIT warm-up of both back ends' kernels
             run_log(log, RBPFConfig(n_particles=2), max_scans=300, backend="graph",
                     backend_config=BackendConfig(background=False))
@@ -163,7 +168,9 @@ def main(argv=None) -> int:
                       f"{row['cpu_ms_per_scan']:.1f} | {row['wall_s']:.1f} | "
                       f"{st['loop_edges'] if st else '-'} | {row['revisit_mean_mm']:.1f} / "
                       f"{row['revisit_p90_mm']:.1f} ({row['reference_revisit_mean_mm']:.1f} / "
-                      f"{row['reference_revisit_p90_mm']:.1f}) |", flush=True)
+                      f"{row['reference_revisit_p90_mm']:.1f}) | {row['revisit_side_mean_mm']:.1f} / "
+                      f"{row['revisit_side_p90_mm']:.1f} ({row['reference_revisit_side_mean_mm']:.1f} / "
+                      f"{row['reference_revisit_side_p90_mm']:.1f}) |", flush=True)
     tmp.cleanup()
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     return 0

@@ -3,7 +3,7 @@
 
     python benchmarks/revisit_consistency.py [--logs edmonton,belgioioso] [--seed 0] [--particles 30]
                                              [--estimate LOG=PATH.tum ...] [--chunks MM]
-                                             [--out out/revisit_consistency.json]
+                                             [--same-side] [--out out/revisit_consistency.json]
 
 The ``*-ref.tum`` references are GMapping's corrections of the same scans, not ground truth, so an
 aligned ATE against them holds both trajectories' errors. For each ``*-noisy`` log this scores, on
@@ -20,6 +20,9 @@ median and 90th percentile in mm, lower is better), these trajectories:
 
 Each row also gives its aligned ATE against the reference (m). The table goes to stdout and, with
 every figure, to ``--out`` (JSON, written atomically). Data sets: :func:`pslam.io.datasets.datasets_dir`.
+``--same-side``: each wall face is compared only with views from its side
+(:class:`pslam.eval.consistency.ConsistencyConfig` ``same_side``; docs/slam.md, "Simulated logs with
+an exact reference").
 
 ``--chunks MM`` also lists *where* the estimate lines up worse than the reference: every 10 m
 stretch of travel (:meth:`pslam.eval.consistency.LogRevisits.chunks`) whose mean is more than MM mm
@@ -54,7 +57,7 @@ def perturbed(ref: np.ndarray, heading_sd_deg: float = 0.0, scale: float = 1.0, 
 
 def main(argv=None) -> int:
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.eval.consistency import LogRevisits
+    from pslam.eval.consistency import ConsistencyConfig, LogRevisits
     from pslam.eval.metrics import trajectory_scores
     from pslam.eval.runs import run_log
     from pslam.io.atomic import write_text_atomic
@@ -70,6 +73,8 @@ def main(argv=None) -> int:
                     help="score this TUM trajectory as the log's estimate instead of running SLAM")
     ap.add_argument("--chunks", type=float, default=None, metavar="MM",
                     help="list the stretches where the estimate's mean is more than MM mm above the reference's")
+    ap.add_argument("--same-side", action="store_true",
+                    help="compare each wall face only with views from its side (ConsistencyConfig.same_side)")
     ap.add_argument("--out", default="out/revisit_consistency.json")
     a = ap.parse_args(argv)
     base = datasets_dir()
@@ -94,7 +99,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             r = run_log(log, RBPFConfig(n_particles=a.particles), seed=a.seed, backend="graph")
             label, t_est, est = f"graph s{a.seed} ({time.perf_counter() - t0:.0f} s)", r.timestamps, r.poses
-        lr = LogRevisits(log, ref)
+        lr = LogRevisits(log, ref, ConsistencyConfig(same_side=a.same_side))
         R, t_ref = lr.ref_poses, lr.timestamps
         cases = {label: (t_est, est), "dead reckoning": (t_ref, np.array([log.scans[i].pose for i in lr.scan_index])),
                  "reference + 0.05 deg/scan heading noise": (t_ref, perturbed(R, 0.05)),
@@ -110,7 +115,7 @@ def main(argv=None) -> int:
         cases["reference"] = (t_ref, R)
         for what, c in scores.items():
             ate = trajectory_scores(*cases[what], ref.timestamps, ref.poses).ate_aligned_m
-            row = {"log": name, "trajectory": what, "ate_aligned_m": ate,
+            row = {"log": name, "trajectory": what, "same_side": a.same_side, "ate_aligned_m": ate,
                    "mean_mm": 1000 * c.mean_m, "median_mm": 1000 * c.median_m, "p90_mm": 1000 * c.p90_m,
                    "points": c.points, "share": c.share}
             rows.append(row)

@@ -30,7 +30,12 @@ class ConsistencyConfig:
     ``max_range``: endpoints beyond this (m) are not used; ``voxel``: one endpoint a cell of this
     size (m) per scan; ``k`` nearest earlier endpoints within ``radius`` (m) define the line (at
     least ``min_neighbours``); ``cap``: a distance (m) is counted as at most this; ``chunk_m``: the
-    travel (m) of the scans queried against one tree of earlier endpoints."""
+    travel (m) of the scans queried against one tree of earlier endpoints. ``same_side``: only the
+    neighbours seen from the query's side of their line count (each endpoint keeps the direction
+    to the laser that saw it), so a wall's two faces, seen from its two sides, are not compared:
+    with walls thinner than the voxel the two faces mix, and a trajectory that draws them into one
+    line scores better than the true poses (docs/slam.md, "Simulated logs with an exact
+    reference")."""
 
     gap_m: float = 15.0
     max_range: float = 12.0
@@ -40,6 +45,7 @@ class ConsistencyConfig:
     min_neighbours: int = 4
     cap: float = 0.5
     chunk_m: float = 10.0
+    same_side: bool = False
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,8 @@ class Consistency:
 
 
 def scan_endpoints(poses, scans, config: ConsistencyConfig = ConsistencyConfig()) -> list[np.ndarray]:
-    """Per scan, its endpoints ``(N, 2)`` in the frame of ``poses`` (one a ``voxel`` cell)."""
+    """Per scan, its endpoints ``(N, 4)`` in the frame of ``poses`` (one a ``voxel`` cell): ``x, y``
+    and the unit vector from the endpoint back to the laser."""
     c = config
     out = []
     for (x, y, th), (r, a) in zip(np.asarray(poses, np.float64).reshape(-1, 3), scans):
@@ -71,9 +78,9 @@ def scan_endpoints(poses, scans, config: ConsistencyConfig = ConsistencyConfig()
         a = np.asarray(a, np.float64)
         ok = (r > 0.05) & (r < c.max_range) & np.isfinite(r)
         ca, sa = np.cos(a[ok] + th), np.sin(a[ok] + th)
-        p = np.stack([x + r[ok] * ca, y + r[ok] * sa], 1)
+        p = np.stack([x + r[ok] * ca, y + r[ok] * sa, -ca, -sa], 1)
         if len(p):
-            _, keep = np.unique(np.floor(p / c.voxel).astype(np.int64), axis=0, return_index=True)
+            _, keep = np.unique(np.floor(p[:, :2] / c.voxel).astype(np.int64), axis=0, return_index=True)
             p = p[np.sort(keep)]
         out.append(p)
     return out
@@ -95,7 +102,7 @@ def _chunks(poses, scans, travel, c: ConsistencyConfig):
     earlier neighbours, and how many endpoints they have."""
     pts = scan_endpoints(poses, scans, c)
     counts = np.array([len(p) for p in pts])
-    allp = np.concatenate(pts) if counts.sum() else np.zeros((0, 2))
+    allp = np.concatenate(pts) if counts.sum() else np.zeros((0, 4))
     start = np.concatenate([[0], np.cumsum(counts)])
     i = int(np.searchsorted(travel, travel[0] + c.gap_m))
     while i < len(scans):
@@ -106,8 +113,8 @@ def _chunks(poses, scans, travel, c: ConsistencyConfig):
         q = allp[start[i]:start[j]]
         d = np.zeros(0)
         if n_old and len(q):
-            tree = cKDTree(allp[:start[n_old]])
-            dd, idx = tree.query(q, k=c.k, distance_upper_bound=c.radius)
+            tree = cKDTree(allp[:start[n_old], :2])
+            dd, idx = tree.query(q[:, :2], k=c.k, distance_upper_bound=c.radius)
             d = _line_distances(q, allp, dd, idx, tree.n, c)
         yield i, j, d, len(q)
         i = j
@@ -140,21 +147,34 @@ def revisit_chunks(poses, scans, travel, config: ConsistencyConfig = Consistency
 
 
 def _line_distances(q, allp, d, idx, n, c: ConsistencyConfig) -> np.ndarray:
-    """Point-to-line distance of each query point to the principal line of its neighbours (rows
-    with fewer than ``min_neighbours`` dropped), capped at ``cap``."""
+    """Point-to-line distance of each query point (rows of ``x, y, view``) to the principal line of
+    its neighbours (rows with fewer than ``min_neighbours`` dropped), capped at ``cap``; with
+    ``same_side`` the line is fitted again to the neighbours seen from the query's side of it."""
     ok = np.isfinite(d)
     use = ok.sum(1) >= c.min_neighbours
     q, ok, idx = q[use], ok[use], np.where(ok[use], idx[use], 0)
-    nb = allp[np.minimum(idx, n - 1)]                       # (M, k, 2)
+    nb = allp[np.minimum(idx, n - 1)]                       # (M, k, 4)
+    if c.same_side:
+        mu, normal = _principal_line(nb[..., :2], ok)
+        side = np.sign((q[:, 2:] * normal).sum(1))
+        ok &= np.sign((nb[..., 2:] * normal[:, None, :]).sum(-1)) == side[:, None]
+        use = ok.sum(1) >= c.min_neighbours
+        q, ok, nb = q[use], ok[use], nb[use]
+    mu, normal = _principal_line(nb[..., :2], ok)
+    dist = np.abs(((q[:, :2] - mu) * normal).sum(1))
+    return np.minimum(dist, c.cap)
+
+
+def _principal_line(nb, ok) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid ``(M, 2)`` and unit normal ``(M, 2)`` of the principal line of each row's points
+    ``nb`` ``(M, k, 2)`` where ``ok`` ``(M, k)``."""
     w = ok[..., None].astype(np.float64)
     cnt = w.sum(1)
     mu = (nb * w).sum(1) / cnt
     r = (nb - mu[:, None, :]) * w
     sxx, syy, sxy = (r[..., 0] ** 2).sum(1), (r[..., 1] ** 2).sum(1), (r[..., 0] * r[..., 1]).sum(1)
     ang = 0.5 * np.arctan2(2 * sxy, sxx - syy)               # direction of the principal axis
-    normal = np.stack([-np.sin(ang), np.cos(ang)], 1)
-    dist = np.abs(((q - mu) * normal).sum(1))
-    return np.minimum(dist, c.cap)
+    return mu, np.stack([-np.sin(ang), np.cos(ang)], 1)
 
 
 class LogRevisits:

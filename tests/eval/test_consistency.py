@@ -103,3 +103,42 @@ def test_the_chunks_hold_the_whole_score_and_show_where_it_fails():
     hit = [c for i, j, c in parts if i < k1 and j > k0]
     assert hit and all(c.p90_m > 0.07 and c.mean_m > 0.01 for c in hit)
     assert max(c.mean_m for i, j, c in parts if j <= k0 or i >= k1) < 0.005
+
+
+def _slab_ranges(pose, angles, y0=2.975, y1=3.025, x0=1.0, x1=9.0):
+    """Exact ranges in the box with a wall 5 cm thick across it (faces y0 / y1, x in [x0, x1])."""
+    r = _box_ranges(pose, angles)
+    x, y, th = pose
+    c, s = np.cos(angles + th), np.sin(angles + th)
+    for face in (y0, y1):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (face - y) / s
+        hit = (t > 0) & (np.abs(x + t * c - (x0 + x1) / 2) <= (x1 - x0) / 2)
+        r = np.where(hit, np.minimum(r, t), r)
+    return r
+
+
+def test_a_thin_wall_seen_from_its_two_sides_is_not_compared_with_same_side():
+    """Two passes on either side of a wall 5 cm thick. All faces mixed, the true poses score the
+    wall's thickness, and a second pass moved 5 cm onto the other face scores better than the
+    truth; with ``same_side`` the truth scores zero, and a real error (the second pass 5 cm along
+    the wall, which the end walls show) still scores its 5 cm."""
+    angles = np.linspace(-np.pi, np.pi, 720, endpoint=False)
+    xs = np.arange(1.5, 8.5, 0.25)
+    poses = np.concatenate([np.c_[xs, np.full(len(xs), 1.5), np.zeros(len(xs))],
+                            np.c_[xs[::-1], np.full(len(xs), 4.5), np.full(len(xs), np.pi)]])
+    travel = np.concatenate([0.25 * np.arange(len(xs)), 20.0 + 0.25 * np.arange(len(xs))])
+    scans = [(_slab_ranges(p, angles), angles) for p in poses]
+
+    def second_pass_moved(dx, dy):
+        p = poses.copy()
+        p[len(xs):, :2] += (dx, dy)
+        return p
+
+    mixed, same = ConsistencyConfig(), ConsistencyConfig(same_side=True)
+    mixed_true = revisit_consistency(poses, scans, travel, mixed)
+    mixed_onto_face = revisit_consistency(second_pass_moved(0.0, -0.05), scans, travel, mixed)
+    assert mixed_true.median_m > 0.04 and mixed_onto_face.mean_m < 0.1 * mixed_true.mean_m   # the bias
+    same_true = revisit_consistency(poses, scans, travel, same)
+    assert same_true.p90_m < 1e-3 and same_true.points < mixed_true.points
+    assert revisit_consistency(second_pass_moved(0.05, 0.0), scans, travel, same).median_m > 0.04
