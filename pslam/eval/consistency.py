@@ -34,8 +34,8 @@ class ConsistencyConfig:
     neighbours seen from the query's side of their line count (each endpoint keeps the direction
     to the laser that saw it), so a wall's two faces, seen from its two sides, are not compared:
     with walls thinner than the voxel the two faces mix, and a trajectory that draws them into one
-    line scores better than the true poses (docs/slam.md, "Simulated logs with an exact
-    reference")."""
+    line scores better than the true poses (docs/slam.md, "Revisit consistency, each face from its
+    side"). Off by default, so that the figures published with the mixed score stay comparable."""
 
     gap_m: float = 15.0
     max_range: float = 12.0
