@@ -57,23 +57,13 @@ def _cpu_s() -> float:
     return time.process_time() + ch.ru_utime + ch.ru_stime
 
 
-def backend_config(items: list[str]):
-    """:class:`BackendConfig` with the ``--set`` overrides (its defaults where none)."""
-    from pslam.agent.slam.graph_backend import BackendConfig
+def overridden(cls, items: list[str], flag: str, where: str, **fixed):
+    """``cls`` (a config dataclass) with ``fixed`` fields and the ``flag`` overrides (``KEY=VALUE``
+    items; its defaults elsewhere)."""
     from pslam.cli.common import script_overrides
     from pslam.sim.options import dataclass_from
 
-    return dataclass_from(BackendConfig, script_overrides(BackendConfig, items, "--set", "backend"), "backend")
-
-
-def filter_config(items: list[str], particles: int):
-    """:class:`~pslam.agent.slam.rbpf.RBPFConfig` with ``particles`` and the ``--rbpf`` overrides."""
-    from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.cli.common import script_overrides
-    from pslam.sim.options import dataclass_from
-
-    sets = script_overrides(RBPFConfig, items, "--rbpf", "rbpf")
-    return dataclass_from(RBPFConfig, {"n_particles": particles, **sets}, "rbpf")
+    return dataclass_from(cls, {**fixed, **script_overrides(cls, items, flag, where)}, where)
 
 
 def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=None) -> tuple[dict, object]:
@@ -122,8 +112,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.noise_seed is not None and a.noise_seed < 0:
         raise SystemExit(f"--noise-seed must be >= 0, got {a.noise_seed}")
-    config = backend_config(a.set)
-    filter_cfg = filter_config(a.rbpf, a.particles)
+    config = overridden(BackendConfig, a.set, "--set", "backend")
+    filter_cfg = overridden(RBPFConfig, a.rbpf, "--rbpf", "rbpf", n_particles=a.particles)
     base = datasets_dir()
     if base is None:
         raise SystemExit("data sets not found (see pslam.io.datasets)")

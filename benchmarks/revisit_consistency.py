@@ -21,8 +21,8 @@ median and 90th percentile in mm, lower is better), these trajectories:
 Each row also gives its aligned ATE against the reference (m). The table goes to stdout and, with
 every figure, to ``--out`` (JSON, written atomically). Data sets: :func:`pslam.io.datasets.datasets_dir`.
 ``--same-side``: each wall face is compared only with views from its side
-(:class:`pslam.eval.consistency.ConsistencyConfig` ``same_side``; docs/slam.md, "Simulated logs with
-an exact reference").
+(:class:`pslam.eval.consistency.ConsistencyConfig` ``same_side``; docs/slam.md, "Revisit
+consistency, each face from its side").
 
 ``--chunks MM`` also lists *where* the estimate lines up worse than the reference: every 10 m
 stretch of travel (:meth:`pslam.eval.consistency.LogRevisits.chunks`) whose mean is more than MM mm

@@ -68,12 +68,11 @@ def ring_world(seed: int, big: bool = False):
     for x in (c, W - c):
         plan.opening((x, ym + h), (x, ym + c - h))
 
-    def recesses(lo, hi, avoid=()):
-        """Centres along [lo, hi] 3-6 m apart, none within 1.5 m of a junction in ``avoid``."""
+    def recesses(lo, hi):
+        """Centres along [lo, hi] 3-6 m apart, the first 1.5-4 m in, none within 1.5 m of ``hi``."""
         out, u = [], lo + rng.uniform(1.5, 4.0)
         while u < hi - 1.5:
-            if all(abs(u - a) > 2.0 for a in avoid):
-                out.append(u)
+            out.append(u)
             u += rng.uniform(3.0, 6.0)
         return out
 
