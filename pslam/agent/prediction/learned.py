@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pslam.agent.prediction.calibration import ThresholdCalibrator
 from pslam.agent.prediction.confinement import confine_to_space
 from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer
 from pslam.agent.prediction.predictor import StructurePredictor, TargetAttempt
@@ -181,6 +182,14 @@ class LearnedCompleter:
         t = float(config.learned_threshold)
         self.tau_occ = t if t > 0 else float(self.meta["tau_occ"])
         self.tau_free = t if t > 0 else float(self.meta["tau_free"])
+        #: per class ("free" / "occ"), the online threshold calibration of ``learned_free_precision`` /
+        #: ``learned_occ_precision`` (:mod:`pslam.agent.prediction.calibration`), floored at the τ above
+        self.calibrators = {}
+        for name, value, target, floor in (("free", 0, config.learned_free_precision, self.tau_free),
+                                           ("occ", 1, config.learned_occ_precision, self.tau_occ)):
+            if target > 0:
+                self.calibrators[name] = ThresholdCalibrator(owner.spec.shape, value, target, floor)
+                setattr(self, f"tau_{name}", float("inf"))     # abstain until the evidence is in
 
     def predict(self, tri, obs, targets, pred_unknown, step: int) -> tuple[list[Hypothesis], list[TargetAttempt]]:
         """Hypotheses at the frontier ``targets`` (one batched forward pass) on map ``tri`` (observed,
@@ -188,6 +197,9 @@ class LearnedCompleter:
         (bool raster) is updated in place as cells are claimed."""
         owner, layer = self.owner, self.owner.layer
         cfg = owner.config
+        for name, cal in self.calibrators.items():       # what the cells scored earlier turned out to be
+            cal.observe(obs)
+            setattr(self, f"tau_{name}", cal.threshold())
         if not targets:
             return [], []
         t0 = time.perf_counter()
@@ -195,6 +207,10 @@ class LearnedCompleter:
         wins = [(*crop_origin(tri, fr.target, d), d, d) for fr in targets]
         crops = np.stack([crop_window(tri, w) for w in wins])
         prob = predict_proba(self.model, crops)
+        for name, cal in self.calibrators.items():
+            cls = FREE_CLASS if name == "free" else OCC_CLASS
+            for win, p in zip(wins, prob):
+                cal.record(win, p[cls], crop_window(obs, win) < 0)
         dt = (time.perf_counter() - t0) / len(targets)
         new, attempts = [], []
         for fr, win, p in zip(targets, wins, prob):      # loop over targets (a few), not cells

@@ -114,6 +114,11 @@ class PredictorConfig:
     seen). 0 = off, the default. ``learned_walls``: the network predicts walls too (True, the
     default) or floor only (its walls still bound the confinement) — on the five real logs its walls
     are 13-45 % right at strict cells, gap walls of up to 2 m 86-96 % (docs/learned_predictor.md).
+    ``learned_free_precision`` / ``learned_occ_precision``: choose the network's τ for that class
+    online, per building, as the lowest (not below the validated τ) at which the cells it scored
+    while unknown and has since observed were at least this share right
+    (:mod:`pslam.agent.prediction.calibration`; nothing of the class is predicted until 2,000 such
+    cells are in, or when no τ reaches it). 0 = off, the default.
     """
 
     window_m: float = 6.0
@@ -142,6 +147,8 @@ class PredictorConfig:
     gap_walls_m: float = 0.0
     gap_walls_window_m: float = 20.0
     learned_walls: bool = True
+    learned_free_precision: float = 0.0
+    learned_occ_precision: float = 0.0
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
@@ -165,6 +172,9 @@ class PredictorConfig:
             raise ValueError("PredictorConfig.outline_gap_m and gap_walls_m must be >= 0 and outline_wall_m > 0")
         if not 0.0 <= self.learned_threshold < 1.0:
             raise ValueError(f"PredictorConfig.learned_threshold must be in [0, 1), got {self.learned_threshold!r}")
+        for name in ("learned_free_precision", "learned_occ_precision"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ValueError(f"PredictorConfig.{name} must be in [0, 1) (0 = off), got {getattr(self, name)!r}")
 
 
 @dataclass

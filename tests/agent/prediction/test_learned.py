@@ -181,3 +181,23 @@ def test_occupied_class_weight_makes_the_network_call_more_cells_walls():
         p = predict_proba(model, data.crops[:2])
         share.append(float((p.argmax(1) == OCC_CLASS).mean()))
     assert share[0] < 0.05 and share[1] > 0.5         # walls are 10 % of the cells: argmax never picks them unweighted
+
+
+def test_calibrated_floor_waits_for_evidence_then_takes_the_building_s_threshold(office_snapshot):
+    tri, spec, gt = office_snapshot
+    pred = StructurePredictor(spec, PredictorConfig(method="learned", learned_walls=False,
+                                                    learned_free_precision=0.9))
+    first = pred.step(tri, step=0)
+    assert not first.new and not (pred.layer.state == 0).any()       # no evidence yet: no floor
+    cal = pred.learned.calibrators["free"]
+    scored = ~np.isnan(cal.best.reshape(tri.shape))
+    assert scored.sum() > 2000 and (tri[scored] < 0).all()           # the crops' unknown cells
+    seen = tri.copy()                                                # the robot sees half of them
+    half = scored & (np.arange(tri.shape[1])[None, :] % 2 == 0) & (gt >= 0)
+    seen[half] = gt[half]
+    for k in range(1, 2 + cal._settling.maxlen):                     # outcomes are taken `settle` calls on
+        pred.step(seen, step=k)
+    prec, n = cal.precision_at(pred.learned.tau_free)
+    assert n >= 2000 and prec >= 0.9
+    assert np.isfinite(pred.learned.tau_free) and pred.learned.tau_free >= float(pred.learned.meta["tau_free"])
+    assert (pred.layer.state == 0).sum() > 500                       # and predicts floor again
