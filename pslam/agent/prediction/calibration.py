@@ -9,7 +9,8 @@ the cell is of the class the network scored. :class:`ThresholdCalibrator` keeps,
 prediction raster, the highest probability the network gave the class while the cell was unknown
 (the probability at which a threshold would first have predicted it), and, once the cell has been
 observed for a few calls, adds it to a histogram of (probability, outcome). The threshold is then the lowest one
-whose cells observed so far were at least ``target`` right, over at least ``min_support`` of them:
+whose cells observed so far were at least ``target`` right (at a one-sided 95 % confidence bound),
+over at least ``min_support`` of them:
 a conformal-style choice made on this building's own evidence (in the spirit of split conformal
 prediction: Angelopoulos & Bates, "A gentle introduction to conformal prediction", 2021). Until
 that much evidence exists, and when no threshold reaches the target, the calibrator abstains
@@ -38,16 +39,21 @@ class ThresholdCalibrator:
     ``bins``: resolution of the probability histogram; ``horizon``: calls a recorded cell waits
     to be observed; ``settle``: calls after it is first observed at which its state is taken (a
     cell first seen free at long range is often hit as a wall later: taken at once, the outcomes
-    read 1-3 points more free than the final map on freiburg-079 and belgioioso)."""
+    read 1-3 points more free than the final map on freiburg-079 and belgioioso); ``z``: the
+    share right must hold at the one-sided lower confidence bound ``share - z sqrt(share (1 -
+    share) / n_eff)`` (1.645: 95 %), where ``n_eff`` counts ``cells_per_sample`` neighbouring
+    cells as one observation (a wrong prediction is a band of cells along a wall, not lone cells)."""
 
     def __init__(self, shape, value: int, target: float, floor: float = 0.0, min_support: int = 2000,
-                 bins: int = 100, horizon: int = 60, settle: int = 10):
+                 bins: int = 100, horizon: int = 60, settle: int = 10, z: float = 1.645,
+                 cells_per_sample: float = 10.0):
         if not 0.0 < target < 1.0:
             raise ValueError(f"calibration target precision must be in (0, 1), got {target!r}")
         if min_support < 1 or bins < 2 or horizon < 1 or settle < 1:
             raise ValueError("min_support, horizon and settle must be >= 1, bins >= 2")
         self.value, self.target, self.floor = int(value), float(target), float(floor)
         self.min_support, self.bins = int(min_support), int(bins)
+        self.z, self.cells_per_sample = float(z), float(cells_per_sample)
         self.best = np.full(int(np.prod(shape)), np.nan, np.float32)   # flat raster: max p while unknown
         self.shape = tuple(shape)
         self.right = np.zeros(self.bins, np.int64)   # observed cells per probability bin: of the class
@@ -95,12 +101,16 @@ class ThresholdCalibrator:
 
     def threshold(self) -> float:
         """The lowest bin edge ≥ ``floor`` whose cells (probability at or above it) observed so far
-        are ≥ ``target`` right, over ≥ ``min_support`` cells; ``inf`` if there is none."""
+        are ≥ ``target`` right at the lower confidence bound, over ≥ ``min_support`` cells; ``inf``
+        if there is none."""
         seen = np.cumsum(self.seen[::-1])[::-1]
         right = np.cumsum(self.right[::-1])[::-1]
         edges = np.arange(self.bins) / self.bins
-        ok = (edges >= self.floor - 1e-9) & (seen >= self.min_support) \
-            & (right >= self.target * np.maximum(seen, 1))
+        n = np.maximum(seen, 1)
+        share = right / n
+        n_eff = np.maximum(seen / self.cells_per_sample, 1.0)
+        lower = share - self.z * np.sqrt(share * (1.0 - share) / n_eff)     # one-sided bound (normal approx.)
+        ok = (edges >= self.floor - 1e-9) & (seen >= self.min_support) & (lower >= self.target)
         return float(edges[np.argmax(ok)]) if ok.any() else float("inf")
 
     def precision_at(self, tau: float) -> tuple[float, int]:

@@ -30,7 +30,7 @@ def _settle(cal, obs):
 
 def test_the_threshold_is_the_lowest_that_was_right_often_enough():
     rng = np.random.default_rng(0)
-    cal = ThresholdCalibrator((100, 100), value=0, target=0.9, floor=0.5, min_support=500, settle=1)
+    cal = ThresholdCalibrator((100, 100), value=0, target=0.9, floor=0.5, min_support=500, settle=1, z=0.0)
     obs, _ = _scored_strip(cal, rng)
     assert cal.threshold() == float("inf")              # nothing observed yet: abstain
     _settle(cal, obs)
@@ -39,6 +39,10 @@ def test_the_threshold_is_the_lowest_that_was_right_often_enough():
     prec, n = cal.precision_at(tau)
     assert prec >= 0.9 and n >= 500
     assert cal.precision_at(0.5)[0] < 0.8               # the validated τ would have been 75 % right here
+    cal.z = 1.645                                        # the share must hold at the lower bound: higher τ
+    assert tau < cal.threshold() < 0.9
+    cal.cells_per_sample = 10.0                          # ... and higher still when cells come in bands
+    assert cal.threshold() > tau + 0.04
 
 
 def test_it_abstains_without_support_or_when_no_threshold_reaches_the_target():
