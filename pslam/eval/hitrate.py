@@ -264,6 +264,8 @@ def evaluate_run(run: RunData, config: EvalConfig | None = None, progress=None, 
               "calls_per_scan": n_calls / len(run),
               "wall_s": time.perf_counter() - t_all, **{f"predictor_{k}": v for k, v in pred.timing.items()}}
     metrics["timing"] = timing
+    if pred.learned is not None and pred.learned.calibrators:
+        metrics["calibration"] = pred.learned.calibration_report()
     metrics["config"] = {"map_resolution": config.map_resolution, "prediction_resolution": spec.resolution,
                          "offset": list(config.offset), "predict_every": config.predict_every,
                          "window_m": config.predictor.window_m, "psi_threshold": config.predictor.psi_threshold,

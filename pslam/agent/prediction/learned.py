@@ -191,6 +191,18 @@ class LearnedCompleter:
                 self.calibrators[name] = ThresholdCalibrator(owner.spec.shape, value, target, floor)
                 setattr(self, f"tau_{name}", float("inf"))     # abstain until the evidence is in
 
+    def calibration_report(self) -> dict:
+        """Per calibrated class: the threshold in use (None while abstaining), and the share right
+        and count of the cells observed so far at that threshold (at the validated one while
+        abstaining), as the robot estimated them."""
+        out = {}
+        for name, cal in self.calibrators.items():
+            tau = getattr(self, f"tau_{name}")
+            share, n = cal.precision_at(tau if np.isfinite(tau) else cal.floor)
+            out[name] = {"target": cal.target, "tau": tau if np.isfinite(tau) else None,
+                         "estimated_precision": share, "observed_cells": n}
+        return out
+
     def predict(self, tri, obs, targets, pred_unknown, step: int) -> tuple[list[Hypothesis], list[TargetAttempt]]:
         """Hypotheses at the frontier ``targets`` (one batched forward pass) on map ``tri`` (observed,
         or combined with ``chain``); cells are written only where ``obs`` is unknown. ``pred_unknown``

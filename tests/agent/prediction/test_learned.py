@@ -201,3 +201,5 @@ def test_calibrated_floor_waits_for_evidence_then_takes_the_building_s_threshold
     assert n >= 2000 and prec >= 0.9
     assert np.isfinite(pred.learned.tau_free) and pred.learned.tau_free >= float(pred.learned.meta["tau_free"])
     assert (pred.layer.state == 0).sum() > 500                       # and predicts floor again
+    rep = pred.learned.calibration_report()["free"]
+    assert rep["tau"] == pred.learned.tau_free and rep["estimated_precision"] == prec and rep["observed_cells"] == n
