@@ -182,6 +182,7 @@ class LearnedCompleter:
         t = float(config.learned_threshold)
         self.tau_occ = t if t > 0 else float(self.meta["tau_occ"])
         self.tau_free = t if t > 0 else float(self.meta["tau_free"])
+        self.tau_bound = self.tau_occ          # the walls that bound the floor: never calibrated away
         #: per class ("free" / "occ"), the online threshold calibration of ``learned_free_precision`` /
         #: ``learned_occ_precision`` (:mod:`pslam.agent.prediction.calibration`), floored at the τ above
         self.calibrators = {}
@@ -243,7 +244,7 @@ class LearnedCompleter:
         rr, cc = np.nonzero(pw)
         self.owner.attempted[rr + r0, cc + c0] = True
         ref = np.full((h, w), -1, np.int8)
-        ref[p[OCC_CLASS] >= self.tau_occ] = 1
+        ref[p[OCC_CLASS] >= min(self.tau_occ, self.tau_bound)] = 1
         ref[(p[FREE_CLASS] >= self.tau_free) & (ref < 0)] = 0
         fill = pw & (ref >= 0)
         if cfg.confine and fill.any():
@@ -255,6 +256,8 @@ class LearnedCompleter:
                                     self.owner.door_cells, self.owner.barrier_window(tri, win))
         if not cfg.learned_walls:          # floor only; the walls above still bounded the confinement
             fill &= ref == 0
+        elif self.tau_occ > self.tau_bound:     # calibrated walls: only those sure enough are predicted
+            fill &= ~((ref == 1) & (p[OCC_CLASS] < self.tau_occ))
         ii, jj = np.nonzero(fill)
         if len(ii) < self.owner.reg_config.min_gain:
             return None

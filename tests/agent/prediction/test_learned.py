@@ -203,3 +203,14 @@ def test_calibrated_floor_waits_for_evidence_then_takes_the_building_s_threshold
     assert (pred.layer.state == 0).sum() > 500                       # and predicts floor again
     rep = pred.learned.calibration_report()["free"]
     assert rep["tau"] == pred.learned.tau_free and rep["estimated_precision"] == prec and rep["observed_cells"] == n
+
+
+def test_walls_calibrated_away_still_bound_the_floor(office_snapshot):
+    tri, spec, _ = office_snapshot
+    calibrated = StructurePredictor(spec, PredictorConfig(method="learned", learned_occ_precision=0.9))
+    floor_only = StructurePredictor(spec, PredictorConfig(method="learned", learned_walls=False))
+    calibrated.step(tri)
+    floor_only.step(tri)
+    assert calibrated.learned.tau_occ == float("inf") and not (calibrated.layer.state == 1).any()
+    assert ((calibrated.layer.state == 0) == (floor_only.layer.state == 0)).all()
+    assert (floor_only.layer.state == 0).sum() > 1000
