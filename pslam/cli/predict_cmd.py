@@ -132,11 +132,20 @@ def run_predict(args, run) -> int:
     t = res.metrics["timing"]
     print(f"prediction {t['predict_ms_per_scan']:.2f} ms/scan amortised ({t['predict_ms_per_call']:.1f} ms per call, "
           f"1 call per {args.every} scans)")
+    for name, c in res.metrics.get("calibration", {}).items():      # learned_{free,occ}_precision
+        what = {"free": "floor", "occ": "walls"}[name]
+        est = f"{100 * c['estimated_precision']:.1f} % right on {c['observed_cells']} cells observed"
+        if c["tau"] is None:
+            print(f"calibration: the network's {what} was not {100 * c['target']:.0f} % right here ({est} at the "
+                  f"validated threshold): none predicted at the end")
+        else:
+            print(f"calibration: the network's {what} at threshold {c['tau']:.2f}, {est}")
     share = res.metrics["area"].get("share_first_known_by_prediction")
     if res.run.world is None and res.metrics["config"]["method"] == "registration" and not (share or 0) >= 0.01:
         print("note: registration predicted under 1 % of this log's map (clutter and rough walls keep Ψ low); on "
               "real buildings the network's floor with gap walls does more: --predictor method=learned "
-              "learned_walls=false gap_walls_m=2 (docs/learned_predictor.md)")
+              "learned_walls=false gap_walls_m=2, and learned_free_precision=0.95 keeps its floor only where "
+              "it has proven right in this building (docs/learned_predictor.md)")
     return 0
 
 

@@ -141,5 +141,14 @@ def test_predict_on_a_log_where_registration_finds_nothing_names_the_real_buildi
     assert main(["predict", "edmonton", "--max-scans", "60", "--out", str(tmp_path / "p"), "--scale", "1"]) == 0
     out = capsys.readouterr().out
     assert "note: registration predicted under 1 %" in out and "gap_walls_m=2" in out
+    assert "learned_free_precision=0.95" in out
+    pytest.importorskip("torch")
+    argv = ["predict", "edmonton", "--max-scans", "60", "--out", str(tmp_path / "c"), "--scale", "1",
+            "--predictor", "method=learned", "learned_free_precision=0.95"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "calibration: the network's floor" in out                # what the robot found of its floor
+    cal = json.loads((tmp_path / "c" / "metrics.json").read_text())["calibration"]["free"]
+    assert cal["target"] == pytest.approx(0.95) and cal["observed_cells"] >= 0
     assert main(["predict", "office", "--max-steps", "300", "--out", str(tmp_path / "o"), "--scale", "1"]) == 0
     assert "note:" not in capsys.readouterr().out                 # a simulated world: no note
