@@ -68,15 +68,25 @@ def backend_config(sets: dict):
     return replace(cfg, **flat, **subs)
 
 
+def filter_config(items: list[str]):
+    """The filter's :class:`~pslam.agent.slam.rbpf.RBPFConfig` with the ``--rbpf`` overrides (the
+    simulator's sensor model still replaces its odometry model and gating, :func:`run_sim`)."""
+    from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.cli.common import script_overrides
+    from pslam.sim.options import dataclass_from
+
+    return dataclass_from(RBPFConfig, script_overrides(RBPFConfig, items, "--rbpf", "rbpf"), "rbpf")
+
+
 def run_one(job: tuple) -> dict:
-    world, seed, backend, sets = job
+    world, seed, backend, sets, rbpf = job
     from pslam.eval.metrics import ate, rpe
     from pslam.eval.runs import run_sim
     from pslam.eval.sources import world_of
 
     t0 = time.perf_counter()
     cfg = backend_config(sets) if backend == "graph" else None
-    r = run_sim(world_of(world), seed=seed, backend=backend, backend_config=cfg)
+    r = run_sim(world_of(world), filter_config(rbpf), seed=seed, backend=backend, backend_config=cfg)
     tr, rot, _ = rpe(r.poses, r.truth, 1.0)
     return {"world": world, "seed": seed, "backend": backend, "ate_m": round(float(ate(r.poses, r.truth)), 4),
             "rpe_mm": round(1000 * float(tr), 2), "rpe_deg": round(float(rot), 3),
@@ -88,14 +98,17 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", default="office@0-4,gen:5-10@0")
     ap.add_argument("--backends", default="graph")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="BackendConfig overrides")
+    ap.add_argument("--rbpf", nargs="*", default=[], metavar="KEY=VALUE", help="RBPFConfig overrides")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None, help="also write the rows as JSON here")
     args = ap.parse_args(argv)
     runs = parse_runs(args.runs)
     sets = parse_sets(args.set)
+    filter_config(args.rbpf)                               # a bad --rbpf item fails here, once
     backends = [b.strip() for b in args.backends.split(",")]
-    jobs = [(w, s, b, sets) for b in backends for w, s in runs]
-    print(f"# {len(jobs)} runs, BackendConfig overrides {sets or 'none'}", flush=True)
+    jobs = [(w, s, b, sets, args.rbpf) for b in backends for w, s in runs]
+    print(f"# {len(jobs)} runs, BackendConfig overrides {sets or 'none'}, RBPFConfig overrides "
+          f"{' '.join(args.rbpf) or 'none'}", flush=True)
     print("| world | seed | backend | ATE m | RPE mm | RPE deg | wall s | split |")
     print("|---|---|---|---|---|---|---|---|", flush=True)
     rows = []
@@ -116,7 +129,7 @@ def main(argv=None) -> int:
     if args.out:
         from pslam.io.atomic import write_text_atomic
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(Path(args.out), json.dumps({"overrides": sets, "rows": rows}, indent=1))
+        write_text_atomic(Path(args.out), json.dumps({"overrides": sets, "rbpf": args.rbpf, "rows": rows}, indent=1))
     return 0
 
 

@@ -148,6 +148,10 @@ class SimRunResult:
         return 1000.0 * self.seconds / max(self.n_scans, 1)
 
 
+#: ``proposal_noise_scale`` of :func:`sim_sensor_config` (the simulator's exact walls and 1 cm lidar).
+SIM_PROPOSAL_NOISE_SCALE = 0.15
+
+
 def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
     """``config`` with the odometry model of the simulator's own sensors (``env``: a
     :class:`~pslam.sim.slam_env.PSlamEnv`), which are known, in place of the defaults chosen for
@@ -169,6 +173,15 @@ def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
       0.01 deg per scan) straight into the estimate (office seed 0: ATE 0.19 m, 1.3 deg mean
       heading error).
 
+    * **proposal spread** ``proposal_noise_scale`` :data:`SIM_PROPOSAL_NOISE_SCALE` (0.15) unless
+      ``config`` sets one other than the log default (0.3): the simulator's walls are exact lines
+      and its lidar's noise 1 cm, so the draws around a match need half the spread that the real
+      logs' clutter and glass do (the real logs are worse with less, docs/slam.md). Session 19,
+      ``python benchmarks/sim_backend.py --runs gen:11-30@0 [--rbpf proposal_noise_scale=0.15]``
+      (generated offices no setting was chosen on): mean ATE 0.0294 → 0.0189 m, RPE 3.58 → 3.04 mm
+      and 0.106 → 0.085 deg (lower on all 20), worst ATE 0.080 → 0.060 m; office seeds 0-14
+      0.0196 → 0.0194 m, 0.088 → 0.073 deg (worst 0.100 → 0.079).
+
     A noiseless env (``noise: False``) keeps these values (floors, not fits to the noise).
     """
     from dataclasses import replace
@@ -179,8 +192,11 @@ def sim_sensor_config(env, config: RBPFConfig) -> RBPFConfig:
     motion = MotionConfig(alphas=(0.02, 0.005, max(enc.noise_std, 1e-3), 0.001), min_sd_xy=1e-3,
                           min_sd_theta=5e-4)
     drifts = env.noise and (gyro.initial_bias_std > 0 or gyro.bias_walk > 0)
+    spread = config.proposal_noise_scale
+    if spread == RBPFConfig.proposal_noise_scale:      # the log default, not the caller's choice
+        spread = SIM_PROPOSAL_NOISE_SCALE
     return replace(config, motion=motion, linear_update=0.1, angular_update=0.05,
-                   heading_bias_tau_s=10.0 if drifts else 0.0)
+                   heading_bias_tau_s=10.0 if drifts else 0.0, proposal_noise_scale=spread)
 
 
 def sim_backend_config():

@@ -29,3 +29,11 @@ def test_overrides_are_typed_and_applied_on_top_of_the_simulator_config():
         sb.parse_sets(["refit_rounds=two"])
     with pytest.raises(SystemExit, match="KEY=VALUE"):
         sb.parse_sets(["no_such_field=1"])
+
+
+def test_filter_overrides_reach_the_rbpf_config():
+    cfg = sb.filter_config(["proposal_noise_scale=0.15", "motion.min_sd_xy=0.002"])
+    assert cfg.proposal_noise_scale == 0.15 and cfg.motion.min_sd_xy == 0.002
+    assert sb.filter_config([]) == type(cfg)()
+    with pytest.raises(SystemExit, match="--rbpf 'nope=1'"):
+        sb.filter_config(["nope=1"])
