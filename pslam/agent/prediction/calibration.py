@@ -8,13 +8,13 @@ the network scored while it was unknown is observed sooner or later, and then it
 the cell is of the class the network scored. :class:`ThresholdCalibrator` keeps, per cell of the
 prediction raster, the highest probability the network gave the class while the cell was unknown
 (the probability at which a threshold would first have predicted it), and, once the cell has been
-observed for a few calls, adds it to a histogram of (probability, outcome). The threshold is then the lowest one
-whose cells observed so far were at least ``target`` right (at a one-sided 95 % confidence bound),
-over at least ``min_support`` of them:
-a conformal-style choice made on this building's own evidence (in the spirit of split conformal
-prediction: Angelopoulos & Bates, "A gentle introduction to conformal prediction", 2021). Until
-that much evidence exists, and when no threshold reaches the target, the calibrator abstains
-(threshold ``inf``): nothing of the class is predicted.
+observed for a few calls, adds it to a histogram of (probability, outcome). The threshold is then
+the lowest one whose cells observed so far were at least ``target`` right (at a one-sided 95 %
+confidence bound), over at least ``min_support`` of them: a conformal-style choice made on this
+building's own evidence (in the spirit of split conformal prediction: Angelopoulos & Bates, "A
+gentle introduction to conformal prediction", 2021). Until that much evidence exists, and when no
+threshold reaches the target, the calibrator abstains (threshold ``inf``): nothing of the class
+is predicted.
 
 Cells are recorded whether or not a hypothesis was made from them, so the evidence does not depend
 on the threshold in use. A cell that is never observed (outside the building) is forgotten after

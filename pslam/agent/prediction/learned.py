@@ -244,7 +244,7 @@ class LearnedCompleter:
         rr, cc = np.nonzero(pw)
         self.owner.attempted[rr + r0, cc + c0] = True
         ref = np.full((h, w), -1, np.int8)
-        ref[p[OCC_CLASS] >= min(self.tau_occ, self.tau_bound)] = 1
+        ref[p[OCC_CLASS] >= self.tau_bound] = 1          # the calibrated τ_occ is never below it
         ref[(p[FREE_CLASS] >= self.tau_free) & (ref < 0)] = 0
         fill = pw & (ref >= 0)
         if cfg.confine and fill.any():
