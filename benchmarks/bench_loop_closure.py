@@ -57,15 +57,6 @@ def _cpu_s() -> float:
     return time.process_time() + ch.ru_utime + ch.ru_stime
 
 
-def overridden(cls, items: list[str], flag: str, where: str, **fixed):
-    """``cls`` (a config dataclass) with ``fixed`` fields and the ``flag`` overrides (``KEY=VALUE``
-    items; its defaults elsewhere)."""
-    from pslam.cli.common import script_overrides
-    from pslam.sim.options import dataclass_from
-
-    return dataclass_from(cls, {**fixed, **script_overrides(cls, items, flag, where)}, where)
-
-
 def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=None) -> tuple[dict, object]:
     """One run; ``revisits``: the log's :class:`~pslam.eval.consistency.LogRevisits` with all faces
     mixed and with ``same_side``."""
@@ -92,6 +83,7 @@ def run_case(log, ref, revisits, backend: str, seed: int, filter_cfg, config=Non
 def main(argv=None) -> int:
     from pslam.agent.slam.graph_backend import BackendConfig
     from pslam.agent.slam.rbpf import RBPFConfig
+    from pslam.cli.common import script_config
     from pslam.eval.consistency import ConsistencyConfig, LogRevisits
     from pslam.eval.runs import run_log
     from pslam.io.carmen import read_carmen
@@ -112,8 +104,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.noise_seed is not None and a.noise_seed < 0:
         raise SystemExit(f"--noise-seed must be >= 0, got {a.noise_seed}")
-    config = overridden(BackendConfig, a.set, "--set", "backend")
-    filter_cfg = overridden(RBPFConfig, a.rbpf, "--rbpf", "rbpf", n_particles=a.particles)
+    config = script_config(BackendConfig, a.set, "--set", "backend")
+    filter_cfg = script_config(RBPFConfig, a.rbpf, "--rbpf", "rbpf", n_particles=a.particles)
     base = datasets_dir()
     if base is None:
         raise SystemExit("data sets not found (see pslam.io.datasets)")

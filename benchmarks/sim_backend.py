@@ -72,10 +72,9 @@ def filter_config(items: list[str]):
     """The filter's :class:`~pslam.agent.slam.rbpf.RBPFConfig` with the ``--rbpf`` overrides (the
     simulator's sensor model still replaces its odometry model and gating, :func:`run_sim`)."""
     from pslam.agent.slam.rbpf import RBPFConfig
-    from pslam.cli.common import script_overrides
-    from pslam.sim.options import dataclass_from
+    from pslam.cli.common import script_config
 
-    return dataclass_from(RBPFConfig, script_overrides(RBPFConfig, items, "--rbpf", "rbpf"), "rbpf")
+    return script_config(RBPFConfig, items, "--rbpf", "rbpf")
 
 
 def run_one(job: tuple) -> dict:

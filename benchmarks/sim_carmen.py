@@ -78,35 +78,29 @@ def ring_world(seed: int, big: bool = False):
 
     k = 0
 
-    def recess(rect, p, q):
+    def recesses_in(wall, sign, lo, hi, horizontal: bool):
+        """Recesses 0.3-0.6 m deep into the wall at ``wall`` (its y if ``horizontal``, else its x),
+        on the side ``sign`` (+1 / -1), along [lo, hi]."""
         nonlocal k
-        plan.space(f"recess{k}", rect, DOOR_COLOR, "recess")
-        plan.opening(p, q)
-        k += 1
-
-    for u in recesses(c, W - c):                                       # outer walls, south and north
-        d = rng.uniform(0.3, 0.6)
-        recess((u - 0.5, -d, u + 0.5, 0), (u - 0.5 + h, 0), (u + 0.5 - h, 0))
-    for u in recesses(c, W - c):
-        d = rng.uniform(0.3, 0.6)
-        recess((u - 0.5, H, u + 0.5, H + d), (u - 0.5 + h, H), (u + 0.5 - h, H))
-    for u in recesses(c, H - c):                                       # outer walls, west and east
-        d = rng.uniform(0.3, 0.6)
-        recess((-d, u - 0.5, 0, u + 0.5), (0, u - 0.5 + h), (0, u + 0.5 - h))
-    for u in recesses(c, H - c):
-        d = rng.uniform(0.3, 0.6)
-        recess((W, u - 0.5, W + d, u + 0.5), (W, u - 0.5 + h), (W, u + 0.5 - h))
-    for y_wall, sign in ((c, 1), (ym, -1), (ym + c, 1), (H - c, -1)):  # courtyard walls
-        for u in recesses(c, W - c):
+        for u in recesses(lo, hi):
             d = rng.uniform(0.3, 0.6)
-            y0, y1 = sorted((y_wall, y_wall + sign * d))
-            recess((u - 0.5, y0, u + 0.5, y1), (u - 0.5 + h, y_wall), (u + 0.5 - h, y_wall))
+            a, b = sorted((wall, wall + sign * d))
+            rect, p, q = (u - 0.5, a, u + 0.5, b), (u - 0.5 + h, wall), (u + 0.5 - h, wall)
+            if not horizontal:                                         # the same with x and y swapped
+                rect, p, q = (rect[1], rect[0], rect[3], rect[2]), p[::-1], q[::-1]
+            plan.space(f"recess{k}", rect, DOOR_COLOR, "recess")
+            plan.opening(p, q)
+            k += 1
+
+    recesses_in(0, -1, c, W - c, True)                                 # outer walls: south, north,
+    recesses_in(H, 1, c, W - c, True)
+    recesses_in(0, -1, c, H - c, False)                                # west, east
+    recesses_in(W, 1, c, H - c, False)
+    for y_wall, sign in ((c, 1), (ym, -1), (ym + c, 1), (H - c, -1)):  # courtyard walls
+        recesses_in(y_wall, sign, c, W - c, True)
     for x_wall, sign in ((c, 1), (W - c, -1)):
         for lo, hi in ((c, ym), (ym + c, H - c)):
-            for u in recesses(lo, hi):
-                d = rng.uniform(0.3, 0.6)
-                x0, x1 = sorted((x_wall, x_wall + sign * d))
-                recess((x0, u - 0.5, x1, u + 0.5), (x_wall, u - 0.5 + h), (x_wall, u + 0.5 - h))
+            recesses_in(x_wall, sign, lo, hi, False)
     walls, _, ext = plan.build()
     start = Pose2D(1.0, 1.0, 0.0)
     bounds = (ext[0] - 1.0, ext[1] - 1.0, ext[2] + 1.0, ext[3] + 1.0)

@@ -111,6 +111,14 @@ def script_overrides(cls, items: list[str], flag: str, where: str) -> dict:
         raise SystemExit(str(e)) from None
 
 
+def script_config(cls, items: list[str], flag: str, where: str, **fixed):
+    """``cls`` (a config dataclass) built from ``fixed`` fields and the ``flag`` overrides of a
+    benchmark script (:func:`script_overrides`; its defaults elsewhere)."""
+    from pslam.sim.options import dataclass_from
+
+    return dataclass_from(cls, {**fixed, **script_overrides(cls, items, flag, where)}, where)
+
+
 def config_overrides(cls, items: list[str], flag: str, where: str) -> dict:
     """``KEY=VALUE`` / ``SECTION.KEY=VALUE`` items → overrides of dataclass ``cls`` (scalar fields
     of bool, int, float or str; ``SECTION`` a dataclass-valued field), typed by the fields'
