@@ -44,7 +44,20 @@ EXPLORE_CONFIG: dict[str, Any] = {
 #: generated offices (seeds 0-5) with it, 9.1 % and 23.2 % without (`pslam compare explorers`);
 #: known-pose predicted-occupied precision drops from 99.2 % / 87.6 % (office / generated) to
 #: 85.4 % / 81.3 % (`pslam eval hitrate --worlds office,gen:0-4 --predictor ends_fallback=true`).
-EXPLORE_PREDICTOR = {"ends_fallback": True}
+#: The walls' alignment to observed wall lines and the registration's right-angle snapping (session
+#: 20) are off here: the explorers, the shipped policy and their published figures were measured
+#: without them.
+EXPLORE_PREDICTOR = {"ends_fallback": True, "align_walls": False, "registration": {"snap_deg": 0.0}}
+
+
+def explore_predictor(overrides) -> dict:
+    """:data:`EXPLORE_PREDICTOR` with the user's ``PredictorConfig`` overrides on top (a sub-config
+    section such as ``registration`` merged key by key)."""
+    out = {**EXPLORE_PREDICTOR, **overrides}
+    for key, value in EXPLORE_PREDICTOR.items():
+        if isinstance(value, dict) and isinstance(overrides.get(key), dict):
+            out[key] = {**value, **overrides[key]}
+    return out
 
 MAP_CHANNELS = ("occupied", "unknown", "predicted_occupied", "predicted_free")
 STATE_FIELDS = ("speed_mps", "yaw_rate_rps", "gyro_rps", "explored_share", "predicted_share")
@@ -186,7 +199,7 @@ class PSlamExploreEnv(gym.Env):
 
         config, sim = self.config, self.sim
         rp = sim.robot_params
-        predictor = dataclass_from(PredictorConfig, {**EXPLORE_PREDICTOR, **config["predictor"]}, "predictor")
+        predictor = dataclass_from(PredictorConfig, explore_predictor(config["predictor"]), "predictor")
         agent_config = AgentConfig(particles=int(config["particles"]), prediction=bool(config["prediction"]),
                                    predict_every=int(config["predict_every"]),
                                    prediction_factor=int(config["prediction_factor"]), predictor=predictor,

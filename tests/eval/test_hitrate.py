@@ -152,3 +152,18 @@ def test_predict_on_a_log_where_registration_finds_nothing_names_the_real_buildi
     assert cal["target"] == pytest.approx(0.95) and cal["observed_cells"] >= 0
     assert main(["predict", "office", "--max-steps", "300", "--out", str(tmp_path / "o"), "--scale", "1"]) == 0
     assert "note:" not in capsys.readouterr().out                 # a simulated world: no note
+
+
+def test_walls_aligned_to_observed_lines_are_more_often_right_on_a_generated_office():
+    """Generator seed 105 (tuning split 100-139 of session 20): registration's copied walls one
+    cell beside the building's wall lines made its predicted-occupied precision 68 %."""
+    from pslam.eval.hitrate import evaluate_run, hitrate_config
+    from pslam.eval.sources import load_source
+
+    run = load_source("gen:105")
+    on = evaluate_run(run, hitrate_config()).metrics["hit"]["strict"]
+    off = evaluate_run(run, hitrate_config(predictor={"align_walls": False, "registration": {"snap_deg": 0.0}}))
+    off = off.metrics["hit"]["strict"]
+    assert on["occupied"]["precision"] >= off["occupied"]["precision"] + 0.15
+    assert on["occupied"]["precision"] >= 0.87
+    assert on["free"]["cells"] >= 0.95 * off["free"]["cells"]        # the floor stays

@@ -50,6 +50,7 @@ from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer, Verif
 from pslam.agent.prediction.outline import gap_barriers, gap_cells
 from pslam.agent.prediction.registration import RegistrationConfig, RigidTransform, register, window_centre
 from pslam.agent.prediction.similarity import cell_codes, crop_window, known_in_window, sample_transformed
+from pslam.agent.prediction.wall_alignment import align_walls
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
 
@@ -118,7 +119,12 @@ class PredictorConfig:
     online, per building, as the lowest (not below the validated τ) at which the cells it scored
     while unknown and has since observed were at least this share right
     (:mod:`pslam.agent.prediction.calibration`; nothing of the class is predicted until 2,000 such
-    cells are in, or when no τ reaches it). 0 = off, the default.
+    cells are in, or when no τ reaches it). 0 = off, the default. ``align_walls``: registration's
+    predicted walls one cell beside the line of an observed wall (at least ``outline_wall_m`` long)
+    move onto it, and those on no such line and at least ``unsupported_walls_m`` from every
+    observed wall (0 = keep them) are not predicted (:mod:`pslam.agent.prediction.wall_alignment`;
+    generated offices 100-139: predicted-occupied precision 82.7 → 90.0 % with the registration's
+    ``snap_deg``, at the same predicted area; docs/learned_predictor.md, session 20).
     """
 
     window_m: float = 6.0
@@ -149,6 +155,8 @@ class PredictorConfig:
     learned_walls: bool = True
     learned_free_precision: float = 0.0
     learned_occ_precision: float = 0.0
+    align_walls: bool = True
+    unsupported_walls_m: float = 1.2
     features: FeatureParams = field(default_factory=FeatureParams)
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
@@ -172,6 +180,8 @@ class PredictorConfig:
             raise ValueError("PredictorConfig.outline_gap_m and gap_walls_m must be >= 0 and outline_wall_m > 0")
         if not 0.0 <= self.learned_threshold < 1.0:
             raise ValueError(f"PredictorConfig.learned_threshold must be in [0, 1), got {self.learned_threshold!r}")
+        if not (math.isfinite(self.unsupported_walls_m) and self.unsupported_walls_m >= 0):
+            raise ValueError(f"PredictorConfig.unsupported_walls_m must be >= 0, got {self.unsupported_walls_m!r}")
         for name in ("learned_free_precision", "learned_occ_precision"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ValueError(f"PredictorConfig.{name} must be in [0, 1) (0 = off), got {getattr(self, name)!r}")
@@ -462,6 +472,12 @@ class StructurePredictor:
             wl = sample_transformed(self._wall_mask(tri), win, tf.theta, tf.tx, tf.ty)
             fill &= ~((ref == 1) & (wl != 1))
         ii, jj = np.nonzero(fill)
+        vals = ref[ii, jj]
+        if config.align_walls and (vals == 1).any():
+            res_m = self.spec.resolution
+            rr, cc, vals = align_walls(ii + r0, jj + c0, vals, self.features.lines, config.outline_wall_m / res_m,
+                                       obs, pred_unknown & (obs < 0), drop_beyond=config.unsupported_walls_m / res_m)
+            ii, jj = rr - r0, cc - c0
         hyp = None
         if len(ii) >= self.reg_config.min_gain:
             src = tf.apply(window_centre(win))
@@ -470,7 +486,7 @@ class StructurePredictor:
                 pm = (tri != obs).astype(np.int8)
                 chained = bool(crop_window(pm, win, 0).any()
                                or (sample_transformed(pm, win, tf.theta, tf.tx, tf.ty)[fill] == 1).any())
-            hyp = self.layer.add(obs, ii + r0, jj + c0, ref[ii, jj], res.psi, tf, win, src, step,
+            hyp = self.layer.add(obs, ii + r0, jj + c0, vals, res.psi, tf, win, src, step,
                                  chained=chained, target=fr.target, frontier_cells=fr.size,
                                  counts=res.counts.tolist(), take_yielding=True)
         t2 = time.perf_counter()

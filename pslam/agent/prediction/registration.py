@@ -99,7 +99,13 @@ class RegistrationConfig:
     acceptance tests (module docstring). ``refine_top``: how many of the best distinct candidates
     are refined; each by all shifts of ``±refine_shift`` cells × rotations of ``±refine_deg`` in
     ``refine_step_deg`` steps about the window centre. ``max_candidates``: cap on corner pairs scored (the pairs of the
-    target corners nearest the window centre are kept first).
+    target corners nearest the window centre are kept first). ``snap_deg``: a corner pair's Γ whose
+    rotation is within this of a multiple of 90° takes that multiple, about the pair's control
+    points (0 = off): rooms of one building differ by right angles, while a pair's rotation carries
+    the error of its arms' angles, and a copy turned by 90.1° jogs its long walls by a cell where
+    nearest-neighbour sampling rounds the other way; the refinement still tries ±``refine_deg``
+    (generated offices 100-139, with the predictor's wall alignment: predicted-occupied precision
+    89.5 → 90.0 %; docs/learned_predictor.md, session 20).
     """
 
     max_opening_diff_deg: float = 8.0
@@ -113,6 +119,7 @@ class RegistrationConfig:
     refine_deg: float = 1.0
     refine_step_deg: float = 0.5
     max_candidates: int = 60000
+    snap_deg: float = 2.0
 
     def __post_init__(self):
         if not self.max_opening_diff_deg > 0:
@@ -120,8 +127,8 @@ class RegistrationConfig:
         for name in ("min_overlap", "min_occupied", "min_gain", "refine_top", "refine_shift", "max_candidates"):
             if int(getattr(self, name)) < 0:
                 raise ValueError(f"RegistrationConfig.{name} must be >= 0, got {getattr(self, name)!r}")
-        if not (self.min_shift >= 0 and self.refine_deg >= 0 and self.refine_step_deg > 0):
-            raise ValueError("min_shift and refine_deg must be >= 0 and refine_step_deg > 0")
+        if not (self.min_shift >= 0 and self.refine_deg >= 0 and self.refine_step_deg > 0 and self.snap_deg >= 0):
+            raise ValueError("min_shift, refine_deg and snap_deg must be >= 0 and refine_step_deg > 0")
 
 
 @dataclass
@@ -230,7 +237,16 @@ def register(grid, window, target: Corners, reference: Corners, predictable=None
     config = config or RegistrationConfig()
     t0 = time.perf_counter()
     centre = window_centre(window)
-    theta, tx, ty, it, _ = candidate_transforms(target, reference, config.max_opening_diff_deg)
+    theta, tx, ty, it, ir = candidate_transforms(target, reference, config.max_opening_diff_deg)
+    if config.snap_deg > 0 and len(theta):
+        # a rotation within snap_deg of a right angle is that right angle, about the corner pair
+        right = np.round(theta / (np.pi / 2)) * (np.pi / 2)
+        square = np.abs(theta - right) <= np.radians(config.snap_deg)
+        theta = np.where(square, right, theta)
+        c, s = np.cos(theta), np.sin(theta)
+        p, q = target.xy[it], reference.xy[ir]
+        tx = np.where(square, q[:, 0] - (c * p[:, 0] - s * p[:, 1]), tx)
+        ty = np.where(square, q[:, 1] - (s * p[:, 0] + c * p[:, 1]), ty)
     if len(theta) > config.max_candidates:
         dist = np.hypot(*(target.xy[it] - centre).T)
         keep = np.argsort(dist, kind="stable")[:config.max_candidates]

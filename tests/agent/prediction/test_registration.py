@@ -1,4 +1,5 @@
 """Registration recovers a known rigid transform; Ψ equals the formula; brute force is exact."""
+import dataclasses
 import math
 
 import cv2
@@ -164,3 +165,41 @@ def test_window_centre_and_errors():
         dice(np.zeros((2, 2), np.int8), np.zeros((3, 3), np.int8))
     with pytest.raises(ValueError, match="integer tri-state"):
         dice(np.zeros((2, 2), float), np.zeros((2, 2), float))
+
+
+def _window_and_corners(grid, theta2_deg, arm_error_deg=0.0):
+    """The test window on copy B's seen half, its corners (arms turned by ``arm_error_deg``, as a
+    corner estimate errs) and the map's."""
+    f = extract_features(grid)
+    c2, s2 = math.cos(math.radians(theta2_deg)), math.sin(math.radians(theta2_deg))
+    cx, cy = 190 + c2 * 20 - s2 * 12, 100 + s2 * 20 + c2 * 12
+    win = (int(cy) - 35, int(cx) - 35, 70, 70)
+    r0, c0, h, w = win
+    xy = f.corners.xy
+    inwin = (xy[:, 0] >= c0) & (xy[:, 0] < c0 + w) & (xy[:, 1] >= r0) & (xy[:, 1] < r0 + h)
+    target = f.corners.subset(inwin)
+    target = dataclasses.replace(target, phi=target.phi + math.radians(arm_error_deg))
+    return win, target, f.corners
+
+
+@pytest.mark.parametrize("theta2_deg", [90.0, 180.0])
+def test_a_right_angle_between_rooms_is_recovered_exactly(theta2_deg):
+    """A corner pair's rotation carries its arms' angle error (0.6° here, off the refinement's
+    0.5° steps); refined about the right angle it is within ``snap_deg`` of, it is exact."""
+    grid, want = _two_copies(theta2_deg)
+    win, target, ref = _window_and_corners(grid, theta2_deg, arm_error_deg=0.6)
+    snapped = register(grid, win, target, ref, config=RegistrationConfig(min_shift=20))
+    free = register(grid, win, target, ref, config=RegistrationConfig(min_shift=20, snap_deg=0.0))
+    assert abs(math.remainder(snapped.transform.theta - want.theta, 2 * math.pi)) < 1e-9
+    assert abs(math.remainder(free.transform.theta - want.theta, 2 * math.pi)) > math.radians(0.05)
+    assert snapped.psi >= free.psi
+
+
+def test_snap_deg_leaves_oblique_rotations_alone():
+    grid, _ = _two_copies(107.0)
+    win, target, ref = _window_and_corners(grid, 107.0, arm_error_deg=0.6)
+    a = register(grid, win, target, ref, config=RegistrationConfig(min_shift=20))
+    b = register(grid, win, target, ref, config=RegistrationConfig(min_shift=20, snap_deg=0.0))
+    assert a.transform == b.transform and a.psi == b.psi
+    with pytest.raises(ValueError, match="snap_deg"):
+        RegistrationConfig(snap_deg=-1.0)
