@@ -5,8 +5,8 @@ Where the two rooms differ in size by a few centimetres, or the raster cuts them
 the copied walls land one cell beside the line of the target's own walls. On generated offices
 100-119 (registration, known poses; ad hoc count at each hypothesis, scored like ``occ prec``) the
 predicted walls within 0.75 cell of the infinite line of an observed wall segment were 94.7-98.1 %
-right, those 0.75-1.5 cells off one 30.7-69.9 %, those farther from every line 53-66 %, and 57 %
-where also 1.2 m or more from every observed wall. The walls of one building line up (a room's back
+right, those 0.75-1.5 cells off one 30.7-69.9 %, those farther from every line 63.8 % (52.0 %
+where also 1.2 m or more from every observed wall). The walls of one building line up (a room's back
 wall continues its neighbour's, a corridor's wall runs on past its doors: the alignment prior of
 floor-plan reconstruction, cf. the Manhattan-world assumption of Coughlan & Yuille, ICCV 1999,
 without its fixed directions). So :func:`align_walls`
