@@ -152,3 +152,18 @@ def test_sb3_multi_input_policy_runs_on_the_explore_env():
     obs, _ = env.reset(seed=1)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(action.astype(np.float32))
+
+
+def test_the_envs_keep_the_predictor_their_figures_were_measured_with():
+    """Session 20's wall alignment and right-angle snapping stay off in the exploration envs; a
+    user's sub-config overrides merge with the pinned ones key by key."""
+    from pslam.agent.prediction.predictor import PredictorConfig
+    from pslam.sim.options import dataclass_from
+    from pslam.tasks.explore_env import explore_predictor
+
+    pc = dataclass_from(PredictorConfig, explore_predictor({}), "predictor")
+    assert pc.ends_fallback and not pc.align_walls and pc.registration.snap_deg == 0.0
+    pc = dataclass_from(PredictorConfig, explore_predictor({"registration": {"refine_top": 3}, "align_walls": True}),
+                        "predictor")
+    assert pc.registration.refine_top == 3 and pc.registration.snap_deg == 0.0 and pc.align_walls
+    assert PredictorConfig().align_walls and PredictorConfig().registration.snap_deg == 2.0
