@@ -22,36 +22,38 @@ import numpy as np
 OFF = {"align_walls": False, "registration": {"snap_deg": 0.0}}
 
 
-def classify(first_pred: np.ndarray, final: np.ndarray) -> dict:
-    """Counts of the predicted walls / floor scored at first observation against ``final``."""
+def _masks(first_pred: np.ndarray, final: np.ndarray) -> dict:
+    """Bool rasters of the predictions scored at first observation against ``final``: walls right,
+    one cell off a wall, wrong; floor right, floor on a wall."""
     import cv2
 
     scored = (first_pred >= 0) & (final >= 0)
-    occ = scored & (first_pred == 1)
     wall = final == 1
     near = cv2.dilate(wall.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    free = scored & (first_pred == 0)
-    return {"walls": int(occ.sum()), "right": int((occ & wall).sum()), "one_off": int((occ & ~wall & near).sum()),
-            "wrong": int((occ & ~near).sum()), "floor": int(free.sum()), "floor_right": int((free & ~wall).sum())}
+    occ, free = scored & (first_pred == 1), scored & (first_pred == 0)
+    return {"right": occ & wall, "one_off": occ & ~wall & near, "wrong": occ & ~near,
+            "floor_right": free & ~wall, "floor_wall": free & wall}
+
+
+def classify(first_pred: np.ndarray, final: np.ndarray) -> dict:
+    """Counts of the predicted walls / floor scored at first observation against ``final``."""
+    m = {k: int(v.sum()) for k, v in _masks(first_pred, final).items()}
+    return {"walls": m["right"] + m["one_off"] + m["wrong"], "right": m["right"], "one_off": m["one_off"],
+            "wrong": m["wrong"], "floor": m["floor_right"] + m["floor_wall"], "floor_right": m["floor_right"]}
+
+
+#: colours of :func:`picture` (RGB), by :func:`_masks` key
+COLOURS = {"floor_right": (200, 240, 200), "floor_wall": (230, 0, 230), "right": (0, 150, 0),
+           "one_off": (255, 140, 0), "wrong": (230, 0, 0)}
 
 
 def picture(first_pred: np.ndarray, final: np.ndarray, scale: int = 3) -> np.ndarray:
     """RGB image (rows top = high y) of the scored predictions on ``final`` (module docstring)."""
-    import cv2
-
     img = np.full(final.shape + (3,), 128, np.uint8)
     img[final == 0] = 255
     img[final == 1] = 0
-    scored = (first_pred >= 0) & (final >= 0)
-    wall = final == 1
-    near = cv2.dilate(wall.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    free = scored & (first_pred == 0)
-    img[free & ~wall] = (200, 240, 200)
-    img[free & wall] = (230, 0, 230)
-    occ = scored & (first_pred == 1)
-    img[occ & wall] = (0, 150, 0)
-    img[occ & ~wall & near] = (255, 140, 0)
-    img[occ & ~near] = (230, 0, 0)
+    for key, mask in _masks(first_pred, final).items():
+        img[mask] = COLOURS[key]
     return np.kron(img[::-1], np.ones((scale, scale, 1), np.uint8))
 
 

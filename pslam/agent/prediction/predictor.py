@@ -473,7 +473,7 @@ class StructurePredictor:
             fill &= ~((ref == 1) & (wl != 1))
         ii, jj = np.nonzero(fill)
         vals = ref[ii, jj]
-        if config.align_walls and (vals == 1).any():
+        if config.align_walls:
             res_m = self.spec.resolution
             rr, cc, vals = align_walls(ii + r0, jj + c0, vals, self.features.lines, config.outline_wall_m / res_m,
                                        obs, pred_unknown & (obs < 0), drop_beyond=config.unsupported_walls_m / res_m)
