@@ -136,6 +136,11 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
          ("n/a" if m["unreachable_prediction_precision"] is None
           else f"{m['unreachable_prediction_precision']:.3f}") + f", {m['unreachable_walls_predicted_m2']}"),
         ("predicted beyond the building's outer walls (m²)", m["predicted_outside_m2"]),
+        ("unreachable space's outer walls ever observed", "n/a" if m["unreachable_outer_walls_observed"] is None
+         else f"{m['unreachable_outer_walls_observed']:.3f}"),
+        ("unreachable floor within the observed extent predicted (m² of m²), footprint share right",
+         f"{m['unreachable_floor_in_extent_predicted_m2']} of {m['unreachable_floor_in_extent_m2']}, "
+         + ("n/a" if m["unreachable_in_extent_precision"] is None else f"{m['unreachable_in_extent_precision']:.3f}")),
         ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
     ]
     md = [f"# pslam reproduce {experiment}", "",
@@ -161,7 +166,14 @@ def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) 
     * ``unreachable_prediction_precision``: the share right of every cell predicted while
       unobserved on the unreachable footprint, its walls included (wall cells within two cells
       of unreachable floor); ``unreachable_walls_predicted_m2``: the wall cells among them;
-    * ``predicted_outside_m2``: predicted cells outside the building (``truth`` -1).
+    * ``predicted_outside_m2``: predicted cells outside the building (``truth`` -1);
+    * ``unreachable_outer_walls_observed``: the share of the unreachable space's outer walls (wall
+      cells within two cells of both its floor and the outside) ever observed. Where it is near 0,
+      nothing the robot saw says where that space ends, and no predictor can stop at its walls
+      except by a prior on its size;
+    * ``unreachable_floor_in_extent_m2`` / ``..._predicted_m2`` / ``unreachable_in_extent_precision``:
+      the same floor, predicted part and footprint share right, restricted to the observed extent
+      (the bounding box of the observed cells): the part of the space the observations bound.
     """
     floor = (truth == 0) & ~np.asarray(reachable, bool)
     unseen = (observed < 0) & (predicted >= 0)
@@ -173,9 +185,19 @@ def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) 
     def share(mask):
         return round(float((predicted[mask] == truth[mask]).mean()), 4) if mask.any() else None
 
+    outside = cv2.dilate((truth < 0).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    outer = walls & near & outside
+    extent = np.zeros_like(floor)
+    rr, cc = np.nonzero(observed >= 0)
+    if len(rr):
+        extent[rr.min():rr.max() + 1, cc.min():cc.max() + 1] = True
     return {"unreachable_floor_m2": round(float(floor.sum() * cell_area), 2),
             "unreachable_floor_predicted_m2": round(float(on_floor.sum() * cell_area), 2),
             "unreachable_prediction_accuracy": share(on_floor),
             "unreachable_prediction_precision": share(footprint),
             "unreachable_walls_predicted_m2": round(float((footprint & walls).sum() * cell_area), 2),
-            "predicted_outside_m2": round(float(((truth < 0) & unseen).sum() * cell_area), 2)}
+            "predicted_outside_m2": round(float(((truth < 0) & unseen).sum() * cell_area), 2),
+            "unreachable_outer_walls_observed": round(float((observed[outer] >= 0).mean()), 4) if outer.any() else None,
+            "unreachable_floor_in_extent_m2": round(float((floor & extent).sum() * cell_area), 2),
+            "unreachable_floor_in_extent_predicted_m2": round(float((on_floor & extent).sum() * cell_area), 2),
+            "unreachable_in_extent_precision": share(footprint & extent)}

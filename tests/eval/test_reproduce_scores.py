@@ -41,3 +41,19 @@ def test_nothing_predicted_reads_none():
     s = unreachable_scores(truth, reachable, observed, np.full_like(truth, -1), 0.01)
     assert s["unreachable_floor_predicted_m2"] == 0.0
     assert s["unreachable_prediction_accuracy"] is None and s["unreachable_prediction_precision"] is None
+
+
+def test_outer_walls_observed_and_the_floor_within_the_observed_extent():
+    truth, reachable, observed = _building()
+    s = unreachable_scores(truth, reachable, observed, np.full_like(truth, -1), 0.01)
+    # the room's outer walls (rows 2 / 17 east of col 14, col 27): only their west ends, cols 13-14
+    # of rows 2 / 17, lie within two cells of the room's floor and were observed
+    assert 0.0 < s["unreachable_outer_walls_observed"] < 0.2
+    assert s["unreachable_floor_in_extent_m2"] == 0.0        # the observed cells end at col 14
+    seen = observed.copy()
+    seen[10, 20] = 0                                          # one cell glimpsed inside the room
+    right = np.where(seen < 0, truth, -1).astype(np.int8)
+    e = unreachable_scores(truth, reachable, seen, right, 0.01)
+    assert e["unreachable_floor_in_extent_m2"] == pytest.approx(6 * 14 * 0.01)      # cols 15-20
+    assert e["unreachable_floor_in_extent_predicted_m2"] == pytest.approx((6 * 14 - 1) * 0.01)
+    assert e["unreachable_in_extent_precision"] == 1.0
