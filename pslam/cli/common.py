@@ -95,7 +95,7 @@ def write_outputs(out, md_stem: str, table: str, json_stem: str, data) -> None:
 def predictor_overrides(items: list[str]) -> dict:
     """``["chain=true", "max_targets=6", "registration.min_overlap=40"]`` → ``{"chain": True,
     "max_targets": 6, "registration": {"min_overlap": 40}}``, checked against
-    :class:`~pslam.agent.prediction.predictor.PredictorConfig` (``SECTION.KEY`` sets a scalar of
+    :class:`~pslam.agent.prediction.config.PredictorConfig` (``SECTION.KEY`` sets a scalar of
     one of its sub-configs: features, registration, verification, corridor)."""
     from pslam.agent.prediction.predictor import PredictorConfig
 

@@ -12,7 +12,7 @@ evaluate  a policy (or explorer) episode of ``pslam evaluate``  :func:`pslam.lea
 A cell's fields and their defaults are :attr:`Task.fields` (the defaults of the matching
 ``pslam`` command). ``world`` is a built-in world name, a world / ROS map YAML, ``gen:N`` or, for
 ``hitrate``, a data-set log name or a CARMEN log path. ``predictor`` holds
-:class:`~pslam.agent.prediction.predictor.PredictorConfig` overrides, ``env`` explore-env config
+:class:`~pslam.agent.prediction.config.PredictorConfig` overrides, ``env`` explore-env config
 overrides (:data:`pslam.tasks.explore_env.EXPLORE_CONFIG`; ``env.sim`` those of
 :data:`pslam.sim.slam_env.DEFAULT_CONFIG`); both are checked key by key before anything runs
 (:func:`check_cell`), down to ``env.sim.KEY`` (the sensor and robot dicts below that are checked

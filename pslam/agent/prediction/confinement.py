@@ -3,7 +3,7 @@
 A registration (or the network) fills a whole target window; :func:`confine_to_space` keeps the
 part that belongs to the room or corridor the frontier looks into, so that a match of one room
 does not also paint the corridor or rooms behind the reference's doors (see
-:class:`~pslam.agent.prediction.predictor.PredictorConfig` ``confine`` / ``wall_cells`` /
+:class:`~pslam.agent.prediction.config.PredictorConfig` ``confine`` / ``wall_cells`` /
 ``door_m``). Rasters are the window's ``(h, w)`` cells.
 """
 from __future__ import annotations

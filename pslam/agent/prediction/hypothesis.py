@@ -77,7 +77,7 @@ class Hypothesis:
 
     Provenance (set by the predictor, not used by the layer): ``chained``: the target window or the
     copied reference used predicted cells (a hypothesis extending hypotheses, see
-    :class:`~pslam.agent.prediction.predictor.PredictorConfig` ``chain``); ``target``: the frontier
+    :class:`~pslam.agent.prediction.config.PredictorConfig` ``chain``); ``target``: the frontier
     target cell ``(row, col)``; ``frontier_cells``: that frontier cluster's size; ``counts``: the
     registration's :data:`~pslam.agent.prediction.similarity.COUNT_FIELDS` counts of the accepted
     transform. ``yields``: a fallback (corridor continuation) whose cells a later hypothesis added
