@@ -51,6 +51,7 @@ import cv2
 import numpy as np
 
 from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
+from pslam.agent.prediction.wall_alignment import FineMap
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import downsample_tristate
 from pslam.eval.metrics import chance_counts, fraction, precision_counts, prf_masks
@@ -236,10 +237,11 @@ def evaluate_run(run: RunData, config: EvalConfig | None = None, progress=None, 
         t1 = time.perf_counter()
         t_map += t1 - t0
         if k % config.predict_every == 0 or k == len(run) - 1:
-            tri, _ = downsample_tristate(grid.tri_state(), config.factor, None, config.offset)
+            fine = grid.tri_state()
+            tri, _ = downsample_tristate(fine, config.factor, None, config.offset)
             rec.observe(tri, pred.layer.state)
             t2 = time.perf_counter()
-            sr = pred.step(tri, run.poses[k, :2], k)
+            sr = pred.step(tri, run.poses[k, :2], k, FineMap(fine, config.factor, config.offset))
             call_s.append(time.perf_counter() - t2)
             t_pred += call_s[-1]
             n_calls += 1

@@ -167,3 +167,20 @@ def test_walls_aligned_to_observed_lines_are_more_often_right_on_a_generated_off
     assert on["occupied"]["precision"] >= off["occupied"]["precision"] + 0.15
     assert on["occupied"]["precision"] >= 0.87
     assert on["free"]["cells"] >= 0.95 * off["free"]["cells"]        # the floor stays
+
+
+def test_hidden_side_walls_are_kept_only_where_the_observed_wall_reaches_them(monkeypatch):
+    """Generator seed 111 (tuning split 100-139): the walls predicted behind an observed wall,
+    one cell past its line, are right only where the wall's far face reaches that cell; the fine
+    map says where (session 21). Measured 98.2 % with it against 87.5 % without."""
+    import pslam.eval.hitrate as hitrate
+    from pslam.eval.sources import load_source
+
+    run = load_source("gen:111")
+    on = hitrate.evaluate_run(run, hitrate.hitrate_config()).metrics
+    monkeypatch.setattr(hitrate, "FineMap", lambda *a: None)         # the predictor without the fine map
+    off = hitrate.evaluate_run(run, hitrate.hitrate_config()).metrics
+    occ_on, occ_off = on["hit"]["strict"]["occupied"], off["hit"]["strict"]["occupied"]
+    assert occ_on["precision"] >= 0.95 and occ_on["precision"] >= occ_off["precision"] + 0.05
+    gt_on, gt_off = (m["ground_truth"]["strict"]["occupied"]["recall"] for m in (on, off))
+    assert gt_on >= gt_off - 0.005                                    # what it drops was wrong

@@ -84,7 +84,9 @@ class PredictorConfig:
     move onto it, and those on no such line and at least ``unsupported_walls_m`` from every
     observed wall (0 = keep them) are not predicted (:mod:`pslam.agent.prediction.wall_alignment`;
     generated offices 100-139: predicted-occupied precision 82.7 → 90.0 % with the registration's
-    ``snap_deg``, at the same predicted area; docs/learned_predictor.md, session 20).
+    ``snap_deg``, at the same predicted area; docs/learned_predictor.md, session 20); given the fine
+    map (``StructurePredictor.step(..., fine=)``, as ``pslam eval hitrate`` does), a wall predicted on
+    the hidden side of an observed one is kept only where that wall reaches it (93.2 %, session 21).
     """
 
     window_m: float = 6.0

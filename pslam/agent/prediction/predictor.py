@@ -50,7 +50,7 @@ from pslam.agent.prediction.hypothesis import Hypothesis, HypothesisLayer
 from pslam.agent.prediction.outline import gap_barriers, gap_cells
 from pslam.agent.prediction.registration import RigidTransform, register, window_centre
 from pslam.agent.prediction.similarity import cell_codes, crop_window, known_in_window, sample_transformed
-from pslam.agent.prediction.wall_alignment import align_walls
+from pslam.agent.prediction.wall_alignment import FineMap, align_walls
 from pslam.core.geometry import GridSpec
 from pslam.core.tristate import check_tristate
 
@@ -107,6 +107,7 @@ class StructurePredictor:
         self._walls = self._codes = None        # per call: the wall mask, cell_codes of the map
         self._barrier = None                    # per call: the outline's gap barriers
         self._chains = None                     # per call: the wall chains of corridor continuation
+        self._fine: FineMap | None = None       # per call: the fine map of the observed one
         self.timing = {"calls": 0, "verify": 0.0, "frontiers": 0.0, "features": 0.0, "register": 0.0,
                        "hypothesis": 0.0, "total": 0.0}
         self.attempts: list[TargetAttempt] = []
@@ -206,14 +207,17 @@ class StructurePredictor:
         return self.window_at(np.round(np.asarray(fr.target, float) + step).astype(int))
 
     # ------------------------------------------------------------------ main entry
-    def step(self, tri, robot_xy=None, step: int = 0) -> StepResult:
+    def step(self, tri, robot_xy=None, step: int = 0, fine: FineMap | None = None) -> StepResult:
         """Verify the live hypotheses, then try to predict at new targets (module docstring).
 
         ``robot_xy``: robot position (world metres) for the ``nearest`` strategies; ``step``: the
-        scan index, stored in the hypotheses.
+        scan index, stored in the hypotheses; ``fine``: the fine map ``tri`` was coarsened from,
+        for ``align_walls``' hidden-side rule (:func:`~pslam.agent.prediction.wall_alignment.hidden_side_reached`;
+        None: hidden-side walls stay).
         """
         t0 = time.perf_counter()
         config = self.config
+        self._fine = fine
         tri = check_tristate(tri, "map", self.spec.shape).astype(np.int8, copy=False)
         ta = time.perf_counter()
         confirmed, retired = self.layer.verify(tri, step)
@@ -277,6 +281,7 @@ class StructurePredictor:
             # earlier calls predicted beyond it goes
             self.pruned_cells += self.layer.prune_beyond(obs, self.barrier(tri), config.wall_cells)
         self.features = None
+        self._fine = None
         self._chains = None
         self._walls = None
         self._codes = None
@@ -344,7 +349,8 @@ class StructurePredictor:
         if config.align_walls:
             res_m = self.spec.resolution
             rr, cc, vals = align_walls(ii + r0, jj + c0, vals, self.features.lines, config.outline_wall_m / res_m,
-                                       obs, pred_unknown & (obs < 0), drop_beyond=config.unsupported_walls_m / res_m)
+                                       obs, pred_unknown & (obs < 0), drop_beyond=config.unsupported_walls_m / res_m,
+                                       fine=self._fine)
             ii, jj = rr - r0, cc - c0
         hyp = None
         if len(ii) >= self.reg_config.min_gain:

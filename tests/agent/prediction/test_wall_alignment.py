@@ -2,7 +2,8 @@
 import numpy as np
 
 from pslam.agent.prediction.features import extract_lines
-from pslam.agent.prediction.wall_alignment import align_walls
+from pslam.agent.prediction.wall_alignment import FineMap, align_walls, wall_thickness
+from pslam.core.tristate import downsample_tristate
 
 
 def _map():
@@ -64,3 +65,46 @@ def test_no_long_line_no_change():
     values = np.ones(5, np.int8)
     r, c, v = align_walls(rows, cols, values, lines, 1000, tri, tri < 0, drop_beyond=12)
     assert (r == rows).all() and (c == cols).all() and (v == values).all()
+
+
+def _fine_map(face_row: int):
+    """A fine 80 x 120 raster (0.05 m cells, factor 2 to the 40 x 60 prediction raster): floor
+    below a wall seen from below whose face is fine row ``face_row`` (coarse row 10: fine rows 20
+    / 21), cols 0-49; and, apart, a wall 1 fine cell thick seen from both sides (fine cols 100-101,
+    rows 40-70, floor either side), from which the walls' thickness is measured."""
+    fine = np.full((80, 120), -1, np.int8)
+    fine[10:face_row, 0:50] = 0
+    fine[face_row, 0:50] = 1
+    fine[40:71, 94:100] = 0
+    fine[40:71, 100:102] = 1
+    fine[40:71, 102:108] = 0
+    return fine
+
+
+def test_wall_thickness_is_measured_on_walls_seen_from_both_sides():
+    fine = _fine_map(20)
+    assert wall_thickness(fine) == 1                 # faces in adjacent fine cells
+    thick = fine.copy()
+    thick[40:71, 100:104] = 1                        # four cells: faces three apart
+    assert wall_thickness(thick) == 3
+    thin = fine.copy()
+    thin[40:71, 101] = 0                             # one-cell runs only: not a measure
+    assert wall_thickness(thin) is None
+    assert wall_thickness(fine[:, :90]) is None      # no wall seen from both sides
+
+
+def test_the_hidden_side_stays_only_where_the_observed_wall_reaches_it():
+    cols = np.arange(5, 20)
+    rows = np.full(len(cols), 11)                    # the coarse row behind the wall on coarse row 10
+    for face_row, reached in ((20, False), (21, True)):
+        fine = _fine_map(face_row)
+        tri, _ = downsample_tristate(fine, 2)
+        assert (tri[10, 0:25] == 1).all() and (tri[11, 0:25] == -1).all()
+        lines = extract_lines(tri == 1)
+        r, c, v = align_walls(rows, cols, np.ones(len(cols), np.int8), lines, 10, tri, tri < 0,
+                              fine=FineMap(fine, 2, (0, 0)))
+        # face in the near half (fine row 20), far face one cell on (21): still coarse row 10, so
+        # nothing of the wall is on row 11; face on 21, far face on 22: row 11 holds the wall
+        assert (_cells(r, c, v, 1) == [(11, k) for k in range(5, 20)]) is reached, face_row
+        r, c, v = align_walls(rows, cols, np.ones(len(cols), np.int8), lines, 10, tri, tri < 0)
+        assert len(r) == len(cols)                   # without the fine map the hidden side stays
