@@ -3,7 +3,8 @@
     pslam score EST REF.tum [--delta 1.0] [--max-dt 0.02]
 
 ``EST`` is a TUM trajectory (from ``pslam slam``, GMapping, Cartographer, ...) or a CARMEN log, whose
-laser odometry (dead reckoning) is scored. Poses are associated by nearest timestamp within
+laser odometry (dead reckoning) is scored; ``REF`` a TUM trajectory or a data-set name (``intel``:
+the data set's ``intel-ref.tum``). Poses are associated by nearest timestamp within
 ``--max-dt`` s (out-of-order poses dropped), or by order where a log has no usable time stamps (one
 constant value, a clock running backwards; a note says so); ATE = position RMSE without alignment (both
 must start in the same frame), aligned ATE = the same after the best rigid 2-D alignment (Umeyama
@@ -24,7 +25,8 @@ def register(sub) -> None:
     p = sub.add_parser("score", help="ATE (unaligned, aligned) / RPE of a trajectory (TUM) or a log's odometry",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("estimate", metavar="EST", help="TUM trajectory, or a CARMEN log (scores its odometry)")
-    p.add_argument("reference", metavar="REF.tum", help="reference trajectory (TUM)")
+    p.add_argument("reference", metavar="REF.tum", help="reference trajectory (TUM), or a data-set name "
+                                                         "(intel, edmonton, ...) for its NAME-ref.tum")
     p.add_argument("--delta", type=float, default=1.0, help="RPE pair spacing, m of reference path (default: 1)")
     p.add_argument("--max-dt", type=float, default=0.02, help="timestamp association tolerance, s (default: 0.02)")
     p.set_defaults(handler=run_score)
@@ -39,6 +41,10 @@ def run_score(args) -> int:
         raise CommandError(f"--delta must be > 0, got {args.delta}")
     if not args.max_dt > 0:
         raise CommandError(f"--max-dt must be > 0, got {args.max_dt}")
+    if not Path(args.reference).exists():          # a data-set name: its reference trajectory
+        from pslam.io.datasets import DATASET_NAMES, find_dataset
+        if args.reference in DATASET_NAMES:
+            args.reference = str(find_dataset(f"{args.reference}-ref.tum"))
     for f in (args.estimate, args.reference):
         if not Path(f).is_file():
             raise CommandError(f"{f}: {'is a folder, not a file' if Path(f).is_dir() else 'no such file'}")

@@ -2,7 +2,9 @@
 
     pslam slam LOG_OR_WORLD --particles N --out DIR [--ref REF.tum] [--seed S] [--max-scans K]
 
-``LOG_OR_WORLD`` is a CARMEN log (plain or gzip), or a world (built-in name such as ``office``, a
+``LOG_OR_WORLD`` is a CARMEN log (plain or gzip; a data-set name such as ``intel`` stands for the
+data set's drifted log ``intel-noisy.log.gz``, scored against ``intel-ref.tum`` unless ``--ref``
+names another), or a world (built-in name such as ``office``, a
 world YAML/JSON, or ``gen:N``, the generated office of generator seed N), in which case the robot
 drives one of the world's scripted routes in the simulator and SLAM is scored against the true
 pose and the world's occupancy raster.
@@ -34,7 +36,8 @@ def register(sub) -> None:
                                    "loop-closing pose-graph back end (--backend graph, the default) on a "
                                    "CARMEN laser log or on a simulated drive through a world.")
     p.add_argument("source", metavar="LOG_OR_WORLD",
-                   help="CARMEN log (.log / .log.gz) or a world (built-in name, YAML/JSON file, "
+                   help="CARMEN log (.log / .log.gz; a data-set name such as intel = its drifted "
+                        "log, scored against its reference) or a world (built-in name, YAML/JSON file, "
                         "gen:N = the generated office of generator seed N)")
     p.add_argument("--particles", type=int, default=30, help="number of particles (default: 30)")
     p.add_argument("--out", default="out/slam", help="output folder (default: out/slam)")
@@ -79,6 +82,7 @@ def run_slam(args) -> int:
     config = replace(config, grid=replace(config.grid, resolution=float(args.resolution)))
     if args.ref and not is_log(args.source):
         raise CommandError("--ref is for logs; a simulated run is scored against the true pose")
+    _dataset_source(args)
     with output_folder(args, "slam") as run:          # --out checked before the run
         result = (_run_log if is_log(args.source) else _run_world)(args, config, tqdm)
         write_slam_outputs(run.staging, result)
@@ -89,6 +93,28 @@ def run_slam(args) -> int:
 
 
 # --------------------------------------------------------------------------- sources
+
+def _dataset_source(args) -> None:
+    """A bare data-set name (``intel``, ``edmonton``, ...; not a file here) stands for the data set's
+    drifted log ``NAME-noisy.log.gz``, scored against its ``NAME-ref.tum`` unless ``--ref`` names
+    another; says so on stderr. ``args`` is updated in place."""
+    import sys
+
+    from pslam.io.datasets import dataset_log
+
+    name = str(args.source)
+    if Path(name).exists():
+        return
+    noisy = dataset_log(name, "noisy")       # FileNotFoundError for one of the five not found
+    if noisy is None:
+        return
+    ref = noisy.with_name(f"{name}-ref.tum")
+    if args.ref is None and ref.is_file():
+        args.ref = str(ref)
+    args.source = str(noisy)
+    print(f"pslam slam: {name}: the data set's drifted log {noisy}"
+          + (f", scored against {args.ref}" if args.ref else ""), file=sys.stderr)
+
 
 def _run_log(args, config, tqdm) -> dict:
     from pslam.eval.runs import check_log_memory, run_log

@@ -54,6 +54,20 @@ def test_score_reproduces_the_data_sets_dead_reckoning_row(capsys, carmen_dir):
     assert "reference of another log" in capsys.readouterr().err
 
 
+def test_a_data_set_name_stands_for_its_drifted_log_and_its_reference(tmp_path, capsys, carmen_dir):
+    """``pslam slam intel`` runs on intel-noisy.log.gz, scored against intel-ref.tum, and says so;
+    ``pslam score EST intel`` takes intel-ref.tum as the reference."""
+    out = tmp_path / "o"
+    assert _main(["slam", "intel", "--particles", "5", "--out", str(out), "--max-scans", "20"]) == 0
+    err = capsys.readouterr().err
+    assert "intel-noisy.log.gz" in err and "intel-ref.tum" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["run"]["scans"] == 20 and m["slam"]["pairs"] == 20
+    assert _main(["score", str(out / "trajectory.tum"), "intel"]) == 0
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert s["reference"].endswith("intel-ref.tum") and s["ate_m"] == pytest.approx(m["slam"]["ate_m"], abs=1e-4)
+
+
 def test_slam_cli_bad_input(tmp_path, capsys):
     bad = tmp_path / "bad.log"
     bad.write_text("ODOM 0 0 0 0 0 0 1 h 1\nFLASER 3 1 2\n")
