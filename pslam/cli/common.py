@@ -140,6 +140,9 @@ def config_overrides(cls, items: list[str], flag: str, where: str) -> dict:
         section, dot, name = key.partition(".")
         known = scalars(sections[section]) if dot and section in sections else (top if not dot else {})
         field = name if dot else key
+        if sep and dot and section in sections and field not in known:
+            raise CommandError(f"{flag} {item!r}: {section} has no key {field!r}; its keys: "
+                               f"{', '.join(sorted(known))}")
         if not sep or field not in known:
             raise CommandError(f"{flag} {item!r}: expected KEY=VALUE with KEY one of {', '.join(sorted(top))}, "
                                f"or SECTION.KEY with SECTION one of {', '.join(sorted(sections))}")

@@ -30,8 +30,8 @@ def register(sub) -> None:
     e.add_argument("--worlds", nargs="+", default=["office", "random"],
                    help="world names; 'random' means generated offices, one per seed (default: office random)")
     e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="episode seeds (default: 0 1 2)")
-    e.add_argument("--particles", type=int, default=30)
-    e.add_argument("--max-steps", type=int, default=4000)
+    e.add_argument("--particles", type=int, default=30, help="RBPF particles (default: 30)")
+    e.add_argument("--max-steps", type=int, default=4000, help="step limit of each episode (default: 4000)")
     e.add_argument("--psi-trust", type=float, default=0.8,
                    help="active hypotheses with Ψ at least this are trusted by the prediction-aware explorer")
     e.add_argument("--psi-trust-chained", type=float, default=None,
@@ -41,7 +41,8 @@ def register(sub) -> None:
                    help="steps between predictor calls (default: the env's, 10)")
     e.add_argument("--predictor", nargs="+", default=[], metavar="KEY=VALUE",
                    help="PredictorConfig overrides, e.g. chain=true max_targets=6 (default: the env's)")
-    e.add_argument("--out", default="out/compare-explorers", help="folder for results.json and table.md")
+    e.add_argument("--out", default="out/compare-explorers",
+                   help="folder for results.json and table.md (default: out/compare-explorers)")
     add_overwrite_option(e)
     add_executor_options(e)
     e.set_defaults(handler=run_compare_explorers)
@@ -51,13 +52,15 @@ def register(sub) -> None:
                                     "world's 'tour' route (else its first), at several particle counts.")
     f.add_argument("--worlds", nargs="+", default=["office", "random"],
                    help="world names; 'random' means a generated office per seed (default: office random)")
-    f.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
-    f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30])
+    f.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="episode seeds (default: 0 1)")
+    f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30],
+                   help="particle counts to compare (default: 5 10 30)")
     f.add_argument("--max-steps", type=int, default=1500, help="steps of the route to drive (default: 1500)")
     f.add_argument("--proposal", choices=("improved", "motion"), default="improved",
                    help="the RBPF's proposal: improved (scan matching, GMapping; default) or motion (the odometry "
                         "motion model alone, FastSLAM 1, as the paper's RBPF)")
-    f.add_argument("--out", default="out/compare-filters", help="folder for results.json and table.md")
+    f.add_argument("--out", default="out/compare-filters",
+                   help="folder for results.json and table.md (default: out/compare-filters)")
     add_overwrite_option(f)
     add_executor_options(f)
     f.set_defaults(handler=run_compare_filters)
@@ -85,7 +88,8 @@ def run_compare_explorers(args, run) -> int:
               (f"--psi-trust-chained {args.psi_trust_chained} " if args.psi_trust_chained is not None else "") +
               (f"--predict-every {args.predict_every} " if args.predict_every else "") +
               (f"--predictor {' '.join(args.predictor)} " if args.predictor else "") +
-              f"--particles {args.particles}` (mean ± std over seeds; saving = 1 − aware / plain)")
+              f"--particles {args.particles} --max-steps {args.max_steps}` "
+              f"(mean ± std over seeds; saving = 1 − aware / plain)")
     return _write(run.staging, header, md, results)
 
 

@@ -50,7 +50,8 @@ def run_reproduce(args) -> int:
         raise CommandError(f"--video-every must be >= 0, got {args.video_every}")
     args.out = args.out or f"out/reproduce-{args.experiment}"
     overrides = predictor_overrides(args.predictor)
-    options = ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
+    options = ("" if args.max_steps is None else f" --max-steps {args.max_steps}") + \
+        ("" if args.lidar_range is None else f" --lidar-range {args.lidar_range:g}") + \
         ("" if not args.predictor else " --predictor " + " ".join(args.predictor))
     command = f"pslam reproduce {args.experiment} --particles {args.particles} --seed {args.seed}{options}"
     with output_folder(args, "reproduce") as run:     # --out checked before the experiment

@@ -51,9 +51,9 @@ def register(sub) -> None:
     p.add_argument("--backend", choices=("rbpf", "graph"), default="graph",
                    help="'graph' (default) = the filter plus a loop-closing pose-graph back end "
                         "(docs/slam.md); 'rbpf' = the filter's final best particle alone, about half "
-                        "the time. Measured (30 particles): simulated office ATE 0.014 / 0.026 / 0.044 m "
-                        "with graph against 0.060 / 0.034 / 0.051 (seeds 0-2), generated offices 11-30 "
-                        "mean 0.029 against 0.044; on the logs over seeds 0-2 aligned ATE intel "
+                        "the time. Measured (30 particles): simulated office ATE 0.010 / 0.022 / 0.009 m "
+                        "with graph against 0.054 / 0.043 / 0.058 (seeds 0-2), generated offices 11-30 "
+                        "mean 0.019 against 0.044; on the logs over seeds 0-2 aligned ATE intel "
                         "0.049 against 0.056 m, freiburg-079 0.070 against 0.070, edmonton 0.15 against "
                         "0.14, belgioioso 0.15 against 0.17, and the infinite corridor, which only graph "
                         "closes, 0.32 / 0.62 / 1.00 against 6.0 / 1.1 / 1.3 m")

@@ -141,7 +141,8 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
         ("unreachable floor within the observed extent predicted (m² of m²), footprint share right",
          f"{m['unreachable_floor_in_extent_predicted_m2']} of {m['unreachable_floor_in_extent_m2']}, "
          + ("n/a" if m["unreachable_in_extent_precision"] is None else f"{m['unreachable_in_extent_precision']:.3f}")),
-        ("travel to 85 % combined coverage (m)", m["travel_to_85_combined_m"]),
+        ("travel to 85 % combined coverage (m)",
+         "n/a (not reached)" if m["travel_to_85_combined_m"] is None else m["travel_to_85_combined_m"]),
     ]
     md = [f"# pslam reproduce {experiment}", "",
           f"`{command or 'pslam reproduce ' + experiment}`; explorer: {exp['explorer']}, "

@@ -79,7 +79,15 @@ def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, m
     if is_log(source):
         path = dataset_log_name(source) or Path(source)
         return carmen_run(path, max_scans=max_scans, stride=stride)
-    return simulate_run(world_of(source), lidar=None, max_steps=max_steps, progress=progress, route=route)
+    try:
+        return simulate_run(world_of(source), lidar=None, max_steps=max_steps, progress=progress, route=route)
+    except FileNotFoundError as e:
+        if Path(str(source)).exists():
+            raise
+        from pslam.io.datasets import DATASET_NAMES
+        raise FileNotFoundError(f"{e.args[0] if e.args else e}; a source may also be a CARMEN log (a path, or a "
+                                f"data-set name: {', '.join(DATASET_NAMES)}) or gen:N, the generated office "
+                                f"of generator seed N") from None
 
 
 def generator_seed(source: str) -> int | None:

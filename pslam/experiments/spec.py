@@ -209,6 +209,8 @@ def load_spec(path: str | Path) -> SweepSpec:
     from pslam.io.strict_parse import load_yaml_strict, read_text_strict
 
     path = Path(path)
+    if not path.is_file():
+        raise SpecError(f"{path}: {'is a folder, not a file' if path.is_dir() else 'no such file'}")
     try:
         text = read_text_strict(path)           # ValueError naming the file for binary data
     except ValueError as e:

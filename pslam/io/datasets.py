@@ -8,7 +8,9 @@ package (the layout of a checkout with ``shared/`` beside it).
 """
 from __future__ import annotations
 
+import functools
 import os
+import warnings
 from pathlib import Path
 
 ENV_VAR = "PSLAM_DATASETS"
@@ -27,11 +29,21 @@ def _candidates() -> list[Path]:
 
 
 def datasets_dir() -> Path | None:
-    """The data-set folder (one holding ``carmen/``), or ``None`` when none is found."""
+    """The data-set folder (one holding ``carmen/``), or ``None`` when none is found. A
+    ``PSLAM_DATASETS`` that holds no ``carmen/`` gets a warning (once per value) before the other
+    places are tried."""
+    env = os.environ.get(ENV_VAR)
+    if env and not (Path(env).expanduser() / "carmen").is_dir():
+        _warn_env(env)
     for c in _candidates():
         if (c / "carmen").is_dir():
             return c.resolve()
     return None
+
+
+@functools.cache
+def _warn_env(value: str) -> None:
+    warnings.warn(f"{ENV_VAR}={value} holds no carmen/ folder; looking for the data sets elsewhere", stacklevel=3)
 
 
 def find_dataset(name: str) -> Path:

@@ -208,11 +208,15 @@ def _callbacks(out: Path, config: TrainConfig, total: int, progress: bool, pids,
 
         def __init__(self):
             super().__init__()
-            self.last = 0
+            self.last = None
+
+        def _on_training_start(self) -> None:
+            # on the --checkpoint-every grid, also after a resume (the resumed step is saved already)
+            self.last = self.num_timesteps - self.num_timesteps % config.checkpoint_every
 
         def _on_step(self) -> bool:
             if self.num_timesteps - self.last >= config.checkpoint_every:
-                self.last = self.num_timesteps
+                self.last = self.num_timesteps - self.num_timesteps % config.checkpoint_every
                 save_checkpoint(self.model, out / "checkpoints", self.num_timesteps)
                 rss_samples.append([int(self.num_timesteps), round(_rss_mb(pids), 1)])
             return True

@@ -153,7 +153,7 @@ def test_reproduce_takes_a_short_range_lidar_and_predictor_overrides(tmp_path):
     assert rc == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["lidar_range_m"] == 4.0 and m["steps"] == 30
-    assert "--lidar-range 4 --predictor ends_fallback=true" in (out / "metrics.md").read_text()
+    assert "--max-steps 30 --lidar-range 4 --predictor ends_fallback=true" in (out / "metrics.md").read_text()
     assert _main(["reproduce", "l-corridor", "--lidar-range", "0.05", "--out", str(out)]) == 2
 
 
@@ -164,7 +164,8 @@ def test_predictor_overrides_parse_and_reject():
         "chain": True, "max_targets": 6, "psi_threshold": 0.7, "target_strategy": "nearest"}
     for bad, words in ((["chain=maybe"], "not a valid bool"), (["nope=1"], "KEY one of"), (["chain"], "KEY=VALUE"),
                        (["features=1"], "SECTION.KEY"), (["window_m=-1"], "window_m"), (["max_targets=2.5"], "int"),
-                       (["registration.nope=1"], "SECTION.KEY"), (["nope.min_overlap=1"], "SECTION one of"),
+                       (["registration.nope=1"], "registration has no key 'nope'; its keys: .*min_overlap"),
+                       (["nope.min_overlap=1"], "SECTION one of"),
                        (["verification.min_cells=0"], "min_cells")):
         with pytest.raises(CommandError, match=words):
             predictor_overrides(bad)

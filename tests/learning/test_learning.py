@@ -48,6 +48,8 @@ def test_low_level_env_trains_with_plain_ppo_and_resumes(tmp_path):
     r1 = train(TrainConfig(total_timesteps=16, **cfg), out, progress=False)
     r2 = train(TrainConfig(total_timesteps=32, **cfg), out, resume=True, progress=False)
     assert (r1.timesteps, r2.resumed_from, r2.timesteps) == (16, 16, 32)
+    # the checkpoints stay on the --checkpoint-every grid after the resume (none at step 17)
+    assert sorted(p.name for p in (out / "checkpoints").glob("step_*.rng")) == ["step_16.rng", "step_32.rng"]
     model = PPO.load(out / "policy.zip")
     assert model.num_timesteps == 32 and model.action_space.shape == (2,)
     with pytest.raises(ValueError, match="multi-input"):
