@@ -12,6 +12,7 @@ learned_weights=DIR/unet64.pt``; the shipped ones are ``pslam/agent/prediction/w
 """
 from __future__ import annotations
 
+import sys
 import time
 
 from pslam.cli.common import CommandError, add_overwrite_option, output_folder
@@ -76,4 +77,7 @@ def run_train_predictor(args) -> int:
           f"{th['occ'].get('precision', nan):.3f}), "
           f"free τ={th['free']['tau']:.2f} (validation precision {th['free'].get('precision', nan):.3f})")
     print(f"wall time {time.perf_counter() - t0:.0f} s (data {s['data_s']:.0f} s)")
+    if not s["val_crops"]:
+        print(f"pslam train-predictor: warning: no validation crops (seeds {s['val_seeds']}): the thresholds "
+              "are not validated; give more --seeds or a larger --max-sim-steps", file=sys.stderr)
     return 0
