@@ -50,6 +50,7 @@ from pslam.agent.map_views import (
 )
 from pslam.agent.prediction.predictor import PredictorConfig, StructurePredictor
 from pslam.agent.prediction.structure_likelihood import HypothesisMeasurementModel, S2Config
+from pslam.agent.prediction.wall_alignment import FineMap
 from pslam.agent.slam.motion_model import EncoderGyroOdometry, WheelParams
 from pslam.agent.slam.occupancy_grid import LOGODDS_SCALE
 from pslam.agent.slam.rbpf import RBPF, RBPFConfig
@@ -94,7 +95,9 @@ def odometry_ticks(obs: dict, config: AgentConfig) -> tuple[np.ndarray, float]:
 def predict_if_due(agent, position_xy) -> bool:
     """Run ``agent``'s structure predictor on its coarse map when ``config.predict_every`` says so
     (making the predictor on the first call or when the coarse grid changed); True when it ran.
-    ``agent``: a :class:`PSlamAgent` or :class:`~pslam.agent.known_pose.KnownPoseAgent`."""
+    ``agent``: a :class:`PSlamAgent` or :class:`~pslam.agent.known_pose.KnownPoseAgent`. With
+    ``align_walls`` on, the predictor also gets the fine map the coarse one was made from
+    (:class:`~pslam.agent.prediction.wall_alignment.FineMap`)."""
     c = agent.config
     if not (c.prediction and agent.steps % max(1, c.predict_every) == 0):
         return False
@@ -102,7 +105,10 @@ def predict_if_due(agent, position_xy) -> bool:
     if agent.predictor is None or spec != agent._pred_spec:
         agent.predictor = StructurePredictor(spec, c.predictor)
         agent._pred_spec = spec
-    agent.last_prediction = agent.predictor.step(coarse, position_xy, agent.steps)
+    fine = None
+    if c.predictor.align_walls and c.predictor.method != "learned":   # the hidden-side rule reads the fine map
+        fine = FineMap(agent.tri_state()[0], int(c.prediction_factor))
+    agent.last_prediction = agent.predictor.step(coarse, position_xy, agent.steps, fine)
     return True
 
 
