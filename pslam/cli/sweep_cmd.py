@@ -51,5 +51,8 @@ def run_sweep_cmd(args) -> int:
     print(f"sweep {spec.task.name}: {s.cells} cells, {s.skipped} already done, {s.ran} run now "
           f"({s.errors} failed), {s.left} left; {s.seconds:.1f} s on {executor.name}; driver RSS "
           f"{s.rss_start_mb:.0f} → {s.rss_end_mb:.0f} MiB")
-    print(f"wrote {s.out}/: results.jsonl, table.md" + (", plot.png" if (s.out / "plot.png").exists() else ""))
+    plotted = (s.out / "plot.png").exists()
+    why = "the spec has no axis to draw against" if spec.plot[0] is None else \
+        f"no finished cell has a value of {spec.plot[1]!r} to draw"
+    print(f"wrote {s.out}/: results.jsonl, table.md" + (", plot.png" if plotted else f" (no plot.png: {why})"))
     return 1 if s.errors else 0
