@@ -108,3 +108,8 @@ def test_the_hidden_side_stays_only_where_the_observed_wall_reaches_it():
         assert (_cells(r, c, v, 1) == [(11, k) for k in range(5, 20)]) is reached, face_row
         r, c, v = align_walls(rows, cols, np.ones(len(cols), np.int8), lines, 10, tri, tri < 0)
         assert len(r) == len(cols)                   # without the fine map the hidden side stays
+        shifted = np.pad(fine, ((1, 0), (1, 0)), constant_values=-1)     # the coarse grid at phase 1
+        assert (downsample_tristate(shifted, 2, offset=(1, 1))[0] == tri).all()
+        r, c, v = align_walls(rows, cols, np.ones(len(cols), np.int8), lines, 10, tri, tri < 0,
+                              fine=FineMap(shifted, 2, (1, 1)))
+        assert (len(r) == len(cols)) is reached, face_row
