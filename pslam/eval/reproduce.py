@@ -138,8 +138,8 @@ def reproduce(experiment: str, out, *, particles: int = 30, seed: int = 0, max_s
         ("predicted beyond the building's outer walls (m²)", m["predicted_outside_m2"]),
         ("unreachable space's outer walls ever observed", "n/a" if m["unreachable_outer_walls_observed"] is None
          else f"{m['unreachable_outer_walls_observed']:.3f}"),
-        ("unreachable floor within the observed extent predicted (m² of m²), footprint share right",
-         f"{m['unreachable_floor_in_extent_predicted_m2']} of {m['unreachable_floor_in_extent_m2']}, "
+        ("unreachable floor within the observed extent predicted (m² of m² never observed), footprint share right",
+         f"{m['unreachable_floor_in_extent_predicted_m2']} of {m['unreachable_floor_in_extent_unseen_m2']}, "
          + ("n/a" if m["unreachable_in_extent_precision"] is None else f"{m['unreachable_in_extent_precision']:.3f}")),
         ("travel to 85 % combined coverage (m)",
          "n/a (not reached)" if m["travel_to_85_combined_m"] is None else m["travel_to_85_combined_m"]),
@@ -172,9 +172,10 @@ def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) 
       cells within two cells of both its floor and the outside) ever observed. Where it is near 0,
       nothing the robot saw says where that space ends, and no predictor can stop at its walls
       except by a prior on its size;
-    * ``unreachable_floor_in_extent_m2`` / ``..._predicted_m2`` / ``unreachable_in_extent_precision``:
-      the same floor, predicted part and footprint share right, restricted to the observed extent
-      (the bounding box of the observed cells): the part of the space the observations bound.
+    * ``unreachable_floor_in_extent_m2`` / ``..._unseen_m2`` / ``..._predicted_m2`` /
+      ``unreachable_in_extent_precision``: the same floor, its part never observed, its predicted
+      part and the footprint share right, restricted to the observed extent (the bounding box of the
+      observed cells): the part of the space the observations bound.
     """
     floor = (truth == 0) & ~np.asarray(reachable, bool)
     unseen = (observed < 0) & (predicted >= 0)
@@ -200,5 +201,6 @@ def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) 
             "predicted_outside_m2": round(float(((truth < 0) & unseen).sum() * cell_area), 2),
             "unreachable_outer_walls_observed": round(float((observed[outer] >= 0).mean()), 4) if outer.any() else None,
             "unreachable_floor_in_extent_m2": round(float((floor & extent).sum() * cell_area), 2),
+            "unreachable_floor_in_extent_unseen_m2": round(float((floor & extent & (observed < 0)).sum() * cell_area), 2),
             "unreachable_floor_in_extent_predicted_m2": round(float((on_floor & extent).sum() * cell_area), 2),
             "unreachable_in_extent_precision": share(footprint & extent)}

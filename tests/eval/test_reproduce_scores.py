@@ -55,5 +55,6 @@ def test_outer_walls_observed_and_the_floor_within_the_observed_extent():
     right = np.where(seen < 0, truth, -1).astype(np.int8)
     e = unreachable_scores(truth, reachable, seen, right, 0.01)
     assert e["unreachable_floor_in_extent_m2"] == pytest.approx(6 * 14 * 0.01)      # cols 15-20
+    assert e["unreachable_floor_in_extent_unseen_m2"] == pytest.approx((6 * 14 - 1) * 0.01)
     assert e["unreachable_floor_in_extent_predicted_m2"] == pytest.approx((6 * 14 - 1) * 0.01)
     assert e["unreachable_in_extent_precision"] == 1.0
