@@ -201,6 +201,7 @@ def unreachable_scores(truth, reachable, observed, predicted, cell_area: float) 
             "predicted_outside_m2": round(float(((truth < 0) & unseen).sum() * cell_area), 2),
             "unreachable_outer_walls_observed": round(float((observed[outer] >= 0).mean()), 4) if outer.any() else None,
             "unreachable_floor_in_extent_m2": round(float((floor & extent).sum() * cell_area), 2),
-            "unreachable_floor_in_extent_unseen_m2": round(float((floor & extent & (observed < 0)).sum() * cell_area), 2),
+            "unreachable_floor_in_extent_unseen_m2": round(float((floor & extent & (observed < 0)).sum()
+                                                                 * cell_area), 2),
             "unreachable_floor_in_extent_predicted_m2": round(float((on_floor & extent).sum() * cell_area), 2),
             "unreachable_in_extent_precision": share(footprint & extent)}
