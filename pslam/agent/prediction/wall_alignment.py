@@ -115,8 +115,9 @@ def wall_thickness(fine_tri, max_cells: int = 12, min_runs: int = 10) -> int | N
     the most common length, less one, of its runs of 2 to ``max_cells`` occupied cells with a free
     cell at both ends, along rows and columns (walls seen from both sides), or None with fewer than
     ``min_runs`` such runs. Runs of one cell are left out: a face whose neighbour grazing beams
-    carved free, a post or a door jamb as often as a wall (with them, on generated offices
-    100-109, ad hoc, the thin walls of the simulator read 0 instead of 1 in a third of the crops)."""
+    carved free, a post or a door jamb as often as a wall (with them, ad hoc, the simulator's thin
+    walls read 0 instead of 1 in 8 of the 31 crops measured on generated offices 100, 101, 105 and
+    127)."""
     a = np.asarray(fine_tri, np.int8)
     counts = np.zeros(max_cells + 1, np.int64)
     for m in (a, a.T):
