@@ -28,7 +28,8 @@ def register(sub) -> None:
     e = what.add_parser("explorers", help="plain vs prediction-aware frontier exploration",
                         description=__doc__.split("\n\n")[1])
     e.add_argument("--worlds", nargs="+", default=["office", "random"],
-                   help="world names; 'random' means generated offices, one per seed (default: office random)")
+                   help="world names, space- or comma-separated; 'random' means generated offices, one per "
+                        "seed (default: office random)")
     e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="episode seeds (default: 0 1 2)")
     e.add_argument("--particles", type=int, default=30, help="RBPF particles (default: 30)")
     e.add_argument("--max-steps", type=int, default=4000, help="step limit of each episode (default: 4000)")
@@ -51,7 +52,8 @@ def register(sub) -> None:
                                     "weights) vs plain RBPF (S2 weight 0, same seed and sensor stream) along each "
                                     "world's 'tour' route (else its first), at several particle counts.")
     f.add_argument("--worlds", nargs="+", default=["office", "random"],
-                   help="world names; 'random' means a generated office per seed (default: office random)")
+                   help="world names, space- or comma-separated; 'random' means a generated office per seed "
+                        "(default: office random)")
     f.add_argument("--seeds", type=int, nargs="+", default=[0, 1], help="episode seeds (default: 0 1)")
     f.add_argument("--particles", type=int, nargs="+", default=[5, 10, 30],
                    help="particle counts to compare (default: 5 10 30)")
@@ -66,6 +68,12 @@ def register(sub) -> None:
     f.set_defaults(handler=run_compare_filters)
 
 
+def _world_list(items: list[str]) -> list[str]:
+    """``--worlds`` as space- or comma-separated names (``office random`` or ``office,random``, as
+    ``pslam eval`` takes them)."""
+    return [w for item in items for w in item.split(",") if w]
+
+
 def _write(out: Path, header: str, md: list[str], results) -> int:
     """Write ``table.md`` and ``results.json`` into ``out`` and print the table."""
     table = header + "\n\n" + "\n".join(md) + "\n"
@@ -78,6 +86,7 @@ def _write(out: Path, header: str, md: list[str], results) -> int:
 def run_compare_explorers(args, run) -> int:
     from pslam.eval.comparison import compare_explorers
 
+    args.worlds = _world_list(args.worlds)
     with make_executor(args.workers, args.ray) as executor:
         md, results = compare_explorers(args.worlds, args.seeds, particles=args.particles, max_steps=args.max_steps,
                                         psi_trust=args.psi_trust, psi_trust_chained=args.psi_trust_chained,
@@ -97,6 +106,7 @@ def run_compare_explorers(args, run) -> int:
 def run_compare_filters(args, run) -> int:
     from pslam.eval.comparison import compare_filters
 
+    args.worlds = _world_list(args.worlds)
     with make_executor(args.workers, args.ray) as executor:
         md, results = compare_filters(args.worlds, args.seeds, args.particles, args.max_steps, executor=executor,
                                       proposal=args.proposal)

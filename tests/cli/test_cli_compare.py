@@ -46,3 +46,10 @@ def test_compare_filters_with_the_standard_proposal(tmp_path):
     res = json.loads((out / "results.json").read_text())
     assert {r["proposal"] for r in res} == {"motion"} and len(res) == 2
     assert "--proposal motion" in (out / "table.md").read_text()
+
+
+def test_worlds_take_spaces_or_commas():
+    from pslam.cli.compare_cmd import _world_list
+
+    assert _world_list(["office", "random"]) == _world_list(["office,random"]) == ["office", "random"]
+    assert _world_list(["office,", "gen:3"]) == ["office", "gen:3"]
