@@ -79,15 +79,18 @@ def load_source(source: str, *, max_scans: int | None = None, stride: int = 1, m
     if is_log(source):
         path = dataset_log_name(source) or Path(source)
         return carmen_run(path, max_scans=max_scans, stride=stride)
-    try:
-        return simulate_run(world_of(source), lidar=None, max_steps=max_steps, progress=progress, route=route)
-    except FileNotFoundError as e:
-        if Path(str(source)).exists():
-            raise
-        from pslam.io.datasets import DATASET_NAMES
-        raise FileNotFoundError(f"{e.args[0] if e.args else e}; a source may also be a CARMEN log (a path, or a "
-                                f"data-set name: {', '.join(DATASET_NAMES)}) or gen:N, the generated office "
-                                f"of generator seed N") from None
+    world = world_of(source)
+    if isinstance(world, str):        # a name or path, looked up first: only its absence gets this message
+        from pslam.sim.world.loading import resolve_world_path
+
+        try:
+            resolve_world_path(world)
+        except FileNotFoundError as e:
+            from pslam.io.datasets import DATASET_NAMES
+            raise FileNotFoundError(f"{e}; a source may also be a CARMEN log (a path, or a data-set name: "
+                                    f"{', '.join(DATASET_NAMES)}) or gen:N, the generated office of generator "
+                                    f"seed N") from None
+    return simulate_run(world, lidar=None, max_steps=max_steps, progress=progress, route=route)
 
 
 def generator_seed(source: str) -> int | None:
